@@ -1,0 +1,1 @@
+"""Search policies: the paper's heuristics and reference limits."""

@@ -1,0 +1,1 @@
+"""Shipped scenario files (package data); load them with ``cosearch.load_scenario(name)``."""

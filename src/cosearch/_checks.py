@@ -1,0 +1,61 @@
+"""Argument validation shared by the public numeric functions.
+
+Every check raises ``ValueError`` naming the argument, so a bad array never turns into a
+NaN further down.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+BELIEF_TOL = 1e-9
+
+
+def as_finite(x: object, name: str, *, ndim: int | None = None) -> np.ndarray:
+    """Return ``x`` as a float64 array, raising if it is not finite or has the wrong rank."""
+    try:
+        arr = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be numeric, got {x!r}") from exc
+    if ndim is not None and arr.ndim != ndim:
+        raise ValueError(f"{name} must be {ndim}-D, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got non-finite values")
+    return arr
+
+
+def as_nonnegative(x: object, name: str, *, ndim: int | None = None) -> np.ndarray:
+    arr = as_finite(x, name, ndim=ndim)
+    if np.any(arr < 0):
+        raise ValueError(f"{name} must be non-negative, got minimum {arr.min()!r}")
+    return arr
+
+
+def as_belief(p: object, name: str = "p") -> np.ndarray:
+    """A 1-D distribution over the n cells and c_out (last entry) that sums to 1."""
+    arr = as_nonnegative(p, name, ndim=1)
+    if arr.size < 2:
+        raise ValueError(f"{name} must hold n >= 1 cells plus c_out, got length {arr.size}")
+    total = arr.sum()
+    if abs(total - 1.0) > BELIEF_TOL:
+        raise ValueError(f"{name} must sum to 1 (within {BELIEF_TOL}), got {total!r}")
+    return arr
+
+
+def as_detection(b: object, name: str = "b", *, ndim: int = 1) -> np.ndarray:
+    """Detection probabilities: finite values in [0, 1]."""
+    arr = as_finite(b, name, ndim=ndim)
+    if arr.size and (arr.min() < 0.0 or arr.max() > 1.0):
+        raise ValueError(
+            f"{name} must lie in [0, 1], got range [{arr.min()!r}, {arr.max()!r}]"
+        )
+    return arr
+
+
+def check_cells(p: np.ndarray, b: np.ndarray, p_name: str = "p", b_name: str = "b") -> None:
+    """b covers the n cells of p (which has n + 1 entries, the last being c_out)."""
+    if b.shape[-1] != p.shape[0] - 1:
+        raise ValueError(
+            f"{b_name} must have n = {p.shape[0] - 1} columns (len({p_name}) - 1), "
+            f"got shape {b.shape}"
+        )

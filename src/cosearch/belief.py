@@ -1,0 +1,117 @@
+"""Beliefs over the cells and c_out, and the Bayes update after a failed action.
+
+Convention: a belief is a float64 vector of length n + 1; entry n is c_out, the target
+being outside the region. Detection vectors ``b`` have length n (c_out is never seen).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from cosearch._checks import as_belief, as_detection, check_cells
+
+__all__ = ["Belief", "bayes_update", "detection_probability"]
+
+
+def detection_probability(p: np.ndarray, b: np.ndarray) -> float:
+    """P(f) = sum_c p(c) b(c, f), eq (1)."""
+    p = as_belief(p, "p")
+    b = as_detection(b, "b")
+    check_cells(p, b)
+    return float(p[:-1] @ b)
+
+
+def bayes_update(p: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Belief after a failed action: p(c) (1 - b(c)) / (1 - P(f)), over the n cells and c_out.
+
+    Returns a new array; ``p`` is not modified. Raises if the action cannot fail (P(f) = 1).
+    """
+    p = as_belief(p, "p")
+    b = as_detection(b, "b")
+    check_cells(p, b)
+    out = p.copy()
+    out[:-1] *= 1.0 - b
+    total = out.sum()
+    if total <= 0.0:
+        raise ValueError("b detects the target with certainty under p; a failure is impossible")
+    out /= total
+    return out
+
+
+class Belief:
+    """A belief kept as unnormalised weights with a running total.
+
+    An update touches only the cells of the action's influence range Omega(f), so its cost
+    is O(|Omega(f)|), not O(n). The weights are rescaled (O(n), rarely) before the total can
+    underflow, and the log of the accumulated scale is kept so that ``mass`` is the exact
+    unnormalised mass p0 * prod(1 - b): for the team-consistent belief, 1 - mass is P[F].
+    """
+
+    # Rescale when the total falls below this; weights below _FLUSH are dropped to zero
+    # because subnormal floats make the same update ~8x slower.
+    _RESCALE = 1e-100
+    _FLUSH = 1e-250
+
+    def __init__(self, p0: np.ndarray) -> None:
+        self._w = as_belief(p0, "p0").copy()
+        self._total = float(self._w.sum())
+        self._log_scale = 0.0
+
+    @property
+    def n(self) -> int:
+        """Number of cells in the region (c_out excluded)."""
+        return self._w.shape[0] - 1
+
+    @property
+    def mass(self) -> float:
+        """Unnormalised mass left: p0 . prod_f (1 - b(., f)) summed over all cells and c_out."""
+        return self._total * math.exp(self._log_scale)
+
+    def probabilities(self, out: np.ndarray | None = None) -> np.ndarray:
+        """The normalised belief (a fresh array, or written into ``out``)."""
+        return np.multiply(self._w, 1.0 / self._total, out=out)
+
+    def outside_probability(self) -> float:
+        return float(self._w[-1] / self._total)
+
+    def detection_probability(self, idx: np.ndarray, vals: np.ndarray) -> float:
+        """P(f) of a sparse detection vector (cells ``idx`` with values ``vals``), eq (1)."""
+        return float(self._w[idx] @ vals) / self._total
+
+    def score(self, matrix) -> np.ndarray:
+        """P(f) for every row of a sparse (q, n) detection matrix, as one product."""
+        return matrix @ self._w[:-1] / self._total
+
+    def update(self, idx: np.ndarray, vals: np.ndarray) -> float:
+        """Bayes update after the action (idx, vals) failed; returns its P(f) before the update."""
+        old = self._w[idx]
+        new = old * (1.0 - vals)
+        new[new < self._FLUSH] = 0.0
+        removed = float(old.sum() - new.sum())
+        remaining = self._total - removed
+        if remaining <= 0.0:
+            raise ValueError("action detects the target with certainty; a failure is impossible")
+        p_f = removed / self._total
+        self._w[idx] = new
+        self._total = remaining
+        if self._total < self._RESCALE:
+            self._rescale()
+        return p_f
+
+    def _rescale(self) -> None:
+        # Recompute the total exactly too, so rounding in the running total cannot build up.
+        total = float(self._w.sum())
+        if total <= 0.0:
+            raise ValueError("belief has no mass left; every cell was ruled out")
+        self._w /= total
+        self._log_scale += math.log(total)
+        self._total = float(self._w.sum())
+
+    def copy(self) -> Belief:
+        other = Belief.__new__(Belief)
+        other._w = self._w.copy()
+        other._total = self._total
+        other._log_scale = self._log_scale
+        return other

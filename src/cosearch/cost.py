@@ -1,0 +1,72 @@
+"""The cost t(f) of an operation: travel, pan/tilt slew, zoom change, picture, update, recognizer."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from cosearch.detection import DetectionModel
+from cosearch.scenario import CameraSpec
+
+__all__ = ["CameraState", "CostModel"]
+
+
+@dataclass(frozen=True)
+class CameraState:
+    """An agent's state s_a as indices: viewpoint (x, y; z is fixed), pan, tilt, zoom (w, h)."""
+
+    viewpoint: int
+    pan: int
+    tilt: int
+    zoom: int
+
+
+class CostModel:
+    """t(f) = path / speed + |dpan| / pan_rate + |dtilt| / tilt_rate + |dzoom| * zoom_time
+    + picture_time + update_time + recognizer time.
+
+    The terms are added (the paper lists them as steps done in sequence); the pan difference
+    is taken the short way round, the zoom difference counts zoom levels.
+    """
+
+    def __init__(self, detection: DetectionModel, camera: CameraSpec, speed: float) -> None:
+        self.detection = detection
+        self.camera = camera
+        self.speed = speed
+        pans = np.asarray(detection.pans)
+        dp = np.abs(pans[:, None] - pans[None, :]) % (2 * math.pi)
+        self._pan_time = np.minimum(dp, 2 * math.pi - dp) / camera.pan_rate
+        tilts = np.asarray(detection.tilts)
+        self._tilt_time = np.abs(tilts[:, None] - tilts[None, :]) / camera.tilt_rate
+        z = np.arange(len(detection.zooms))
+        self._zoom_time = np.abs(z[:, None] - z[None, :]) * camera.zoom_time
+        self._rec_time = np.array([r.time for r in detection.recognizers])
+        self._fixed = camera.picture_time + camera.update_time
+
+    def travel_time(self, start: int, end: int) -> float:
+        return float(self.detection.region.path_length[start, end] / self.speed)
+
+    def look_times(self, state: CameraState) -> np.ndarray:
+        """Time of every look (flat look index) from ``state``, travel excluded."""
+        t = (
+            self._pan_time[state.pan][:, None, None, None]
+            + self._tilt_time[state.tilt][None, :, None, None]
+            + self._zoom_time[state.zoom][None, None, :, None]
+            + self._rec_time[None, None, None, :]
+            + self._fixed
+        )
+        return t.ravel()
+
+    def action_time(self, state: CameraState, viewpoint: int, look: int) -> float:
+        """t(f) of moving to ``viewpoint`` and taking ``look`` from ``state``."""
+        pan, tilt, zoom, rec = self.detection.look_components(look)
+        return (
+            self.travel_time(state.viewpoint, viewpoint)
+            + self._pan_time[state.pan, pan]
+            + self._tilt_time[state.tilt, tilt]
+            + self._zoom_time[state.zoom, zoom]
+            + self._rec_time[rec]
+            + self._fixed
+        )

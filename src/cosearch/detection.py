@@ -1,0 +1,245 @@
+"""The detection function b(c, f) over a region, with occlusion, and its bounded cache.
+
+An operation's look is (pan, tilt, zoom, recognizer) at a viewpoint. Occlusion depends only on
+the camera centre, so each viewpoint's visible cells are found once by exact voxel traversal;
+every look at that viewpoint is then a cheap projection of those cells. The detection vectors
+of all looks at a viewpoint are kept as one CSR matrix (one row per look), so scoring every
+candidate look is one sparse product; matrices are evicted least-recently-used beyond a byte
+budget.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import sparse
+
+from cosearch.region import Region
+from cosearch.sensing import StandardDetection, camera_basis, zoom_transform_tan
+
+__all__ = ["DetectionModel", "LookTable", "Recognizer", "visible_cells"]
+
+
+@dataclass(frozen=True)
+class Recognizer:
+    """A recognition algorithm r: its time cost, its b0 at <w0, h0>, and the EV fraction."""
+
+    name: str
+    time: float
+    b0: StandardDetection
+    effective_fraction: float
+
+    @property
+    def ev_threshold(self) -> float:
+        """b at or above this is inside the effective volume EV(f)."""
+        return self.effective_fraction * self.b0.peak
+
+
+def visible_cells(
+    solid: np.ndarray, cell_size: float, origin: np.ndarray, cells: np.ndarray
+) -> np.ndarray:
+    """Which target cells are unoccluded from ``origin`` (metres).
+
+    Exact voxel traversal (Amanatides and Woo) from the camera centre to each cell centre,
+    vectorised over the rays; a ray is blocked by any solid cell it enters before its target
+    cell. ``cells`` is (k, 3) integer (ix, iy, iz). Ties (a ray through an edge) step the
+    lowest axis first.
+    """
+    shape = np.array(solid.shape[::-1])  # (nx, ny, nz)
+    o = np.asarray(origin, dtype=np.float64) / cell_size
+    start = np.floor(o).astype(np.int64)
+    if np.any(start < 0) or np.any(start >= shape):
+        raise ValueError(f"origin {origin!r} lies outside the grid")
+    cells = np.asarray(cells, dtype=np.int64)
+    k = len(cells)
+    result = np.ones(k, dtype=bool)
+    d = cells + 0.5 - o
+    step = np.sign(d).astype(np.int64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = np.where(step != 0, 1.0 / np.abs(d), np.inf)
+        boundary = np.where(step > 0, start + 1 - o, o - start)
+        t_max = np.where(step != 0, boundary * inv, np.inf)
+    t_delta = inv
+    vox = np.broadcast_to(start, (k, 3)).copy()
+    flat_solid = solid.ravel()
+    nx, ny = int(shape[0]), int(shape[1])
+    rows = np.arange(k)
+    active = np.any(vox != cells, axis=1)
+    rows, vox, t_max, t_delta, step, tgt = (
+        a[active] for a in (rows, vox, t_max, t_delta, step, cells)
+    )
+    while rows.size:
+        axis = np.argmin(t_max, axis=1)
+        r = np.arange(rows.size)
+        vox[r, axis] += step[r, axis]
+        t_max[r, axis] += t_delta[r, axis]
+        arrived = np.all(vox == tgt, axis=1)
+        blocked = ~arrived & flat_solid[(vox[:, 2] * ny + vox[:, 1]) * nx + vox[:, 0]]
+        result[rows[blocked]] = False
+        go = ~(arrived | blocked)
+        if not go.all():
+            rows, vox, t_max, t_delta, step, tgt = (
+                a[go] for a in (rows, vox, t_max, t_delta, step, tgt)
+            )
+    return result
+
+
+@dataclass(frozen=True)
+class LookTable:
+    """b(., f) for every look f at one viewpoint: row ``look`` of ``b`` (CSR, (looks, n))."""
+
+    b: sparse.csr_matrix
+    ev: sparse.csr_matrix  # 0/1 pattern of EV(f), same rows
+    sensed: np.ndarray  # SS(x, y): cells any look here can sense (sorted flat indices)
+
+    @property
+    def nbytes(self) -> int:
+        m = (self.b, self.ev)
+        return sum(x.data.nbytes + x.indices.nbytes + x.indptr.nbytes for x in m) + (
+            self.sensed.nbytes
+        )
+
+    def row(self, look: int) -> tuple[np.ndarray, np.ndarray]:
+        """(cells, values) of b(., f), the influence range Omega(f) and its b."""
+        a, z = self.b.indptr[look], self.b.indptr[look + 1]
+        return self.b.indices[a:z], self.b.data[a:z]
+
+    def ev_cells(self, look: int) -> np.ndarray:
+        a, z = self.ev.indptr[look], self.ev.indptr[look + 1]
+        return self.ev.indices[a:z]
+
+
+class DetectionModel:
+    """b(c, f) for a region, a camera and recognizers, cached per viewpoint with bounded memory.
+
+    Looks are indexed ``((pan * n_tilts + tilt) * n_zooms + zoom) * n_recognizers + rec``.
+    """
+
+    def __init__(
+        self,
+        region: Region,
+        pans: tuple[float, ...],
+        tilts: tuple[float, ...],
+        zooms: tuple[tuple[float, float], ...],
+        reference_zoom: tuple[float, float],
+        recognizers: tuple[Recognizer, ...],
+        cache_bytes: int = 512 * 2**20,
+    ) -> None:
+        self.region = region
+        self.pans, self.tilts, self.zooms = tuple(pans), tuple(tilts), tuple(zooms)
+        self.reference_zoom = reference_zoom
+        self.recognizers = tuple(recognizers)
+        self.cache_bytes = int(cache_bytes)
+        self._tables: OrderedDict[int, LookTable] = OrderedDict()
+        self._bytes = 0
+        self._centres = region.cell_centres()
+        self._free = np.flatnonzero(~region.solid.ravel())
+        tw0, th0 = (math.tan(a / 2) for a in reference_zoom)
+        # Farthest depth l any zoom brings into range, then the farthest cell centre that can
+        # project inside the widest image at that depth.
+        depth = 0.0
+        for w, h in self.zooms:
+            scale = math.sqrt(math.tan(w / 2) * math.tan(h / 2) / (tw0 * th0))
+            depth = max(depth, max(r.b0.max_range for r in self.recognizers) / scale)
+        widest = max(math.tan(w / 2) ** 2 + math.tan(h / 2) ** 2 for w, h in self.zooms)
+        self.max_distance = depth * math.sqrt(1.0 + widest)
+
+    @property
+    def shape(self) -> tuple[int, int, int, int]:
+        return (len(self.pans), len(self.tilts), len(self.zooms), len(self.recognizers))
+
+    @property
+    def n_looks(self) -> int:
+        return int(np.prod(self.shape))
+
+    def look_index(self, pan: int, tilt: int, zoom: int, rec: int) -> int:
+        return int(np.ravel_multi_index((pan, tilt, zoom, rec), self.shape))
+
+    def look_components(self, look: int) -> tuple[int, int, int, int]:
+        return tuple(int(i) for i in np.unravel_index(look, self.shape))
+
+    def visible_from(self, viewpoint: int) -> tuple[np.ndarray, np.ndarray]:
+        """Free cells within sensing distance and unoccluded from the viewpoint's camera:
+        (flat indices, offsets from the camera centre (k, 3))."""
+        origin = self.region.camera_position(viewpoint)
+        offsets = self._centres[self._free] - origin
+        near = np.einsum("ij,ij->i", offsets, offsets) <= self.max_distance**2
+        cand = self._free[near]
+        nz, ny, nx = self.region.shape
+        ijk = np.stack([cand % nx, (cand // nx) % ny, cand // (nx * ny)], axis=1)
+        vis = visible_cells(self.region.solid, self.region.cell_size, origin, ijk)
+        return cand[vis], offsets[near][vis]
+
+    def _build(self, viewpoint: int) -> LookTable:
+        cells, offsets = self.visible_from(viewpoint)
+        n = self.region.n
+        tw0, th0 = (math.tan(a / 2) for a in self.reference_zoom)
+        b_rows, ev_rows = [], []
+        for pan in self.pans:
+            for tilt in self.tilts:
+                cam = offsets @ camera_basis(pan, tilt).T
+                z = cam[:, 2]
+                front = z > 1e-9
+                zf = np.where(front, z, 1.0)
+                tx, ty = cam[:, 0] / zf, cam[:, 1] / zf
+                for w, h in self.zooms:
+                    tw, th = math.tan(w / 2), math.tan(h / 2)
+                    inside = front & (np.abs(tx) <= tw) & (np.abs(ty) <= th)
+                    sel = np.flatnonzero(inside)
+                    theta0, delta0, l0 = zoom_transform_tan(tx[sel], ty[sel], z[sel], tw, th, tw0, th0)
+                    for rec in self.recognizers:
+                        b = rec.b0(theta0, delta0, l0)
+                        keep = b > 0.0
+                        idx, val = cells[sel[keep]], b[keep]
+                        b_rows.append((idx, val))
+                        ev_rows.append(idx[val >= rec.ev_threshold])
+        b_mat = _csr(b_rows, n)
+        ev_mat = _csr([(e, np.ones(e.size)) for e in ev_rows], n)
+        sensed = np.unique(b_mat.indices)
+        return LookTable(b_mat, ev_mat, sensed)
+
+    def table(self, viewpoint: int) -> LookTable:
+        """All looks at ``viewpoint`` (built on first use, then cached)."""
+        if not 0 <= viewpoint < len(self.region.viewpoints):
+            raise ValueError(
+                f"viewpoint must lie in [0, {len(self.region.viewpoints)}), got {viewpoint!r}"
+            )
+        tab = self._tables.get(viewpoint)
+        if tab is not None:
+            self._tables.move_to_end(viewpoint)
+            return tab
+        tab = self._build(viewpoint)
+        self._tables[viewpoint] = tab
+        self._bytes += tab.nbytes
+        while self._bytes > self.cache_bytes and len(self._tables) > 1:
+            _, old = self._tables.popitem(last=False)
+            self._bytes -= old.nbytes
+        return tab
+
+    @property
+    def cached_bytes(self) -> int:
+        return self._bytes
+
+    def detection(self, viewpoint: int, look: int) -> tuple[np.ndarray, np.ndarray]:
+        """Sparse b(., f): (cell indices of Omega(f), their detection values)."""
+        if not 0 <= look < self.n_looks:
+            raise ValueError(f"look must lie in [0, {self.n_looks}), got {look!r}")
+        return self.table(viewpoint).row(look)
+
+    def dense(self, viewpoint: int, look: int) -> np.ndarray:
+        """b(., f) as a dense length-n vector (for tests and reference computations)."""
+        idx, val = self.detection(viewpoint, look)
+        out = np.zeros(self.region.n)
+        out[idx] = val
+        return out
+
+
+def _csr(rows: list[tuple[np.ndarray, np.ndarray]], n: int) -> sparse.csr_matrix:
+    indptr = np.zeros(len(rows) + 1, dtype=np.int64)
+    indptr[1:] = np.cumsum([r[0].size for r in rows])
+    indices = np.concatenate([r[0] for r in rows]).astype(np.int32) if rows else np.zeros(0)
+    data = np.concatenate([r[1] for r in rows]) if rows else np.zeros(0)
+    return sparse.csr_matrix((data, indices, indptr), shape=(len(rows), n))

@@ -1,0 +1,90 @@
+"""Target distributions: the scenario's truth, agents' priors and the uniform prior."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cosearch._checks import as_belief
+from cosearch.region import FREE, WALL, Region
+
+__all__ = [
+    "make_prior",
+    "misleading_distribution",
+    "sample_target",
+    "surface_cells",
+    "true_distribution",
+    "uniform_prior",
+]
+
+
+def surface_cells(region: Region, weights: dict[str, float]) -> np.ndarray:
+    """Weight of every cell as a resting place: free cells on the floor or on top of
+    furniture, weighted by ``weights['floor']`` or by the furniture's kind (flat, length n)."""
+    labels = region.labels
+    out = np.zeros(labels.shape)
+    free = labels == FREE
+    out[0][free[0]] = weights["floor"]
+    below = labels[:-1]
+    on_top = free[1:] & (below != FREE) & (below != WALL)
+    for k, kind in enumerate(region.furniture_kinds):
+        out[1:][on_top & (below == 2 + k)] = weights[kind]
+    return out.ravel()
+
+
+def _with_outside(inside: np.ndarray, p_out: float) -> np.ndarray:
+    total = inside.sum()
+    if total <= 0:
+        raise ValueError("distribution has no mass inside the region")
+    return np.append(inside * ((1.0 - p_out) / total), p_out)
+
+
+def true_distribution(region: Region, weights: dict[str, float], p_out: float) -> np.ndarray:
+    """The scenario's truth: mass on top surfaces of furniture and floor, plus p_out."""
+    return _with_outside(surface_cells(region, weights), p_out)
+
+
+def uniform_prior(region: Region, p_out: float = 0.5) -> np.ndarray:
+    """The paper's uninformed prior: (1 - p_out) / n on every cell a target can occupy.
+
+    Solid cells cannot hold the target's centre, so n counts the free cells here.
+    """
+    return _with_outside((~region.solid.ravel()).astype(np.float64), p_out)
+
+
+def misleading_distribution(
+    region: Region, weights: dict[str, float], rng: np.random.Generator, spots: int = 3
+) -> np.ndarray:
+    """A wrong but plausible belief over the cells: surface mass concentrated near ``spots``
+    random surface cells (a Gaussian of 1 m), with no c_out entry (length n)."""
+    surf = surface_cells(region, weights)
+    cand = np.flatnonzero(surf)
+    centres = region.cell_centres()
+    picks = centres[rng.choice(cand, size=min(spots, cand.size), replace=False)]
+    d2 = ((centres[cand, None, :] - picks[None, :, :]) ** 2).sum(-1).min(axis=1)
+    out = np.zeros(region.n)
+    out[cand] = surf[cand] * np.exp(-d2 / 2.0)
+    return out
+
+
+def make_prior(
+    truth: np.ndarray,
+    misleading: np.ndarray,
+    reliability: float,
+    p_out: float,
+) -> np.ndarray:
+    """An agent's prior: reliability * truth + (1 - reliability) * misleading over the cells,
+    normalised to 1 - p_out, with its own p_out for c_out."""
+    truth = as_belief(truth, "truth")
+    if not 0.0 <= reliability <= 1.0:
+        raise ValueError(f"reliability must lie in [0, 1], got {reliability!r}")
+    if not 0.0 <= p_out < 1.0:
+        raise ValueError(f"p_out must lie in [0, 1), got {p_out!r}")
+    t = truth[:-1] / max(truth[:-1].sum(), 1e-300)
+    m = misleading / max(misleading.sum(), 1e-300)
+    return _with_outside(reliability * t + (1.0 - reliability) * m, p_out)
+
+
+def sample_target(p: np.ndarray, rng: np.random.Generator) -> int:
+    """Draw the target's cell from a distribution; n (the last index) means outside."""
+    p = as_belief(p, "p")
+    return int(rng.choice(p.size, p=p))

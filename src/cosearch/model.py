@@ -1,0 +1,99 @@
+"""SearchModel: one scenario's region, sensing, costs and distributions, built once."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cosearch.cost import CostModel
+from cosearch.detection import DetectionModel, Recognizer
+from cosearch.distributions import make_prior, misleading_distribution, true_distribution
+from cosearch.region import Region, build_region
+from cosearch.scenario import Scenario, ScenarioError
+from cosearch.sensing import AnalyticDetection, TableDetection
+
+__all__ = ["Episode", "SearchModel"]
+
+
+@dataclass(frozen=True)
+class Episode:
+    """What one seeded search draws: each agent's prior, start viewpoint and the target cell
+    (index n = outside the region)."""
+
+    priors: np.ndarray  # (m, n + 1)
+    starts: np.ndarray  # (m,) viewpoint indices
+    target: int
+
+
+class SearchModel:
+    """The domain model of a scenario: everything the env and the policies share."""
+
+    def __init__(self, scenario: Scenario, cache_bytes: int = 512 * 2**20) -> None:
+        self.scenario = scenario
+        self.region: Region = build_region(scenario.region, scenario.robot)
+        cam = scenario.camera
+        recognizers = tuple(self._recognizer(scenario, r) for r in scenario.recognizers)
+        self.detection = DetectionModel(
+            self.region, cam.pans, cam.tilts, cam.zooms, cam.reference_zoom, recognizers,
+            cache_bytes=cache_bytes,
+        )
+        self.cost = CostModel(self.detection, cam, scenario.robot.speed)
+        self.surface_weights = dict(scenario.target.surface_weights)
+        self.truth = true_distribution(self.region, self.surface_weights, scenario.target.p_out)
+        starts = scenario.agents.starts
+        self.fixed_starts = None
+        if starts is not None:
+            self.fixed_starts = np.array([self._start(i, xy) for i, xy in enumerate(starts)])
+
+    @staticmethod
+    def _recognizer(scenario: Scenario, spec) -> Recognizer:
+        w0, h0 = scenario.camera.reference_zoom
+        if spec.kind == "analytic":
+            b0 = AnalyticDetection(spec.peak, spec.near, spec.far, w0, h0, spec.border_falloff)
+        else:
+            try:
+                b0 = TableDetection.load(scenario.table_path(spec))
+            except ValueError as exc:
+                raise ScenarioError(f"recognizers {spec.name!r}: {exc}") from None
+        return Recognizer(spec.name, spec.time, b0, spec.effective_fraction)
+
+    def _start(self, i: int, xy: tuple[float, float]) -> int:
+        cs = self.region.cell_size
+        iy, ix = int(xy[1] // cs), int(xy[0] // cs)
+        ny, nx = self.region.navigable.shape
+        if not (0 <= iy < ny and 0 <= ix < nx and self.region.navigable[iy, ix]):
+            raise ScenarioError(
+                f"agents.starts[{i}] {list(xy)} is not on free floor (inside a wall, furniture "
+                "or outside the region)"
+            )
+        return self.region.nearest_viewpoint(*xy)
+
+    @property
+    def m(self) -> int:
+        return self.scenario.agents.count
+
+    @property
+    def n(self) -> int:
+        return self.region.n
+
+    def sample_episode(self, rng: np.random.Generator) -> Episode:
+        """Priors of the stated reliabilities, start viewpoints and the hidden target."""
+        priors = np.stack(
+            [
+                make_prior(
+                    self.truth,
+                    misleading_distribution(self.region, self.surface_weights, rng),
+                    p.reliability,
+                    p.p_out,
+                )
+                for p in self.scenario.agents.priors
+            ]
+        )
+        if self.fixed_starts is not None:
+            starts = self.fixed_starts.copy()
+        else:
+            n_vp = len(self.region.viewpoints)
+            starts = rng.choice(n_vp, size=self.m, replace=n_vp < self.m)
+        target = int(rng.choice(self.truth.size, p=self.truth))
+        return Episode(priors, starts, target)

@@ -1,0 +1,491 @@
+"""Scenario descriptions: frozen, validated dataclasses loaded from YAML.
+
+Every key is checked: an unknown key, a wrong type or an out-of-range value raises
+``ScenarioError`` naming the key path (``region.cell_size``) and the value. Angles in the
+files are in degrees (keys end in ``_deg``); the dataclasses hold radians.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+__all__ = [
+    "AgentsSpec",
+    "CameraSpec",
+    "FurnitureSpec",
+    "PriorSpec",
+    "RecognizerSpec",
+    "RegionSpec",
+    "RobotSpec",
+    "Scenario",
+    "ScenarioError",
+    "TargetSpec",
+    "WallSpec",
+    "load_scenario",
+    "scenario_names",
+]
+
+
+class ScenarioError(ValueError):
+    """A scenario file or override is malformed; the message names the key and value."""
+
+
+class _Section:
+    """Reads one mapping of a scenario, recording which keys were used."""
+
+    def __init__(self, data: object, path: str) -> None:
+        if not isinstance(data, Mapping):
+            raise ScenarioError(f"{path or 'scenario'} must be a mapping, got {data!r}")
+        self.data = dict(data)
+        self.path = path
+        self.used: set[str] = set()
+
+    def key(self, name: str) -> str:
+        return f"{self.path}.{name}" if self.path else name
+
+    def get(self, name: str, default: Any = ...) -> Any:
+        self.used.add(name)
+        if name not in self.data:
+            if default is ...:
+                raise ScenarioError(f"missing key {self.key(name)}")
+            return default
+        return self.data[name]
+
+    def number(
+        self,
+        name: str,
+        default: Any = ...,
+        *,
+        lo: float | None = None,
+        hi: float | None = None,
+        lo_open: bool = False,
+        hi_open: bool = False,
+    ) -> float:
+        return _number(self.get(name, default), self.key(name), lo, hi, lo_open, hi_open)
+
+    def integer(self, name: str, default: Any = ..., *, lo: int | None = None) -> int:
+        value = self.get(name, default)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ScenarioError(f"{self.key(name)} must be an integer, got {value!r}")
+        if lo is not None and value < lo:
+            raise ScenarioError(f"{self.key(name)} must be >= {lo}, got {value!r}")
+        return value
+
+    def vector(self, name: str, size: int, default: Any = ..., **limits: Any) -> tuple:
+        return _vector(self.get(name, default), self.key(name), size, **limits)
+
+    def items(self, name: str, default: Any = ...) -> list:
+        value = self.get(name, default)
+        if not isinstance(value, list):
+            raise ScenarioError(f"{self.key(name)} must be a list, got {value!r}")
+        return value
+
+    def section(self, name: str, default: Any = ...) -> _Section:
+        return _Section(self.get(name, default), self.key(name))
+
+    def done(self) -> None:
+        unknown = sorted(set(self.data) - self.used)
+        if unknown:
+            raise ScenarioError(
+                f"unknown key {self.key(unknown[0])!s} (allowed here: {sorted(self.used)})"
+            )
+
+
+def _number(value, key, lo=None, hi=None, lo_open=False, hi_open=False) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ScenarioError(f"{key} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ScenarioError(f"{key} must be finite, got {value!r}")
+    if lo is not None and (value < lo or (lo_open and value == lo)):
+        raise ScenarioError(f"{key} must be {'>' if lo_open else '>='} {lo}, got {value!r}")
+    if hi is not None and (value > hi or (hi_open and value == hi)):
+        raise ScenarioError(f"{key} must be {'<' if hi_open else '<='} {hi}, got {value!r}")
+    return value
+
+
+def _vector(value, key, size, **limits) -> tuple:
+    if not isinstance(value, list | tuple) or len(value) != size:
+        raise ScenarioError(f"{key} must be a list of {size} numbers, got {value!r}")
+    return tuple(_number(v, f"{key}[{i}]", **limits) for i, v in enumerate(value))
+
+
+def _angle_deg(value, key, *, lo: float, hi: float) -> float:
+    """A config angle in degrees in the open interval (lo, hi) -> radians."""
+    return math.radians(_number(value, key, lo, hi, lo_open=True, hi_open=True))
+
+
+@dataclass(frozen=True)
+class WallSpec:
+    """An axis-aligned wall from ``start`` to ``end`` (metres), full height, with doorways.
+
+    ``doors`` are intervals [a, b] in metres along the wall measured from ``start``; the
+    cells of a doorway are free below ``door_height``.
+    """
+
+    start: tuple[float, float]
+    end: tuple[float, float]
+    thickness: float
+    doors: tuple[tuple[float, float], ...]
+    door_height: float
+
+
+@dataclass(frozen=True)
+class FurnitureSpec:
+    """A solid box [min, max] in metres; its top surface is where a target may rest."""
+
+    kind: str
+    min: tuple[float, float, float]
+    max: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class RegionSpec:
+    size: tuple[float, float, float]
+    cell_size: float
+    walls: tuple[WallSpec, ...]
+    furniture: tuple[FurnitureSpec, ...]
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    camera_height: float
+    clearance: float
+    speed: float
+    viewpoint_spacing: float
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    pans: tuple[float, ...]
+    tilts: tuple[float, ...]
+    zooms: tuple[tuple[float, float], ...]
+    reference_zoom: tuple[float, float]
+    pan_rate: float
+    tilt_rate: float
+    zoom_time: float
+    picture_time: float
+    update_time: float
+
+
+@dataclass(frozen=True)
+class RecognizerSpec:
+    """A recognition algorithm: its time cost, its b0 and the EV threshold fraction."""
+
+    name: str
+    time: float
+    effective_fraction: float
+    kind: str  # "analytic" or "table"
+    peak: float = 1.0
+    near: float = 0.0
+    far: float = 1.0
+    border_falloff: float = 0.3
+    table: str | None = None
+
+
+@dataclass(frozen=True)
+class TargetSpec:
+    p_out: float
+    surface_weights: tuple[tuple[str, float], ...]
+
+
+@dataclass(frozen=True)
+class PriorSpec:
+    """An agent's prior: the truth mixed with a misleading map, ``reliability`` in [0, 1]."""
+
+    reliability: float
+    p_out: float
+
+
+@dataclass(frozen=True)
+class AgentsSpec:
+    count: int
+    priors: tuple[PriorSpec, ...]
+    starts: tuple[tuple[float, float], ...] | None  # None: random viewpoints per episode
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    region: RegionSpec
+    robot: RobotSpec
+    camera: CameraSpec
+    recognizers: tuple[RecognizerSpec, ...]
+    target: TargetSpec
+    agents: AgentsSpec
+    budget: float
+    base_dir: str = "."
+
+    @classmethod
+    def from_dict(cls, data: Mapping, base_dir: str | Path = ".") -> Scenario:
+        """Validate a scenario mapping (as read from YAML)."""
+        top = _Section(data, "")
+        name = top.get("name", "scenario")
+        if not isinstance(name, str):
+            raise ScenarioError(f"name must be a string, got {name!r}")
+        region = _region(top.section("region"))
+        robot = _robot(top.section("robot"))
+        camera = _camera(top.section("camera"))
+        recognizers = _recognizers(top.items("recognizers"))
+        target = _target(top.section("target"))
+        agents = _agents(top.section("agents"))
+        budget = top.number("budget", lo=0.0, lo_open=True)
+        top.done()
+        kinds = {k for k, _ in target.surface_weights}
+        for i, f in enumerate(region.furniture):
+            if f.kind not in kinds:
+                raise ScenarioError(
+                    f"region.furniture[{i}].kind {f.kind!r} has no weight in "
+                    f"target.surface_weights {sorted(kinds)}"
+                )
+        if robot.camera_height >= region.size[2]:
+            raise ScenarioError(
+                f"robot.camera_height {robot.camera_height!r} must be below the region "
+                f"height {region.size[2]!r}"
+            )
+        return cls(name, region, robot, camera, recognizers, target, agents, budget, str(base_dir))
+
+    def table_path(self, rec: RecognizerSpec) -> Path:
+        return Path(self.base_dir, rec.table) if rec.table else Path()
+
+
+def _region(s: _Section) -> RegionSpec:
+    size = s.vector("size", 3, lo=0.0, lo_open=True)
+    cell = s.number("cell_size", lo=0.0, lo_open=True)
+    for i, axis in enumerate("xyz"):
+        if size[i] < cell:
+            raise ScenarioError(f"region.size[{i}] ({axis}) {size[i]!r} is below cell_size {cell}")
+    walls = []
+    for i, raw in enumerate(s.items("walls", [])):
+        w = _Section(raw, s.key(f"walls[{i}]"))
+        start = w.vector("start", 2)
+        end = w.vector("end", 2)
+        if start[0] != end[0] and start[1] != end[1]:
+            raise ScenarioError(f"{w.path} must be axis-aligned, got start={start} end={end}")
+        length = abs(end[0] - start[0]) + abs(end[1] - start[1])
+        doors = []
+        for j, d in enumerate(w.items("doors", [])):
+            a, b = _vector(d, w.key(f"doors[{j}]"), 2, lo=0.0, hi=length)
+            if b <= a:
+                raise ScenarioError(f"{w.key(f'doors[{j}]')} must have a < b, got {d!r}")
+            doors.append((a, b))
+        walls.append(
+            WallSpec(
+                start,
+                end,
+                w.number("thickness", cell, lo=0.0, lo_open=True),
+                tuple(doors),
+                w.number("door_height", 2.0, lo=0.0, lo_open=True),
+            )
+        )
+        w.done()
+    furniture = []
+    for i, raw in enumerate(s.items("furniture", [])):
+        f = _Section(raw, s.key(f"furniture[{i}]"))
+        kind = f.get("kind")
+        if not isinstance(kind, str):
+            raise ScenarioError(f"{f.key('kind')} must be a string, got {kind!r}")
+        lo = f.vector("min", 3, lo=0.0)
+        hi = f.vector("max", 3, lo=0.0)
+        if any(b <= a for a, b in zip(lo, hi, strict=True)):
+            raise ScenarioError(f"{f.path} needs min < max on every axis, got {lo} {hi}")
+        furniture.append(FurnitureSpec(kind, lo, hi))
+        f.done()
+    s.done()
+    return RegionSpec(size, cell, tuple(walls), tuple(furniture))
+
+
+def _robot(s: _Section) -> RobotSpec:
+    spec = RobotSpec(
+        camera_height=s.number("camera_height", lo=0.0, lo_open=True),
+        clearance=s.number("clearance", lo=0.0),
+        speed=s.number("speed", lo=0.0, lo_open=True),
+        viewpoint_spacing=s.number("viewpoint_spacing", lo=0.0, lo_open=True),
+    )
+    s.done()
+    return spec
+
+
+def _camera(s: _Section) -> CameraSpec:
+    def angles(name: str, lo: float, hi: float) -> tuple[float, ...]:
+        values = s.items(name)
+        if not values:
+            raise ScenarioError(f"{s.key(name)} must not be empty")
+        return tuple(_angle_deg(v, f"{s.key(name)}[{i}]", lo=lo, hi=hi) for i, v in enumerate(values))
+
+    def zoom(value, key) -> tuple[float, float]:
+        if not isinstance(value, list | tuple) or len(value) != 2:
+            raise ScenarioError(f"{key} must be [width_deg, height_deg], got {value!r}")
+        return tuple(_angle_deg(v, f"{key}[{i}]", lo=0.0, hi=180.0) for i, v in enumerate(value))
+
+    pans_value = s.get("pans_deg")
+    if isinstance(pans_value, int) and not isinstance(pans_value, bool):
+        if pans_value < 1:
+            raise ScenarioError(f"{s.key('pans_deg')} must be >= 1 when a count, got {pans_value}")
+        pans = tuple(2 * math.pi * i / pans_value for i in range(pans_value))
+    else:
+        pans = angles("pans_deg", -360.0, 360.0)
+    zooms = tuple(zoom(v, f"{s.key('zooms_deg')}[{i}]") for i, v in enumerate(s.items("zooms_deg")))
+    if not zooms:
+        raise ScenarioError(f"{s.key('zooms_deg')} must not be empty")
+    spec = CameraSpec(
+        pans=pans,
+        tilts=angles("tilts_deg", -90.0, 90.0),
+        zooms=zooms,
+        reference_zoom=zoom(s.get("reference_zoom_deg"), s.key("reference_zoom_deg")),
+        pan_rate=math.radians(s.number("pan_rate_deg", lo=0.0, lo_open=True)),
+        tilt_rate=math.radians(s.number("tilt_rate_deg", lo=0.0, lo_open=True)),
+        zoom_time=s.number("zoom_time", lo=0.0),
+        picture_time=s.number("picture_time", lo=0.0),
+        update_time=s.number("update_time", lo=0.0),
+    )
+    s.done()
+    return spec
+
+
+def _recognizers(items: list) -> tuple[RecognizerSpec, ...]:
+    if not items:
+        raise ScenarioError("recognizers must list at least one recognizer")
+    out = []
+    for i, raw in enumerate(items):
+        s = _Section(raw, f"recognizers[{i}]")
+        name = s.get("name")
+        if not isinstance(name, str):
+            raise ScenarioError(f"{s.key('name')} must be a string, got {name!r}")
+        time = s.number("time", lo=0.0)
+        frac = s.number("effective_fraction", 0.5, lo=0.0, hi=1.0, lo_open=True)
+        d = s.section("detection")
+        kind = d.get("kind", "analytic")
+        if kind == "analytic":
+            near = d.number("near", lo=0.0)
+            far = d.number("far", lo=0.0, lo_open=True)
+            if far <= near:
+                raise ScenarioError(f"{d.key('far')} {far!r} must exceed near {near!r}")
+            rec = RecognizerSpec(
+                name,
+                time,
+                frac,
+                kind,
+                peak=d.number("peak", lo=0.0, hi=1.0, lo_open=True),
+                near=near,
+                far=far,
+                border_falloff=d.number("border_falloff", 0.3, lo=0.0, hi=1.0, hi_open=True),
+            )
+        elif kind == "table":
+            table = d.get("file")
+            if not isinstance(table, str):
+                raise ScenarioError(f"{d.key('file')} must be a path string, got {table!r}")
+            rec = RecognizerSpec(name, time, frac, kind, table=table)
+        else:
+            raise ScenarioError(f"{d.key('kind')} must be 'analytic' or 'table', got {kind!r}")
+        d.done()
+        s.done()
+        out.append(rec)
+    names = [r.name for r in out]
+    if len(set(names)) != len(names):
+        raise ScenarioError(f"recognizers names must be unique, got {names}")
+    return tuple(out)
+
+
+def _target(s: _Section) -> TargetSpec:
+    p_out = s.number("p_out", lo=0.0, hi=1.0, hi_open=True)
+    weights = s.section("surface_weights")
+    pairs = tuple((k, weights.number(k, lo=0.0)) for k in list(weights.data))
+    weights.done()
+    if "floor" not in dict(pairs):
+        raise ScenarioError(f"{weights.path} must give a weight for 'floor'")
+    if sum(v for _, v in pairs) <= 0:
+        raise ScenarioError(f"{weights.path} must have a positive weight somewhere, got {pairs}")
+    s.done()
+    return TargetSpec(p_out, pairs)
+
+
+def _agents(s: _Section) -> AgentsSpec:
+    count = s.integer("count", lo=1)
+    raw = s.get("priors", {"reliability": 1.0, "p_out": 0.5})
+    items = raw if isinstance(raw, list) else [raw] * count
+    if len(items) != count:
+        raise ScenarioError(f"{s.key('priors')} must list {count} priors, got {len(items)}")
+    priors = []
+    for i, item in enumerate(items):
+        p = _Section(item, s.key(f"priors[{i}]"))
+        priors.append(
+            PriorSpec(
+                reliability=p.number("reliability", lo=0.0, hi=1.0),
+                p_out=p.number("p_out", lo=0.0, hi=1.0, hi_open=True),
+            )
+        )
+        p.done()
+    starts_raw = s.get("starts", "random")
+    if starts_raw == "random":
+        starts = None
+    else:
+        if not isinstance(starts_raw, list) or len(starts_raw) != count:
+            raise ScenarioError(
+                f"{s.key('starts')} must be 'random' or {count} [x, y] positions, got {starts_raw!r}"
+            )
+        starts = tuple(_vector(v, s.key(f"starts[{i}]"), 2) for i, v in enumerate(starts_raw))
+    s.done()
+    return AgentsSpec(count, tuple(priors), starts)
+
+
+def _read_yaml(path: Path) -> dict:
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ScenarioError(f"cannot read scenario file {path}: {exc.strerror}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"{path}:{mark.line + 1}" if mark is not None else str(path)
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise ScenarioError(f"YAML error in {where}: {problem}") from None
+    if not isinstance(data, dict):
+        raise ScenarioError(f"scenario file {path} must hold a mapping, got {type(data).__name__}")
+    return data
+
+
+def _configs_dir() -> Path:
+    return Path(str(resources.files("cosearch.configs")))
+
+
+def scenario_names() -> list[str]:
+    """Names of the scenarios shipped in configs/."""
+    return sorted(p.stem for p in _configs_dir().glob("*.yaml"))
+
+
+def _merge(base: dict, overrides: Mapping, path: str = "") -> dict:
+    out = copy.deepcopy(base)
+    for key, value in overrides.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = _merge(out[key], value, f"{path}{key}.")
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def load_scenario(scenario: str | Path = "office", **overrides: Any) -> Scenario:
+    """Load a shipped scenario by name, or a YAML file by path, then apply ``overrides``.
+
+    Overrides are merged into the file's mapping (nested mappings merge key by key) and
+    validated with it, so an unknown override key is an error naming it.
+    """
+    path = Path(scenario)
+    if path.suffix not in (".yaml", ".yml"):
+        path = _configs_dir() / f"{scenario}.yaml"
+        if not path.is_file():
+            raise ScenarioError(
+                f"unknown scenario {str(scenario)!r}: not a shipped name {scenario_names()} "
+                "and not a .yaml path"
+            )
+    data = _merge(_read_yaml(path), overrides)
+    return Scenario.from_dict(data, base_dir=path.parent)

@@ -1,0 +1,110 @@
+"""Team knowledge: examination situation maps, external stimuli, coordination, fusion."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cosearch._checks import BELIEF_TOL, as_belief, as_nonnegative
+
+__all__ = [
+    "ExaminationMap",
+    "coordination",
+    "external_stimulus",
+    "fuse_priors",
+    "sensed_examination",
+    "sensible_probability",
+    "update_distance_weights",
+]
+
+
+class ExaminationMap:
+    """Agent ``owner``'s examination situation map E(a_j, c) for every other agent a_j.
+
+    Updated from broadcasts: for all c in EV(f) of a_j's action, E(a_j, c) += 1. The sum over
+    the other agents, which ES (eq 6) and E_s (eq 7) need, is kept alongside.
+    """
+
+    def __init__(self, owner: int, m: int, n: int) -> None:
+        if not 0 <= owner < m:
+            raise ValueError(f"owner must lie in [0, {m}), got {owner!r}")
+        self.owner = owner
+        self.counts = np.zeros((m, n), dtype=np.int32)
+        self.others = np.zeros(n, dtype=np.int64)  # sum over j != owner of E(a_j, c)
+
+    def receive(self, sender: int, ev_cells: np.ndarray) -> None:
+        """Record a broadcast of EV(f) from agent ``sender``."""
+        if sender == self.owner:
+            raise ValueError(f"agent {sender} does not broadcast to itself")
+        if not 0 <= sender < self.counts.shape[0]:
+            raise ValueError(f"sender must lie in [0, {self.counts.shape[0]}), got {sender!r}")
+        self.counts[sender, ev_cells] += 1
+        self.others[ev_cells] += 1
+
+    def reset(self) -> None:
+        self.counts[:] = 0
+        self.others[:] = 0
+
+
+def external_stimulus(omega, examined_by_others: np.ndarray) -> np.ndarray | float:
+    """ES(f) = sum_{c in Omega(f)} sum_{j != i} E(a_j, c), eq (6).
+
+    ``omega`` is the cell index array of one action's Omega(f), or a sparse (q, n) matrix whose
+    nonzero pattern gives Omega of q actions (all scored in one product).
+    """
+    if isinstance(omega, np.ndarray):
+        return float(examined_by_others[omega].sum())
+    pattern = omega.copy()
+    pattern.data = np.ones_like(pattern.data)
+    return pattern @ examined_by_others.astype(np.float64)
+
+
+def sensible_probability(p: np.ndarray, sensed: np.ndarray) -> float:
+    """S_prob(x, y): the belief summed over the sensed sphere SS(x, y) of a position."""
+    return float(p[sensed].sum())
+
+
+def sensed_examination(examined_by_others: np.ndarray, sensed: np.ndarray) -> float:
+    """E_s(x, y) = sum_{c in SS(x, y)} sum_{j != i} E(a_j, c), eq (7)."""
+    return float(examined_by_others[sensed].sum())
+
+
+def coordination(xy: np.ndarray, others_xy: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """D(x, y) = sum_{j != i} w_ij ||(x, y) - (x_j, y_j)||, eq (9), for one or many (x, y)."""
+    xy = np.atleast_2d(np.asarray(xy, dtype=np.float64))
+    dist = np.linalg.norm(xy[:, None, :] - np.asarray(others_xy)[None, :, :], axis=-1)
+    return dist @ np.asarray(weights, dtype=np.float64)
+
+
+def update_distance_weights(
+    weights: np.ndarray, distances: np.ndarray, delta: float
+) -> np.ndarray:
+    """The paper's rule after a successful search: w_ij <- delta w_ij + (1 - delta) l_ij / l_sum.
+
+    ``weights`` and ``distances`` cover the other agents j != i; the result still sums to 1.
+    """
+    w = as_nonnegative(weights, "weights", ndim=1)
+    if abs(w.sum() - 1.0) > BELIEF_TOL:
+        raise ValueError(f"weights must sum to 1, got {w.sum()!r}")
+    l = as_nonnegative(distances, "distances", ndim=1)  # noqa: E741
+    if l.shape != w.shape:
+        raise ValueError(f"distances must have shape {w.shape}, got {l.shape}")
+    if not 0.0 <= delta <= 1.0:
+        raise ValueError(f"delta must lie in [0, 1], got {delta!r}")
+    total = l.sum()
+    share = l / total if total > 0 else np.full_like(w, 1.0 / w.size)
+    return delta * w + (1.0 - delta) * share
+
+
+def fuse_priors(priors: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Common initial distribution p(c, tau_0) = sum_k w_k p(a_k, c), weights >= 0 summing to 1."""
+    priors = as_nonnegative(priors, "priors", ndim=2)
+    weights = as_nonnegative(weights, "weights", ndim=1)
+    if weights.shape[0] != priors.shape[0]:
+        raise ValueError(
+            f"weights must have one entry per prior ({priors.shape[0]}), got {weights.shape[0]}"
+        )
+    if abs(weights.sum() - 1.0) > BELIEF_TOL:
+        raise ValueError(f"weights must sum to 1, got {weights.sum()!r}")
+    for k, row in enumerate(priors):
+        as_belief(row, f"priors[{k}]")
+    return weights @ priors
