@@ -46,9 +46,7 @@ def as_detection(b: object, name: str = "b", *, ndim: int = 1) -> np.ndarray:
     """Detection probabilities: finite values in [0, 1]."""
     arr = as_finite(b, name, ndim=ndim)
     if arr.size and (arr.min() < 0.0 or arr.max() > 1.0):
-        raise ValueError(
-            f"{name} must lie in [0, 1], got range [{arr.min()!r}, {arr.max()!r}]"
-        )
+        raise ValueError(f"{name} must lie in [0, 1], got range [{arr.min()!r}, {arr.max()!r}]")
     return arr
 
 

@@ -49,9 +49,11 @@ class Belief:
     unnormalised mass p0 * prod(1 - b): for the team-consistent belief, 1 - mass is P[F].
     """
 
-    # Rescale when the total falls below this; weights below _FLUSH are dropped to zero
-    # because subnormal floats make the same update ~8x slower.
-    _RESCALE = 1e-100
+    # The running total loses relative precision as it shrinks (each subtraction errs by
+    # ~eps times the last exact total), so it is recomputed exactly and the weights rescaled
+    # to 1 once it falls below _RESCALE; that is O(n) once per 1000-fold drop. Weights below
+    # _FLUSH are dropped to zero because subnormal floats make the same update ~8x slower.
+    _RESCALE = 1e-3
     _FLUSH = 1e-250
 
     def __init__(self, p0: np.ndarray) -> None:

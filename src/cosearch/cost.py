@@ -1,4 +1,4 @@
-"""The cost t(f) of an operation: travel, pan/tilt slew, zoom change, picture, update, recognizer."""
+"""The cost t(f) of an operation: travel, slew, zoom change, picture, update, recognizer."""
 
 from __future__ import annotations
 

@@ -189,7 +189,9 @@ class DetectionModel:
                     tw, th = math.tan(w / 2), math.tan(h / 2)
                     inside = front & (np.abs(tx) <= tw) & (np.abs(ty) <= th)
                     sel = np.flatnonzero(inside)
-                    theta0, delta0, l0 = zoom_transform_tan(tx[sel], ty[sel], z[sel], tw, th, tw0, th0)
+                    theta0, delta0, l0 = zoom_transform_tan(
+                        tx[sel], ty[sel], z[sel], tw, th, tw0, th0
+                    )
                     for rec in self.recognizers:
                         b = rec.b0(theta0, delta0, l0)
                         keep = b > 0.0

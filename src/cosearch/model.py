@@ -35,7 +35,12 @@ class SearchModel:
         cam = scenario.camera
         recognizers = tuple(self._recognizer(scenario, r) for r in scenario.recognizers)
         self.detection = DetectionModel(
-            self.region, cam.pans, cam.tilts, cam.zooms, cam.reference_zoom, recognizers,
+            self.region,
+            cam.pans,
+            cam.tilts,
+            cam.zooms,
+            cam.reference_zoom,
+            recognizers,
             cache_bytes=cache_bytes,
         )
         self.cost = CostModel(self.detection, cam, scenario.robot.speed)

@@ -319,7 +319,9 @@ def _camera(s: _Section) -> CameraSpec:
         values = s.items(name)
         if not values:
             raise ScenarioError(f"{s.key(name)} must not be empty")
-        return tuple(_angle_deg(v, f"{s.key(name)}[{i}]", lo=lo, hi=hi) for i, v in enumerate(values))
+        return tuple(
+            _angle_deg(v, f"{s.key(name)}[{i}]", lo=lo, hi=hi) for i, v in enumerate(values)
+        )
 
     def zoom(value, key) -> tuple[float, float]:
         if not isinstance(value, list | tuple) or len(value) != 2:
@@ -430,7 +432,8 @@ def _agents(s: _Section) -> AgentsSpec:
     else:
         if not isinstance(starts_raw, list) or len(starts_raw) != count:
             raise ScenarioError(
-                f"{s.key('starts')} must be 'random' or {count} [x, y] positions, got {starts_raw!r}"
+                f"{s.key('starts')} must be 'random' or {count} [x, y] positions, "
+                f"got {starts_raw!r}"
             )
         starts = tuple(_vector(v, s.key(f"starts[{i}]"), 2) for i, v in enumerate(starts_raw))
     s.done()

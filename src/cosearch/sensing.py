@@ -36,7 +36,7 @@ def _positive_angle(x: object, name: str) -> np.ndarray:
 def zoom_transform(
     theta: np.ndarray,
     delta: np.ndarray,
-    l: np.ndarray,  # noqa: E741 - the paper's name for the depth
+    l: np.ndarray,
     w: float,
     h: float,
     w0: float,
@@ -51,7 +51,7 @@ def zoom_transform(
     """
     theta = as_finite(theta, "theta")
     delta = as_finite(delta, "delta")
-    l = as_nonnegative(l, "l")  # noqa: E741
+    l = as_nonnegative(l, "l")
     tw, th = (float(np.tan(_positive_angle(a, n) / 2)) for a, n in ((w, "w"), (h, "h")))
     tw0, th0 = (float(np.tan(_positive_angle(a, n) / 2)) for a, n in ((w0, "w0"), (h0, "h0")))
     if np.any(np.abs(theta) >= math.pi / 2) or np.any(np.abs(delta) >= math.pi / 2):
@@ -62,7 +62,7 @@ def zoom_transform(
 def zoom_transform_tan(
     tan_theta: np.ndarray,
     tan_delta: np.ndarray,
-    l: np.ndarray,  # noqa: E741
+    l: np.ndarray,
     tw: float,
     th: float,
     tw0: float,
@@ -131,7 +131,7 @@ class TableDetection:
     and ``b0`` of shape (len(theta), len(delta), len(l)) with values in [0, 1].
     """
 
-    def __init__(self, theta: np.ndarray, delta: np.ndarray, l: np.ndarray, b0: np.ndarray):  # noqa: E741
+    def __init__(self, theta: np.ndarray, delta: np.ndarray, l: np.ndarray, b0: np.ndarray):
         axes = []
         for name, ax in (("theta", theta), ("delta", delta), ("l", l)):
             ax = as_finite(ax, name, ndim=1)

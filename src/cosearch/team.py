@@ -75,9 +75,7 @@ def coordination(xy: np.ndarray, others_xy: np.ndarray, weights: np.ndarray) -> 
     return dist @ np.asarray(weights, dtype=np.float64)
 
 
-def update_distance_weights(
-    weights: np.ndarray, distances: np.ndarray, delta: float
-) -> np.ndarray:
+def update_distance_weights(weights: np.ndarray, distances: np.ndarray, delta: float) -> np.ndarray:
     """The paper's rule after a successful search: w_ij <- delta w_ij + (1 - delta) l_ij / l_sum.
 
     ``weights`` and ``distances`` cover the other agents j != i; the result still sums to 1.
@@ -85,7 +83,7 @@ def update_distance_weights(
     w = as_nonnegative(weights, "weights", ndim=1)
     if abs(w.sum() - 1.0) > BELIEF_TOL:
         raise ValueError(f"weights must sum to 1, got {w.sum()!r}")
-    l = as_nonnegative(distances, "distances", ndim=1)  # noqa: E741
+    l = as_nonnegative(distances, "distances", ndim=1)
     if l.shape != w.shape:
         raise ValueError(f"distances must have shape {w.shape}, got {l.shape}")
     if not 0.0 <= delta <= 1.0:

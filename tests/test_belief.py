@@ -1,0 +1,116 @@
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from cosearch import Belief, bayes_update, detection_probability
+
+
+def test_bayes_update_hand_computed():
+    p = np.array([0.5, 0.25, 0.25])  # two cells + c_out
+    b = np.array([0.5, 0.0])
+    # P(f) = 0.25; posterior = (0.25, 0.25, 0.25) / 0.75
+    assert detection_probability(p, b) == pytest.approx(0.25)
+    np.testing.assert_allclose(bayes_update(p, b), [1 / 3, 1 / 3, 1 / 3])
+
+
+def test_bayes_update_does_not_modify_input():
+    p = np.array([0.2, 0.3, 0.5])
+    before = p.copy()
+    bayes_update(p, np.array([0.9, 0.1]))
+    np.testing.assert_array_equal(p, before)
+
+
+def test_outside_cell_grows_after_failure():
+    p = np.array([0.4, 0.4, 0.2])
+    q = bayes_update(p, np.array([1.0, 0.0]))
+    np.testing.assert_allclose(q, [0.0, 0.4 / 0.6, 0.2 / 0.6])
+
+
+@pytest.mark.parametrize(
+    ("p", "b", "word"),
+    [
+        ([0.5, 0.6, 0.1], [0.1, 0.1], "sum to 1"),
+        ([0.5, -0.1, 0.6], [0.1, 0.1], "non-negative"),
+        ([0.5, np.nan, 0.5], [0.1, 0.1], "finite"),
+        ([0.5, 0.5, 0.0], [0.1, 1.5], "[0, 1]"),
+        ([0.5, 0.5, 0.0], [0.1, -0.5], "[0, 1]"),
+        ([0.5, 0.5, 0.0], [0.1, 0.1, 0.1], "columns"),
+        ([[0.5, 0.5]], [0.1], "1-D"),
+    ],
+)
+def test_bad_inputs_raise_naming_argument(p, b, word):
+    for fn in (bayes_update, detection_probability):
+        with pytest.raises(ValueError, match=r"^(p|b) ") as err:
+            fn(np.array(p), np.array(b))
+        assert word in str(err.value)
+
+
+def test_certain_detection_cannot_fail():
+    with pytest.raises(ValueError, match="certainty"):
+        bayes_update(np.array([1.0, 0.0]), np.array([1.0]))
+
+
+def beliefs(n):
+    return (
+        arrays(np.float64, n + 1, elements=st.floats(0.0, 1.0))
+        .filter(lambda a: a.sum() > 1e-3)
+        .map(lambda a: a / a.sum())
+    )
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    data=st.data(),
+    n=st.integers(1, 30),
+    steps=st.integers(1, 40),
+)
+def test_beliefs_stay_distributions(data, n, steps):
+    p = data.draw(beliefs(n))
+    lazy = Belief(p)
+    for _ in range(steps):
+        b = data.draw(arrays(np.float64, n, elements=st.floats(0.0, 0.99)))
+        p = bayes_update(p, b)
+        idx = np.flatnonzero(b)
+        lazy.update(idx, b[idx])
+        assert np.all(p >= 0)
+        assert abs(p.sum() - 1) < 1e-9
+        q = lazy.probabilities()
+        assert np.all(q >= 0)
+        assert abs(q.sum() - 1) < 1e-9
+        np.testing.assert_allclose(q, p, atol=1e-9)
+
+
+def test_lazy_belief_mass_tracks_product_and_rescales():
+    n = 50
+    p0 = np.full(n + 1, 1.0 / (n + 1))
+    lazy = Belief(p0)
+    idx = np.arange(n)
+    vals = np.full(n, 0.999)
+    for _ in range(40):  # mass falls 1e-120-fold: many rescales
+        lazy.update(idx, vals)
+    expected_inside = n / (n + 1) * (0.001**40)
+    assert lazy.mass == pytest.approx(expected_inside + 1 / (n + 1), rel=1e-9)
+    assert lazy.outside_probability() == pytest.approx(1.0, abs=1e-9)
+
+
+def test_lazy_belief_update_returns_p_f_and_scores_sparse():
+    from scipy import sparse
+
+    p = np.array([0.1, 0.2, 0.3, 0.4])
+    lazy = Belief(p)
+    B = sparse.csr_matrix(np.array([[0.5, 0.0, 0.2], [0.0, 1.0, 0.0]]))
+    np.testing.assert_allclose(lazy.score(B), [0.05 + 0.06, 0.2])
+    assert lazy.update(np.array([0, 2]), np.array([0.5, 0.2])) == pytest.approx(0.11)
+    np.testing.assert_allclose(lazy.probabilities(), bayes_update(p, np.array([0.5, 0, 0.2])))
+
+
+def test_deep_decay_flushes_subnormals_and_stays_normalised():
+    p0 = np.array([0.5, 0.25, 0.25])
+    lazy = Belief(p0)
+    for _ in range(2000):
+        lazy.update(np.array([0]), np.array([0.5]))
+    q = lazy.probabilities()
+    assert q[0] == 0.0  # 0.5**2000 relative mass is flushed, not left subnormal
+    np.testing.assert_allclose(q, [0.0, 0.5, 0.5])

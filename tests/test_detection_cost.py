@@ -1,0 +1,93 @@
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from cosearch import (
+    Belief,
+    CameraState,
+    Scenario,
+    SearchModel,
+    detection_probability,
+    load_scenario,
+)
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    return SearchModel(load_scenario("tiny"))
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31), viewpoint=st.integers(0, 5), look=st.integers(0, 15))
+def test_sparse_p_f_equals_dense(tiny, seed, viewpoint, look):
+    rng = np.random.default_rng(seed)
+    p = rng.dirichlet(np.ones(tiny.n + 1))
+    idx, val = tiny.detection.detection(viewpoint, look)
+    dense = tiny.detection.dense(viewpoint, look)
+    sparse_pf = Belief(p).detection_probability(idx, val)
+    assert sparse_pf == pytest.approx(detection_probability(p, dense), abs=1e-12)
+    batch = Belief(p).score(tiny.detection.table(viewpoint).b)
+    assert batch[look] == pytest.approx(sparse_pf, abs=1e-12)
+
+
+def test_solid_cells_are_never_seen(tiny):
+    solid = tiny.region.solid.ravel()
+    for v in range(len(tiny.region.viewpoints)):
+        assert not solid[tiny.detection.table(v).b.indices].any()
+
+
+def test_cache_is_bounded():
+    m = SearchModel(load_scenario("office"), cache_bytes=1)
+    for v in range(3):
+        m.detection.table(v)
+    assert len(m.detection._tables) == 1  # only the newest is kept under a 1-byte budget
+    big = SearchModel(load_scenario("office"), cache_bytes=2**30)
+    sizes = [big.detection.table(v).nbytes for v in range(3)]
+    assert big.detection.cached_bytes == sum(sizes)
+    budget = sizes[0] + sizes[1] + 1
+    small = SearchModel(load_scenario("office"), cache_bytes=budget)
+    for v in range(3):
+        small.detection.table(v)
+        assert small.detection.cached_bytes <= budget
+    assert list(small.detection._tables) == [2]
+
+
+def test_action_time_hand_computed(box_dict):
+    box_dict["region"]["walls"] = []
+    m = SearchModel(Scenario.from_dict(box_dict))
+    det, cost = m.detection, m.cost
+    a = int(np.flatnonzero((m.region.viewpoints == [2, 1]).all(axis=1))[0])
+    b = int(np.flatnonzero((m.region.viewpoints == [2, 3]).all(axis=1))[0])
+    state = CameraState(viewpoint=a, pan=0, tilt=0, zoom=0)
+    look = det.look_index(pan=3, tilt=0, zoom=1, rec=0)  # pan 270 deg: 90 deg the short way
+    # travel 1.0 m / 0.5 m/s + 90 deg / 90 deg/s + 1 zoom level * 0.5 + 0.2 + 0.1 + 1.0
+    assert cost.action_time(state, b, look) == pytest.approx(2.0 + 1.0 + 0.5 + 0.2 + 0.1 + 1.0)
+    times = cost.look_times(state)
+    assert times[look] + cost.travel_time(a, b) == pytest.approx(cost.action_time(state, b, look))
+    assert times[det.look_index(0, 0, 0, 0)] == pytest.approx(1.3)
+
+
+def test_look_index_roundtrip(tiny):
+    det = tiny.detection
+    for look in range(det.n_looks):
+        assert det.look_index(*det.look_components(look)) == look
+    with pytest.raises(ValueError, match="look must lie in"):
+        det.detection(0, det.n_looks)
+    with pytest.raises(ValueError, match="viewpoint must lie in"):
+        det.detection(99, 0)
+
+
+def test_episode_sampling_is_seeded(tiny):
+    a = tiny.sample_episode(np.random.default_rng(1))
+    b = tiny.sample_episode(np.random.default_rng(1))
+    np.testing.assert_array_equal(a.priors, b.priors)
+    assert a.target == b.target
+    assert a.priors.shape == (2, tiny.n + 1)
+    np.testing.assert_allclose(a.priors.sum(axis=1), 1.0)
+    # reliability 1.0 in tiny: each prior is the truth, rescaled to its own p_out
+    inside = tiny.truth[:-1] / tiny.truth[:-1].sum()
+    np.testing.assert_allclose(a.priors[0, :-1], inside * 0.8)
+    assert math.isclose(a.priors[0, -1], 0.2)

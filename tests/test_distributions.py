@@ -1,0 +1,63 @@
+import numpy as np
+import pytest
+
+from cosearch import (
+    Scenario,
+    SearchModel,
+    make_prior,
+    misleading_distribution,
+    sample_target,
+    true_distribution,
+    uniform_prior,
+)
+
+
+@pytest.fixture
+def furnished(box_dict):
+    box_dict["region"]["walls"] = []
+    box_dict["region"]["furniture"] = [{"kind": "table", "min": [0, 0, 0], "max": [1, 1, 0.5]}]
+    box_dict["target"]["surface_weights"] = {"floor": 1.0, "table": 3.0}
+    return SearchModel(Scenario.from_dict(box_dict))
+
+
+def test_truth_lies_on_surfaces(furnished):
+    r = furnished.region
+    p = true_distribution(r, {"floor": 1.0, "table": 3.0}, p_out=0.1)
+    assert p[-1] == pytest.approx(0.1) and p.sum() == pytest.approx(1.0)
+    cells = p[:-1].reshape(r.shape)
+    # table occupies ix, iy in {0, 1} at iz = 0; its top surface is iz = 1 there
+    assert cells[1, 0, 0] == pytest.approx(3 * cells[0, 5, 7])  # table top vs floor
+    assert cells[0, 0, 0] == 0.0  # inside the table
+    assert cells[2:].sum() == 0.0 and cells[1, 3, 3] == 0.0  # mid-air
+
+
+def test_uniform_prior_paper_equation(furnished):
+    r = furnished.region
+    p = uniform_prior(r, p_out=0.5)
+    free = (~r.solid).sum()
+    assert p[-1] == 0.5
+    np.testing.assert_allclose(p[:-1][~r.solid.ravel()], 0.5 / free)
+    assert p[:-1][r.solid.ravel()].sum() == 0.0
+
+
+def test_prior_mixture_and_reliability_extremes(furnished):
+    r = furnished.region
+    weights = {"floor": 1.0, "table": 3.0}
+    truth = true_distribution(r, weights, 0.1)
+    wrong = misleading_distribution(r, weights, np.random.default_rng(0))
+    exact = make_prior(truth, wrong, reliability=1.0, p_out=0.3)
+    np.testing.assert_allclose(exact[:-1], truth[:-1] / 0.9 * 0.7)
+    fooled = make_prior(truth, wrong, reliability=0.0, p_out=0.3)
+    np.testing.assert_allclose(fooled[:-1], wrong / wrong.sum() * 0.7)
+    half = make_prior(truth, wrong, reliability=0.5, p_out=0.3)
+    np.testing.assert_allclose(half, 0.5 * exact + 0.5 * fooled)
+    with pytest.raises(ValueError, match="reliability"):
+        make_prior(truth, wrong, reliability=1.2, p_out=0.3)
+
+
+def test_sample_target_follows_distribution():
+    rng = np.random.default_rng(0)
+    p = np.array([0.7, 0.0, 0.3])
+    draws = np.array([sample_target(p, rng) for _ in range(2000)])
+    assert not (draws == 1).any()
+    assert abs((draws == 2).mean() - 0.3) < 0.04
