@@ -7,6 +7,7 @@ from cosearch import (
     make_prior,
     misleading_distribution,
     sample_target,
+    surface_cells,
     true_distribution,
     uniform_prior,
 )
@@ -44,7 +45,7 @@ def test_prior_mixture_and_reliability_extremes(furnished):
     r = furnished.region
     weights = {"floor": 1.0, "table": 3.0}
     truth = true_distribution(r, weights, 0.1)
-    wrong = misleading_distribution(r, weights, np.random.default_rng(0))
+    wrong = misleading_distribution(r, surface_cells(r, weights), np.random.default_rng(0))
     exact = make_prior(truth, wrong, reliability=1.0, p_out=0.3)
     np.testing.assert_allclose(exact[:-1], truth[:-1] / 0.9 * 0.7)
     fooled = make_prior(truth, wrong, reliability=0.0, p_out=0.3)

@@ -6,7 +6,7 @@ from hypothesis.extra.numpy import arrays
 from scipy import sparse
 
 from cosearch import (
-    ExaminationMap,
+    ExaminationMaps,
     coordination,
     external_stimulus,
     fuse_priors,
@@ -16,16 +16,20 @@ from cosearch import (
 )
 
 
-def test_examination_map_counts_broadcasts_of_others():
-    e = ExaminationMap(owner=0, m=3, n=5)
+def test_examination_maps_count_broadcasts_of_others():
+    e = ExaminationMaps(m=3, n=5)
     e.receive(1, np.array([0, 1]))
     e.receive(2, np.array([1, 4]))
     e.receive(1, np.array([1]))
-    np.testing.assert_array_equal(e.counts[1], [1, 2, 0, 0, 0])
-    np.testing.assert_array_equal(e.counts[2], [0, 1, 0, 0, 1])
-    np.testing.assert_array_equal(e.others, [1, 3, 0, 0, 1])
+    e.receive(0, np.array([3]))
+    # agent 0's maps of agents 1 and 2
+    np.testing.assert_array_equal(e.of(0, 1), [1, 2, 0, 0, 0])
+    np.testing.assert_array_equal(e.of(0, 2), [0, 1, 0, 0, 1])
+    np.testing.assert_array_equal(e.others(0), [1, 3, 0, 0, 1])  # its own look at 3 excluded
+    np.testing.assert_array_equal(e.others(1), [0, 1, 0, 1, 1])
+    np.testing.assert_array_equal(e.others_at(2, np.array([1, 3])), [2, 1])
     with pytest.raises(ValueError, match="itself"):
-        e.receive(0, np.array([0]))
+        e.of(0, 0)
     with pytest.raises(ValueError, match="sender"):
         e.receive(3, np.array([0]))
 

@@ -25,7 +25,7 @@ from cosearch.region import MOVES, Region, build_region, random_office_layout
 from cosearch.scenario import Scenario, ScenarioError, load_scenario, scenario_names
 from cosearch.sensing import AnalyticDetection, TableDetection, camera_basis, zoom_transform
 from cosearch.team import (
-    ExaminationMap,
+    ExaminationMaps,
     coordination,
     external_stimulus,
     fuse_priors,
@@ -44,7 +44,7 @@ __all__ = [
     "CostModel",
     "DetectionModel",
     "Episode",
-    "ExaminationMap",
+    "ExaminationMaps",
     "LookTable",
     "Recognizer",
     "Region",

@@ -55,11 +55,13 @@ class Belief:
     # _FLUSH are dropped to zero because subnormal floats make the same update ~8x slower.
     _RESCALE = 1e-3
     _FLUSH = 1e-250
+    _FLUSH_EVERY = 8
 
     def __init__(self, p0: np.ndarray) -> None:
         self._w = as_belief(p0, "p0").copy()
         self._total = float(self._w.sum())
         self._log_scale = 0.0
+        self._updates = 0
 
     @property
     def n(self) -> int:
@@ -75,6 +77,12 @@ class Belief:
         """The normalised belief (a fresh array, or written into ``out``)."""
         return np.multiply(self._w, 1.0 / self._total, out=out)
 
+    def cell_probabilities(self, dtype: type = np.float64) -> np.ndarray:
+        """The normalised belief over the n cells (c_out left out), as a new ``dtype`` array."""
+        out = self._w[:-1].astype(dtype)
+        out *= out.dtype.type(1.0 / self._total)
+        return out
+
     def outside_probability(self) -> float:
         return float(self._w[-1] / self._total)
 
@@ -86,19 +94,26 @@ class Belief:
         """P(f) for every row of a sparse (q, n) detection matrix, as one product."""
         return matrix @ self._w[:-1] / self._total
 
-    def update(self, idx: np.ndarray, vals: np.ndarray) -> float:
-        """Bayes update after the action (idx, vals) failed; returns its P(f) before the update."""
+    def update(self, idx: np.ndarray, vals: np.ndarray, miss: np.ndarray | None = None) -> float:
+        """Bayes update after the action (idx, vals) failed; returns its P(f) before the update.
+
+        ``miss`` = 1 - vals may be passed precomputed (the detection cache keeps it).
+        """
         old = self._w[idx]
-        new = old * (1.0 - vals)
-        new[new < self._FLUSH] = 0.0
-        removed = float(old.sum() - new.sum())
+        removed = float(old @ vals)
         remaining = self._total - removed
         if remaining <= 0.0:
             raise ValueError("action detects the target with certainty; a failure is impossible")
-        p_f = removed / self._total
+        new = old * (1.0 - vals if miss is None else miss)
+        self._updates += 1
+        if self._updates % self._FLUSH_EVERY == 0:
+            # Checking every update costs as much as the update; a cell can only go
+            # subnormal (< 2e-308) between checks after a 1e-58 fall in that many looks.
+            new[new < self._FLUSH] = 0.0  # the dropped mass is below 1e-250: not tracked
         self._w[idx] = new
+        p_f = removed / self._total
         self._total = remaining
-        if self._total < self._RESCALE:
+        if remaining < self._RESCALE:
             self._rescale()
         return p_f
 
@@ -108,6 +123,7 @@ class Belief:
         if total <= 0.0:
             raise ValueError("belief has no mass left; every cell was ruled out")
         self._w /= total
+        self._w[self._w < self._FLUSH] = 0.0
         self._log_scale += math.log(total)
         self._total = float(self._w.sum())
 
@@ -116,4 +132,5 @@ class Belief:
         other._w = self._w.copy()
         other._total = self._total
         other._log_scale = self._log_scale
+        other._updates = self._updates
         return other

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -13,8 +13,7 @@ from cosearch.scenario import CameraSpec
 __all__ = ["CameraState", "CostModel"]
 
 
-@dataclass(frozen=True)
-class CameraState:
+class CameraState(NamedTuple):
     """An agent's state s_a as indices: viewpoint (x, y; z is fixed), pan, tilt, zoom (w, h)."""
 
     viewpoint: int
@@ -44,6 +43,12 @@ class CostModel:
         self._zoom_time = np.abs(z[:, None] - z[None, :]) * camera.zoom_time
         self._rec_time = np.array([r.time for r in detection.recognizers])
         self._fixed = camera.picture_time + camera.update_time
+        # nested lists: scalar lookups in action_time are several times faster than numpy's
+        self._lists = tuple(
+            x.tolist()
+            for x in (self._pan_time, self._tilt_time, self._zoom_time, self._rec_time)
+        )
+        self._path = (detection.region.path_length / speed).tolist()
 
     def travel_time(self, start: int, end: int) -> float:
         return float(self.detection.region.path_length[start, end] / self.speed)
@@ -62,11 +67,12 @@ class CostModel:
     def action_time(self, state: CameraState, viewpoint: int, look: int) -> float:
         """t(f) of moving to ``viewpoint`` and taking ``look`` from ``state``."""
         pan, tilt, zoom, rec = self.detection.look_components(look)
+        pan_t, tilt_t, zoom_t, rec_t = self._lists
         return (
-            self.travel_time(state.viewpoint, viewpoint)
-            + self._pan_time[state.pan, pan]
-            + self._tilt_time[state.tilt, tilt]
-            + self._zoom_time[state.zoom, zoom]
-            + self._rec_time[rec]
+            self._path[state.viewpoint][viewpoint]
+            + pan_t[state.pan][pan]
+            + tilt_t[state.tilt][tilt]
+            + zoom_t[state.zoom][zoom]
+            + rec_t[rec]
             + self._fixed
         )

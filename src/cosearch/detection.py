@@ -10,9 +10,10 @@ budget.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from scipy import sparse
@@ -94,22 +95,39 @@ class LookTable:
     b: sparse.csr_matrix
     ev: sparse.csr_matrix  # 0/1 pattern of EV(f), same rows
     sensed: np.ndarray  # SS(x, y): cells any look here can sense (sorted flat indices)
+    # Per-row views as intp (fancy indexing with int32 is ~3x slower) and 1 - b, so a Bayes
+    # update needs no conversion and one multiplication.
+    cells: np.ndarray = field(init=False)
+    miss: np.ndarray = field(init=False)
+    ev_flat: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "cells", self.b.indices.astype(np.intp))
+        object.__setattr__(self, "miss", 1.0 - self.b.data)
+        object.__setattr__(self, "ev_flat", self.ev.indices.astype(np.intp))
 
     @property
     def nbytes(self) -> int:
         m = (self.b, self.ev)
-        return sum(x.data.nbytes + x.indices.nbytes + x.indptr.nbytes for x in m) + (
-            self.sensed.nbytes
+        extra = (self.sensed, self.cells, self.miss, self.ev_flat)
+        return sum(x.data.nbytes + x.indices.nbytes + x.indptr.nbytes for x in m) + sum(
+            x.nbytes for x in extra
         )
 
     def row(self, look: int) -> tuple[np.ndarray, np.ndarray]:
         """(cells, values) of b(., f), the influence range Omega(f) and its b."""
         a, z = self.b.indptr[look], self.b.indptr[look + 1]
-        return self.b.indices[a:z], self.b.data[a:z]
+        return self.cells[a:z], self.b.data[a:z]
+
+    def update_args(self, look: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(cells, b, 1 - b) of a look, the arguments of :meth:`Belief.update`."""
+        a, z = self.b.indptr[look], self.b.indptr[look + 1]
+        return self.cells[a:z], self.b.data[a:z], self.miss[a:z]
 
     def ev_cells(self, look: int) -> np.ndarray:
+        """EV(f): cells with b at or above the recognizer's EV threshold."""
         a, z = self.ev.indptr[look], self.ev.indptr[look + 1]
-        return self.ev.indices[a:z]
+        return self.ev_flat[a:z]
 
 
 class DetectionModel:
@@ -133,6 +151,7 @@ class DetectionModel:
         self.reference_zoom = reference_zoom
         self.recognizers = tuple(recognizers)
         self.cache_bytes = int(cache_bytes)
+        self._parts = [tuple(int(v) for v in p) for p in np.ndindex(*self.shape)]
         self._tables: OrderedDict[int, LookTable] = OrderedDict()
         self._bytes = 0
         self._centres = region.cell_centres()
@@ -151,7 +170,7 @@ class DetectionModel:
     def shape(self) -> tuple[int, int, int, int]:
         return (len(self.pans), len(self.tilts), len(self.zooms), len(self.recognizers))
 
-    @property
+    @functools.cached_property
     def n_looks(self) -> int:
         return int(np.prod(self.shape))
 
@@ -159,7 +178,8 @@ class DetectionModel:
         return int(np.ravel_multi_index((pan, tilt, zoom, rec), self.shape))
 
     def look_components(self, look: int) -> tuple[int, int, int, int]:
-        return tuple(int(i) for i in np.unravel_index(look, self.shape))
+        """(pan, tilt, zoom, recognizer) indices of a look."""
+        return self._parts[look]
 
     def visible_from(self, viewpoint: int) -> tuple[np.ndarray, np.ndarray]:
         """Free cells within sensing distance and unoccluded from the viewpoint's camera:

@@ -10,6 +10,7 @@ from cosearch.region import FREE, WALL, Region
 __all__ = [
     "make_prior",
     "misleading_distribution",
+    "misleading_weights",
     "sample_target",
     "surface_cells",
     "true_distribution",
@@ -52,18 +53,30 @@ def uniform_prior(region: Region, p_out: float = 0.5) -> np.ndarray:
 
 
 def misleading_distribution(
-    region: Region, weights: dict[str, float], rng: np.random.Generator, spots: int = 3
+    region: Region, surface: np.ndarray, rng: np.random.Generator, spots: int = 3
 ) -> np.ndarray:
-    """A wrong but plausible belief over the cells: surface mass concentrated near ``spots``
-    random surface cells (a Gaussian of 1 m), with no c_out entry (length n)."""
-    surf = surface_cells(region, weights)
-    cand = np.flatnonzero(surf)
-    centres = region.cell_centres()
-    picks = centres[rng.choice(cand, size=min(spots, cand.size), replace=False)]
-    d2 = ((centres[cand, None, :] - picks[None, :, :]) ** 2).sum(-1).min(axis=1)
+    """A wrong but plausible belief over the cells: the ``surface`` weights (from
+    :func:`surface_cells`) concentrated near ``spots`` random surface cells (a Gaussian of
+    1 m), with no c_out entry (length n)."""
+    cand = np.flatnonzero(surface)
     out = np.zeros(region.n)
-    out[cand] = surf[cand] * np.exp(-d2 / 2.0)
+    out[cand] = misleading_weights(region.cell_centres()[cand], surface[cand], rng, spots)
     return out
+
+
+def misleading_weights(
+    centres: np.ndarray, weights: np.ndarray, rng: np.random.Generator, spots: int = 3
+) -> np.ndarray:
+    """:func:`misleading_distribution` restricted to the k surface cells with ``centres``
+    (k, 3) and ``weights`` (k,): the weights times a Gaussian of 1 m around ``spots`` of
+    them drawn at random."""
+    k = len(centres)
+    picks = centres[rng.choice(k, size=min(spots, k), replace=False)]
+    x, y, z = np.asarray(centres, dtype=np.float64).T
+    d2 = np.full(k, np.inf)
+    for px, py, pz in picks:  # per axis: ~5x faster than broadcasting (k, spots, 3)
+        np.minimum(d2, (x - px) ** 2 + (y - py) ** 2 + (z - pz) ** 2, out=d2)
+    return weights * np.exp(-d2 / 2.0)
 
 
 def make_prior(

@@ -8,7 +8,12 @@ import numpy as np
 
 from cosearch.cost import CostModel
 from cosearch.detection import DetectionModel, Recognizer
-from cosearch.distributions import make_prior, misleading_distribution, true_distribution
+from cosearch.distributions import (
+    make_prior,
+    misleading_weights,
+    surface_cells,
+    true_distribution,
+)
 from cosearch.region import Region, build_region
 from cosearch.scenario import Scenario, ScenarioError
 from cosearch.sensing import AnalyticDetection, TableDetection
@@ -46,6 +51,11 @@ class SearchModel:
         self.cost = CostModel(self.detection, cam, scenario.robot.speed)
         self.surface_weights = dict(scenario.target.surface_weights)
         self.truth = true_distribution(self.region, self.surface_weights, scenario.target.p_out)
+        self.surface = surface_cells(self.region, self.surface_weights)
+        # Priors and truth live on the surface cells (plus c_out): sample on that support.
+        self._support = np.append(np.flatnonzero(self.surface), self.n)
+        self._support_centres = self.region.cell_centres()[self._support[:-1]]
+        self._truth_support = self.truth[self._support]
         starts = scenario.agents.starts
         self.fixed_starts = None
         if starts is not None:
@@ -84,21 +94,17 @@ class SearchModel:
 
     def sample_episode(self, rng: np.random.Generator) -> Episode:
         """Priors of the stated reliabilities, start viewpoints and the hidden target."""
-        priors = np.stack(
-            [
-                make_prior(
-                    self.truth,
-                    misleading_distribution(self.region, self.surface_weights, rng),
-                    p.reliability,
-                    p.p_out,
-                )
-                for p in self.scenario.agents.priors
-            ]
-        )
+        priors = np.zeros((self.m, self.n + 1))
+        surface = self.surface[self._support[:-1]]
+        for k, p in enumerate(self.scenario.agents.priors):
+            wrong = misleading_weights(self._support_centres, surface, rng)
+            priors[k, self._support] = make_prior(
+                self._truth_support, wrong, p.reliability, p.p_out
+            )
         if self.fixed_starts is not None:
             starts = self.fixed_starts.copy()
         else:
             n_vp = len(self.region.viewpoints)
             starts = rng.choice(n_vp, size=self.m, replace=n_vp < self.m)
-        target = int(rng.choice(self.truth.size, p=self.truth))
+        target = int(self._support[rng.choice(self._support.size, p=self._truth_support)])
         return Episode(priors, starts, target)

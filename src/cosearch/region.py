@@ -6,6 +6,7 @@ c_out is index n = nx * ny * nz of a belief vector.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -48,8 +49,9 @@ class Region:
     neighbours: np.ndarray  # (V, len(MOVES)) int: target viewpoint of each move, -1 invalid
     path_length: np.ndarray  # (V, V) float: shortest free path in metres (inf unreachable)
 
-    @property
+    @functools.cached_property
     def n(self) -> int:
+        """Number of cells, nx * ny * nz."""
         return int(np.prod(self.shape))
 
     @property
@@ -57,10 +59,16 @@ class Region:
         return self.labels != FREE
 
     def cell_centres(self) -> np.ndarray:
-        """(n, 3) world coordinates (x, y, z) of every cell centre, in flat order."""
+        """(n, 3) world coordinates (x, y, z) of every cell centre, in flat order (read-only)."""
+        return self._centres
+
+    @functools.cached_property
+    def _centres(self) -> np.ndarray:
         nz, ny, nx = self.shape
         iz, iy, ix = np.meshgrid(np.arange(nz), np.arange(ny), np.arange(nx), indexing="ij")
-        return (np.stack([ix, iy, iz], axis=-1).reshape(-1, 3) + 0.5) * self.cell_size
+        out = (np.stack([ix, iy, iz], axis=-1).reshape(-1, 3) + 0.5) * self.cell_size
+        out.flags.writeable = False
+        return out
 
     def camera_position(self, viewpoint: int) -> np.ndarray:
         iy, ix = self.viewpoints[viewpoint]

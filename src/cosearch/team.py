@@ -7,7 +7,7 @@ import numpy as np
 from cosearch._checks import BELIEF_TOL, as_belief, as_nonnegative
 
 __all__ = [
-    "ExaminationMap",
+    "ExaminationMaps",
     "coordination",
     "external_stimulus",
     "fuse_priors",
@@ -17,32 +17,50 @@ __all__ = [
 ]
 
 
-class ExaminationMap:
-    """Agent ``owner``'s examination situation map E(a_j, c) for every other agent a_j.
+class ExaminationMaps:
+    """The examination situation maps E(a_j, c) of a team of m agents over n cells.
 
-    Updated from broadcasts: for all c in EV(f) of a_j's action, E(a_j, c) += 1. The sum over
-    the other agents, which ES (eq 6) and E_s (eq 7) need, is kept alongside.
+    In the paper every agent a_i keeps E(a_j, c) for every other agent a_j, updated from a_j's
+    broadcasts: for all c in EV(f), E(a_j, c) += 1. A broadcast reaches every teammate, so
+    those m - 1 copies of a_j's map are equal; they are stored once, and agent i's knowledge is
+    the view that leaves out its own row (``of``, ``others``). A broadcast then costs
+    O(|EV(f)|), not O(m |EV(f)|).
     """
 
-    def __init__(self, owner: int, m: int, n: int) -> None:
-        if not 0 <= owner < m:
-            raise ValueError(f"owner must lie in [0, {m}), got {owner!r}")
-        self.owner = owner
-        self.counts = np.zeros((m, n), dtype=np.int32)
-        self.others = np.zeros(n, dtype=np.int64)  # sum over j != owner of E(a_j, c)
+    def __init__(self, m: int, n: int) -> None:
+        self.counts = np.zeros((m, n), dtype=np.int32)  # row j: cells broadcast by a_j
+        self.total = np.zeros(n, dtype=np.int32)
+
+    @property
+    def m(self) -> int:
+        return self.counts.shape[0]
 
     def receive(self, sender: int, ev_cells: np.ndarray) -> None:
-        """Record a broadcast of EV(f) from agent ``sender``."""
-        if sender == self.owner:
-            raise ValueError(f"agent {sender} does not broadcast to itself")
-        if not 0 <= sender < self.counts.shape[0]:
-            raise ValueError(f"sender must lie in [0, {self.counts.shape[0]}), got {sender!r}")
+        """Every teammate of ``sender`` records its broadcast of EV(f)."""
+        if not 0 <= sender < self.m:
+            raise ValueError(f"sender must lie in [0, {self.m}), got {sender!r}")
         self.counts[sender, ev_cells] += 1
-        self.others[ev_cells] += 1
+        self.total[ev_cells] += 1
+
+    def of(self, agent: int, other: int) -> np.ndarray:
+        """E(a_other, c) as ``agent`` knows it (read-only view)."""
+        if agent == other:
+            raise ValueError(f"agent {agent} keeps no examination map of itself")
+        view = self.counts[other]
+        view.flags.writeable = False
+        return view
+
+    def others(self, agent: int) -> np.ndarray:
+        """sum_{j != agent} E(a_j, c) over all cells (a new array)."""
+        return self.total - self.counts[agent]
+
+    def others_at(self, agent: int, cells: np.ndarray) -> np.ndarray:
+        """sum_{j != agent} E(a_j, c) for the given cells only: O(len(cells))."""
+        return self.total[cells] - self.counts[agent, cells]
 
     def reset(self) -> None:
         self.counts[:] = 0
-        self.others[:] = 0
+        self.total[:] = 0
 
 
 def external_stimulus(omega, examined_by_others: np.ndarray) -> np.ndarray | float:

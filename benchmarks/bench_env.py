@@ -1,0 +1,194 @@
+"""object_search_v0 env-steps/s beside PettingZoo references measured in the same run.
+
+Prints figures (not a timed test). Every env is driven the same way: actions are sampled
+outside the clock (with the action mask where the env gives one) and only ``reset`` and
+``step`` are timed. References: MPE simple_spread_v3 (mpe2, 3 agents) and SISL pursuit_v5;
+they are skipped with a note if not installed (``pip install mpe2 "pettingzoo[sisl]"``).
+Run: ``python benchmarks/bench_env.py [--steps N]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from cosearch import SearchModel, load_scenario
+from cosearch.envs import object_search_v0
+
+
+def drive(env, steps: int, seed: int = 0) -> float:
+    """Env-steps per second over ``steps`` steps, resets included, sampling excluded."""
+    rng = np.random.default_rng(seed)
+    t = time.perf_counter()
+    obs, infos = env.reset(seed=seed)
+    clock = time.perf_counter() - t
+    for _ in range(steps):
+        if not env.agents:
+            t = time.perf_counter()
+            obs, infos = env.reset()
+            clock += time.perf_counter() - t
+        actions = {}
+        for a in env.agents:
+            space = env.action_space(a)
+            space.seed(int(rng.integers(2**31)))
+            o, info = obs[a], infos[a]
+            mask = o.get("action_mask") if isinstance(o, dict) else None
+            mask = info.get("action_mask", mask)
+            actions[a] = space.sample(mask=mask) if mask is not None else space.sample()
+        t = time.perf_counter()
+        obs, _, _, _, infos = env.step(actions)
+        clock += time.perf_counter() - t
+    return steps / clock
+
+
+class Split:
+    """Accumulates the time of simulation (TeamSearch.step) and observation building."""
+
+    def __init__(self, env) -> None:
+        self.sim = self.obs = 0.0
+        search_step, observe = env.search.step, env._observe
+
+        def timed_step(*args, **kwargs):
+            t = time.perf_counter()
+            out = search_step(*args, **kwargs)
+            self.sim += time.perf_counter() - t
+            return out
+
+        def timed_observe(*args, **kwargs):
+            t = time.perf_counter()
+            out = observe(*args, **kwargs)
+            self.obs += time.perf_counter() - t
+            return out
+
+        env.search.step, env._observe = timed_step, timed_observe
+
+
+def replay_breakdown(env, steps: int, seed: int = 1) -> dict[str, float]:
+    """Per-operation cost of each part of the simulation, replayed on the operations of a
+    random rollout: sensing (cached b(., f), EV(f), target test), the agent's Bayes update,
+    the broadcast into the examination maps, and the team-consistent belief (both the
+    belief of all operations and the time-ordered one behind the anytime area)."""
+    rng = np.random.default_rng(seed)
+    det = env.model.detection
+    ops = []
+    obs, _ = env.reset(seed=seed)
+    while len(ops) < steps:
+        if not env.agents:
+            obs, _ = env.reset()
+        acts = {a: int(rng.choice(np.flatnonzero(obs[a]["action_mask"]))) for a in env.agents}
+        obs, _, _, _, infos = env.step(acts)
+        for a, act in acts.items():
+            i = env.possible_agents.index(a)
+            if infos.get(a, {}).get("executed"):
+                ops.append((i, env.search.states[i].viewpoint, act % det.n_looks))
+    s = env.search
+    target = env.model.n // 2
+    out = {}
+    t = time.perf_counter()
+    for i, v, look in ops:
+        table = det.table(v)
+        idx, val, miss = table.update_args(look)
+        table.ev_cells(look)
+        k = int(idx.searchsorted(target))
+        _ = k < idx.size and idx[k] == target
+    out["sensing"] = time.perf_counter() - t
+    args = [det.table(v).update_args(look) for _, v, look in ops]
+    evs = [det.table(v).ev_cells(look) for _, v, look in ops]
+    beliefs = [b.copy() for b in s.beliefs]
+    t = time.perf_counter()
+    for (i, _, _), a in zip(ops, args, strict=True):
+        beliefs[i].update(*a)
+    out["bayes"] = time.perf_counter() - t
+    t = time.perf_counter()
+    for (i, _, _), ev in zip(ops, evs, strict=True):
+        int(np.count_nonzero(s.exam.others_at(i, ev)))
+        s.exam.receive(i, ev)
+    out["broadcast"] = time.perf_counter() - t
+    team, area = s.team.copy(), s.team.copy()
+    t = time.perf_counter()
+    for a in args:
+        team.update(*a)
+        area.update(*a)
+    out["team belief"] = time.perf_counter() - t
+    return {k: v / len(ops) for k, v in out.items()}
+
+
+def references(steps: int) -> dict[str, float]:
+    out = {}
+    try:
+        from mpe2 import simple_spread_v3
+
+        out["simple_spread_v3"] = drive(simple_spread_v3.parallel_env(), steps)
+    except ImportError:
+        print("  (mpe2 not installed: pip install mpe2)")
+    try:
+        from pettingzoo.sisl import pursuit_v5
+
+        out["pursuit_v5"] = drive(pursuit_v5.parallel_env(), max(200, steps // 10))
+    except ImportError:
+        print('  (pursuit_v5 needs pip install "pettingzoo[sisl]")')
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=3000)
+    args = parser.parse_args()
+    print("references (same run):")
+    refs = references(args.steps)
+    for k, v in refs.items():
+        print(f"  {k:<18} {v:8.0f} env-steps/s")
+    cases = [
+        ("tiny", {}),
+        ("office", {}),
+        ("warehouse", {"agents": {"count": 4}}),
+        ("warehouse", {}),
+    ]
+    print("\nobject_search_v0 (detection tables of every viewpoint built before timing):")
+    header = "  scenario          agents     n   steps/s  " + "  ".join(
+        f"x{k:<16}" for k in refs
+    )
+    print(header + "  sim us/step  obs us/step")
+    sims = {}
+    for name, overrides in cases:
+        model = SearchModel(load_scenario(name, **overrides))
+        t = time.perf_counter()
+        for v in range(len(model.region.viewpoints)):
+            model.detection.table(v)
+        build = time.perf_counter() - t
+        env = object_search_v0.parallel_env(model)
+        rate = drive(env, args.steps)
+        env = object_search_v0.parallel_env(model)
+        split = Split(env)
+        drive(env, args.steps)
+        sim, obs = split.sim / args.steps * 1e6, split.obs / args.steps * 1e6
+        sims[(name, model.m)] = sim
+        ratios = "  ".join(f"{rate / r:<17.2f}" for r in refs.values())
+        label = f"{name} (m={model.m})"
+        print(
+            f"  {label:<17} {model.m:>6} {model.n:>7} {rate:8.0f}  {ratios}  {sim:11.1f}"
+            f"  {obs:11.1f}   (tables: {build:.1f} s)"
+        )
+        if name in ("office", "warehouse") and model.m == 4:
+            parts = replay_breakdown(object_search_v0.parallel_env(model), 2000)
+            text = ", ".join(f"{k} {v * 1e6:.1f}" for k, v in parts.items())
+            print(f"      per operation (us): {text}")
+            nbytes = 3 * model.n * 4
+            buf = np.zeros(nbytes // 8)
+            reps = 200
+            t = time.perf_counter()
+            for _ in range(reps):
+                buf.copy()
+            copy = (time.perf_counter() - t) / reps * 1e6
+            print(
+                f"      obs per agent {obs / model.m:.1f} us for 3 maps of {model.n} cells; "
+                f"a plain copy of those {nbytes / 1e3:.0f} kB takes {copy:.1f} us"
+            )
+    ratio = sims[("warehouse", 4)] / sims[("office", 4)]
+    print(f"\nsimulation per step, warehouse / office at 4 agents: {ratio:.2f} (goal <= 1.5)")
+
+
+if __name__ == "__main__":
+    main()

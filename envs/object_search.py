@@ -1,0 +1,395 @@
+"""The PettingZoo adapter over :class:`cosearch.search.TeamSearch`."""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+
+from cosearch.model import SearchModel
+from cosearch.region import MOVES
+from cosearch.scenario import load_scenario
+from cosearch.search import TeamSearch
+
+ACTION_ENCODINGS = ("discrete", "multidiscrete")
+MAP_VIEWS = ("3d", "2d")
+REWARDS = ("anytime", "p_detect", "sparse")
+
+
+class ObjectSearchEnv(ParallelEnv):
+    """Multi-robot collaborative object search (Ye & Tsotsos) as a PettingZoo ParallelEnv.
+
+    ## Summary
+
+    | | |
+    | --- | --- |
+    | Agents | ``searcher_0 ... searcher_{m-1}`` (m from the scenario; 4 on ``office``) |
+    | Action space | ``Discrete(moves * pans * tilts * zooms * recognizers)`` or ``MultiDiscrete`` |
+    | Observation space | ``Dict(belief, examined, occupancy, vector[, action_mask])`` |
+    | State space | ``Box(-1, 1, (n + 2 + 7 m,))`` |
+    | Import | ``from cosearch.envs import object_search_v0`` |
+
+    A team of mobile robots with pan/tilt/zoom cameras searches a 3D region of n cubic cells
+    for one target within a time budget K. Each robot keeps its own belief (Bayes update after
+    its own failed looks) and learns from its teammates' broadcasts which cells they examined.
+
+    ## Action space
+
+    An operation f = (move, pan, tilt, zoom, recognizer). ``move`` 0 stays; 1..8 step to the
+    neighbouring viewpoint of the lattice at +x, +x+y, +y, -x+y, -x, -x-y, -y, +x-y.
+    With ``action_encoding="discrete"`` (default) the action is one index
+    ``a = encode_action(move, pan, tilt, zoom, recognizer)``
+    ``= (((move * P + pan) * T + tilt) * Z + zoom) * R + recognizer``; ``decode_action``
+    inverts it. With ``"multidiscrete"`` it is ``[move, pan, tilt, zoom, recognizer]`` in
+    ``MultiDiscrete([9, P, T, Z, R])``.
+
+    Invalid moves (into walls, off the lattice) are masked: with ``"discrete"``, by the flat
+    int8 vector ``observation["action_mask"]`` of length N; with ``"multidiscrete"``, by the
+    tuple of int8 arrays ``infos[agent]["action_mask"]`` (one per component). An invalid move
+    taken anyway is not an error: the agent stays where it is, still takes the look, and
+    ``infos[agent]["invalid_move"]`` is True.
+
+    ## Observation space
+
+    | key | shape | meaning |
+    | --- | --- | --- |
+    | ``belief`` | (nz, ny, nx) float32 in [0, 1] | the agent's own belief p(a_i, c) (``2d``: summed over z) |
+    | ``examined`` | same, float32 in [0, 1) | E / (1 + E), E = sum over teammates j of E(a_j, c) (``2d``: max over z) |
+    | ``occupancy`` | same, float32 {0, 1} | solid cells (``2d``: max over z) |
+    | ``vector`` | (8 + 2 (m - 1),) float32 in [-1, 1] | x / X, y / Y, cos pan, sin pan, tilt / 90 deg, zoom level / (Z - 1), remaining budget fraction, own p(a_i, c_out), then each teammate's last broadcast x / X, y / Y (teammates in index order) |
+    | ``action_mask`` | (N,) int8 | ``"discrete"`` only, see above |
+
+    An agent never sees another agent's belief or the team-consistent belief.
+
+    ## Rewards
+
+    Shared by the team (every live agent gets the same value). P[F] is the team's detection
+    probability (formula (4)) of all executed operations under the common prior.
+
+    - ``"anytime"`` (default): sum over operations f committed in the step of
+      ΔP_f (1 - t_f / K), t_f the completion time of f. Operations are committed in order of
+      completion time, so an episode's return is exactly the normalised area under the curve,
+      (1 / K) ∫_0^K P[F(t)] dt, with F(t) the operations done by time t (the curve stays flat
+      after the episode ends).
+    - ``"p_detect"``: the plain increase of P[F] produced by the step; the return is P[F] at
+      the end.
+    - ``"sparse"``: +1 in the step the sampled target is detected, else 0.
+
+    ## Starting state
+
+    ``reset(seed)`` draws each agent's prior (of the scenario's reliabilities), the start
+    viewpoints (unless fixed) and the hidden target from the true distribution (possibly
+    outside the region). Every agent starts from the fused common prior
+    sum_k w_k p(a_k, c) (``fusion_weights``, uniform by default), camera at pan 0, tilt 0,
+    zoom 0. ``options={"target": c}`` fixes the target cell (n = outside).
+
+    ## Episode end
+
+    - Termination: an operation detects the target (probability b(c*, f), drawn from the env's
+      RNG); every agent terminates. ``infos[agent]["found_by"]`` and ``["found_time"]`` say who
+      and when (the earliest completion if several detect in one step).
+    - Truncation: an agent whose operation does not fit in its remaining budget K is not
+      executed and that agent is truncated; the episode ends when no agent is left.
+
+    ## Arguments
+
+    - ``scenario``: a shipped config name (``tiny``, ``office``, ``warehouse``), a YAML path,
+      or a built :class:`cosearch.SearchModel` (envs sharing one model share its detection
+      cache).
+    - ``render_mode``: None, ``"human"`` (pygame window) or ``"rgb_array"`` (HWC uint8).
+    - ``action_encoding``: ``"discrete"`` (default) or ``"multidiscrete"``.
+    - ``map_view``: ``"3d"`` (default) maps of shape (nz, ny, nx), or ``"2d"``, (ny, nx).
+    - ``reward``: ``"anytime"`` (default), ``"p_detect"`` or ``"sparse"``.
+    - ``fusion_weights``: m non-negative weights summing to 1 for the common prior, or None.
+    - ``render_agent``: index of the agent whose belief is drawn, or None for the team's.
+    - ``**overrides``: scenario keys, validated like the file (e.g. ``budget=30.0``).
+
+    ## Version history
+
+    - v0: initial release.
+    """
+
+    metadata = {
+        "name": "object_search_v0",
+        "render_modes": ["human", "rgb_array"],
+        "is_parallelizable": True,
+        "render_fps": 4,
+    }
+
+    def __init__(
+        self,
+        scenario: str | SearchModel = "office",
+        render_mode: str | None = None,
+        action_encoding: str = "discrete",
+        map_view: str = "3d",
+        reward: str = "anytime",
+        fusion_weights: Any = None,
+        render_agent: int | None = None,
+        **overrides: Any,
+    ) -> None:
+        for name, value, allowed in (
+            ("render_mode", render_mode, (None, *self.metadata["render_modes"])),
+            ("action_encoding", action_encoding, ACTION_ENCODINGS),
+            ("map_view", map_view, MAP_VIEWS),
+            ("reward", reward, REWARDS),
+        ):
+            if value not in allowed:
+                raise ValueError(f"{name} must be one of {list(allowed)}, got {value!r}")
+        self.render_mode = render_mode
+        self.action_encoding = action_encoding
+        self.map_view = map_view
+        self.reward_mode = reward
+        if isinstance(scenario, SearchModel):
+            if overrides:
+                raise ValueError(
+                    f"overrides {sorted(overrides)} need a scenario name or path, not a model"
+                )
+            self.model = scenario
+        else:
+            self.model = SearchModel(load_scenario(scenario, **overrides))
+        self.search = TeamSearch(self.model, fusion_weights)
+        m = self.model.m
+        if render_agent is not None and not 0 <= render_agent < m:
+            raise ValueError(f"render_agent must be None or in [0, {m}), got {render_agent!r}")
+        self.render_agent = render_agent
+        self.possible_agents = [f"searcher_{i}" for i in range(m)]
+        self.agents: list[str] = []
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        det = self.model.detection
+        self.action_nvec = (len(MOVES), *det.shape)
+        self.n_actions = int(np.prod(self.action_nvec))
+        region = self.model.region
+        nz, ny, nx = region.shape
+        self.map_shape = (nz, ny, nx) if map_view == "3d" else (ny, nx)
+        self._extent = np.array([nx, ny]) * region.cell_size
+        solid = region.solid.astype(np.float32)
+        self._occupancy = solid if map_view == "3d" else solid.max(axis=0)
+        self._vp_xy = (region.viewpoint_xy() / self._extent).astype(np.float32)
+        self._pan_cs = np.array([[math.cos(p), math.sin(p)] for p in det.pans], np.float32)
+        self._tilt_norm = np.array(det.tilts, np.float32) / np.float32(math.pi / 2)
+        z = len(det.zooms)
+        self._zoom_frac = np.arange(z, dtype=np.float32) / max(1, z - 1)
+        # python lists for the scalar lookups of every observation
+        self._vp_xy_list = self._vp_xy.tolist()
+        self._pan_cs_list = self._pan_cs.tolist()
+        self._tilt_list = self._tilt_norm.tolist()
+        self._zoom_list = self._zoom_frac.tolist()
+        self._mates = [np.array([j for j in range(m) if j != i], np.int64) for i in range(m)]
+        moves_ok = (region.neighbours >= 0).astype(np.int8)  # (V, len(MOVES))
+        self._move_masks = moves_ok
+        self._flat_masks = np.repeat(moves_ok, det.n_looks, axis=1)  # (V, N), per viewpoint
+        self._observation_space = self._make_observation_space()
+        if action_encoding == "discrete":
+            self._action_space = spaces.Discrete(self.n_actions)
+        else:
+            self._action_space = spaces.MultiDiscrete(np.array(self.action_nvec))
+        self.state_space = spaces.Box(-1.0, 1.0, (self.model.n + 2 + 7 * m,), np.float32)
+        self.np_random = np.random.default_rng()
+        self._renderer = None
+
+    # -- spaces ----------------------------------------------------------------------------
+
+    def _make_observation_space(self) -> spaces.Dict:
+        box = functools.partial(spaces.Box, shape=self.map_shape, dtype=np.float32)
+        fields = {
+            "belief": box(0.0, 1.0),
+            "examined": box(0.0, 1.0),
+            "occupancy": box(0.0, 1.0),
+            "vector": spaces.Box(-1.0, 1.0, (8 + 2 * (self.model.m - 1),), np.float32),
+        }
+        if self.action_encoding == "discrete":
+            fields["action_mask"] = spaces.Box(0, 1, (self.n_actions,), np.int8)
+        return spaces.Dict(fields)
+
+    def observation_space(self, agent: str) -> spaces.Dict:
+        self._agent_index(agent)
+        return self._observation_space
+
+    def action_space(self, agent: str) -> spaces.Space:
+        self._agent_index(agent)
+        return self._action_space
+
+    def _agent_index(self, agent: str) -> int:
+        try:
+            return self._index[agent]
+        except (KeyError, TypeError):
+            raise ValueError(
+                f"unknown agent {agent!r}; agents are {self.possible_agents}"
+            ) from None
+
+    # -- action encoding -------------------------------------------------------------------
+
+    def encode_action(self, move: int, pan: int, tilt: int, zoom: int, recognizer: int) -> int:
+        """The Discrete index of (move, pan, tilt, zoom, recognizer)."""
+        parts = (move, pan, tilt, zoom, recognizer)
+        for name, v, k in zip(("move", "pan", "tilt", "zoom", "recognizer"), parts, self.action_nvec, strict=True):
+            if not 0 <= int(v) < k:
+                raise ValueError(f"{name} must lie in [0, {k}), got {v!r}")
+        return int(np.ravel_multi_index(parts, self.action_nvec))
+
+    def decode_action(self, action: int) -> tuple[int, int, int, int, int]:
+        """(move, pan, tilt, zoom, recognizer) of a Discrete index."""
+        if not 0 <= int(action) < self.n_actions:
+            raise ValueError(f"action must lie in [0, {self.n_actions}), got {action!r}")
+        return tuple(int(v) for v in np.unravel_index(int(action), self.action_nvec))
+
+    def _parse_action(self, agent: str, action: Any) -> tuple[int, int]:
+        """(move, look index) of a raw action, or a ValueError naming agent and value."""
+        if self.action_encoding == "discrete":
+            if isinstance(action, np.ndarray) and action.shape == ():
+                action = action[()]
+            if isinstance(action, bool | np.bool_) or not isinstance(action, int | np.integer):
+                raise ValueError(
+                    f"action for {agent} must be an integer index, got {action!r} "
+                    f"of type {type(action).__name__}"
+                )
+            if not 0 <= action < self.n_actions:
+                raise ValueError(
+                    f"action for {agent} must lie in [0, {self.n_actions}), got {action!r}"
+                )
+            move, look = divmod(int(action), self.model.detection.n_looks)
+            return move, look
+        arr = np.asarray(action)
+        if arr.shape != (5,) or not np.issubdtype(arr.dtype, np.integer):
+            raise ValueError(
+                f"action for {agent} must be 5 integers [move, pan, tilt, zoom, recognizer], "
+                f"got {action!r}"
+            )
+        if np.any(arr < 0) or np.any(arr >= np.array(self.action_nvec)):
+            raise ValueError(
+                f"action for {agent} must lie below {list(self.action_nvec)}, got {arr.tolist()}"
+            )
+        move = int(arr[0])
+        return move, self.model.detection.look_index(*(int(v) for v in arr[1:]))
+
+    # -- API -------------------------------------------------------------------------------
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self.np_random = np.random.default_rng(seed)
+        options = dict(options or {})
+        target = options.pop("target", None)
+        self.search.reset(self.np_random, target=target)
+        self.agents = list(self.possible_agents)
+        observations = {a: self._observe(i) for i, a in enumerate(self.agents)}
+        infos = {a: self._info(i, None) for i, a in enumerate(self.agents)}
+        return observations, infos
+
+    def step(self, actions: dict):
+        if not self.agents:
+            return {}, {}, {}, {}, {}
+        if not isinstance(actions, dict):
+            raise ValueError(f"actions must be a dict of agent -> action, got {actions!r}")
+        for agent in actions:
+            if agent not in self._index:
+                raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents}")
+            if agent not in self.agents:
+                raise ValueError(f"agent {agent} is done; drop its action {actions[agent]!r}")
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise ValueError(f"missing action for live agent {missing[0]} (live: {self.agents})")
+        ops = {self._index[a]: self._parse_action(a, act) for a, act in actions.items()}
+        result = self.search.step(ops, self.np_random)
+        if self.reward_mode == "anytime":
+            reward = result.delta_area
+        elif self.reward_mode == "p_detect":
+            reward = result.delta_p
+        else:
+            reward = 1.0 if result.found_by is not None else 0.0
+        agents = self.agents
+        found = result.found_by is not None
+        by_agent = {op.agent: op for op in result.operations}
+        observations = {a: self._observe(self._index[a]) for a in agents}
+        rewards = dict.fromkeys(agents, float(reward))
+        terminations = dict.fromkeys(agents, found)
+        truncations = {
+            a: (not found) and not self.search.live[self._index[a]] for a in agents
+        }
+        infos = {a: self._info(self._index[a], by_agent.get(self._index[a])) for a in agents}
+        self.agents = [a for a in agents if not (terminations[a] or truncations[a])]
+        if self.render_mode == "human":
+            self.render()
+        return observations, rewards, terminations, truncations, infos
+
+    def _observe(self, i: int) -> dict[str, np.ndarray]:
+        s = self.search
+        shape = self.model.region.shape
+        belief = s.beliefs[i].cell_probabilities(np.float32)
+        others = s.exam.others(i).astype(np.float32)
+        examined = others / (others + 1.0)
+        belief, examined = belief.reshape(shape), examined.reshape(shape)
+        if self.map_view == "2d":
+            belief = belief.sum(axis=0)
+            examined = examined.max(axis=0)
+        obs = {
+            "belief": belief,
+            "examined": examined,
+            "occupancy": self._occupancy.copy(),
+            "vector": self._vector(i),
+        }
+        if self.action_encoding == "discrete":
+            obs["action_mask"] = self._flat_masks[s.states[i].viewpoint].copy()
+        return obs
+
+    def _pose(self, out: np.ndarray, i: int) -> None:
+        """x / X, y / Y, cos pan, sin pan, tilt / 90 deg, zoom level / (Z - 1) into out[:6]."""
+        v, pan, tilt, zoom = self.search.states[i]
+        out[:6] = (*self._vp_xy_list[v], *self._pan_cs_list[pan], self._tilt_list[tilt],
+                   self._zoom_list[zoom])
+
+    def _vector(self, i: int) -> np.ndarray:
+        s = self.search
+        out = np.empty(8 + 2 * (self.model.m - 1), np.float32)
+        self._pose(out, i)
+        out[6] = 1.0 - s.clocks[i] / s.budget
+        out[7] = s.beliefs[i].outside_probability()
+        out[8:] = self._vp_xy[s.broadcast_viewpoints.take(self._mates[i])].ravel()
+        return out
+
+    def _info(self, i: int, op) -> dict[str, Any]:
+        s = self.search
+        info: dict[str, Any] = {
+            "time": float(s.clocks[i]),
+            "p_detect": float(s.detection_probability),
+            "found_by": None if s.found_by is None else self.possible_agents[s.found_by],
+            "found_time": s.found_time,
+            "executed": bool(op.executed) if op is not None else False,
+            "invalid_move": bool(op.invalid_move) if op is not None else False,
+        }
+        if self.action_encoding == "multidiscrete":
+            moves = self._move_masks[s.states[i].viewpoint].copy()
+            info["action_mask"] = (moves, *(np.ones(k, np.int8) for k in self.action_nvec[1:]))
+        return info
+
+    def state(self) -> np.ndarray:
+        """Team-consistent belief (n + 1), team P[F], then per agent x, y, cos pan, sin pan,
+        tilt, zoom (as in ``vector``) and clock / K."""
+        s, n, m = self.search, self.model.n, self.model.m
+        out = np.empty(n + 2 + 7 * m, np.float32)
+        np.multiply(s.team.probabilities(), 1.0, out=out[: n + 1], casting="same_kind")
+        out[n + 1] = s.detection_probability
+        agents = out[n + 2 :].reshape(m, 7)
+        for i in range(m):
+            self._pose(agents[i], i)
+            agents[i, 6] = s.clocks[i] / s.budget
+        return out
+
+    # -- rendering -------------------------------------------------------------------------
+
+    def render(self):
+        if self.render_mode is None:
+            return None
+        from cosearch.envs.rendering import Renderer
+
+        if self._renderer is None:
+            self._renderer = Renderer(self, self.render_mode)
+        return self._renderer.draw()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

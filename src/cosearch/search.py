@@ -1,0 +1,203 @@
+"""One team search episode: the dynamics the environment exposes, in plain numpy.
+
+Each step every live agent executes one operation f = (move, look): it moves one lattice step
+(if asked and allowed), points the camera, takes a picture and runs the recognizer; its clock
+advances by t(f). An operation that does not fit in the remaining budget K is not executed and
+the agent is out of time. The target is detected with probability b(c*, f). A failed operation
+Bayes-updates the agent's own belief and broadcasts EV(f) and the pose to the others, who add
+EV(f) to their examination maps. The team-consistent belief p0 * prod(1 - b) of the paper's
+global view takes every executed operation; it is never shown to an agent.
+"""
+
+from __future__ import annotations
+
+import heapq
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+
+from cosearch.belief import Belief
+from cosearch.cost import CameraState
+from cosearch.model import Episode, SearchModel
+from cosearch.team import ExaminationMaps, fuse_priors
+
+__all__ = ["Operation", "StepResult", "TeamSearch"]
+
+
+class Operation(NamedTuple):
+    """What one agent did in a step."""
+
+    agent: int
+    viewpoint: int
+    look: int
+    start: float
+    end: float
+    executed: bool  # False: it did not fit in the remaining budget
+    invalid_move: bool  # the move was not allowed; the agent stayed and looked anyway
+    detected: bool
+    ev_cells: int  # |EV(f)| broadcast
+    redundant_cells: int  # of those, cells a teammate had already examined
+
+
+@dataclass
+class StepResult:
+    operations: list[Operation]
+    delta_p: float  # increase of team P[F] (all executed operations of the step)
+    delta_area: float  # increase of the normalised area under P[F](t), see TeamSearch
+    found_by: int | None
+    found_time: float | None
+    out_of_time: list[int] = field(default_factory=list)
+
+
+class TeamSearch:
+    """The state of a team search and its step function.
+
+    The area under the detection-probability curve, A = (1/K) int_0^K P[F(t)] dt with F(t)
+    the operations completed by time t, is accumulated exactly: an operation is committed in
+    order of completion time once no live agent can still complete one earlier (its clock
+    has passed it), so sum_f dP_f (1 - t_f / K) over committed operations telescopes to A.
+    """
+
+    def __init__(
+        self,
+        model: SearchModel,
+        fusion_weights: np.ndarray | None = None,
+        *,
+        ev_broadcast: bool = True,
+    ) -> None:
+        self.model = model
+        m = model.m
+        if fusion_weights is None:
+            fusion_weights = np.full(m, 1.0 / m)
+        fusion_weights = np.asarray(fusion_weights, dtype=np.float64)
+        if fusion_weights.shape != (m,):
+            raise ValueError(
+                f"fusion_weights must have one weight per agent ({m}), got {fusion_weights!r}"
+            )
+        if np.any(fusion_weights < 0) or abs(fusion_weights.sum() - 1.0) > 1e-9:
+            raise ValueError(
+                f"fusion_weights must be non-negative and sum to 1, got {fusion_weights!r}"
+            )
+        self.fusion_weights = fusion_weights
+        self.ev_broadcast = ev_broadcast
+        self.budget = model.scenario.budget
+        self.exam = ExaminationMaps(m, model.n)
+        self._neighbours = model.region.neighbours.tolist()
+        self.episode: Episode | None = None
+
+    # -- episode ---------------------------------------------------------------------------
+
+    def reset(self, rng: np.random.Generator, target: int | None = None) -> None:
+        """Draw priors, starts and the hidden target (``target`` fixes it: n = outside)."""
+        model = self.model
+        ep = model.sample_episode(rng)
+        if target is not None:
+            if not 0 <= int(target) <= model.n:
+                raise ValueError(f"target must be a cell in [0, {model.n}], got {target!r}")
+            ep = Episode(ep.priors, ep.starts, int(target))
+        self.episode = ep
+        self.p0 = fuse_priors(ep.priors, self.fusion_weights)
+        self.team = Belief(self.p0)
+        self.beliefs = [self.team.copy() for _ in range(model.m)]
+        self._area_belief = self.team.copy()
+        # (end, seq, cells, b, 1 - b) of executed operations not yet in the area
+        self._pending: list[tuple] = []
+        self._seq = 0
+        self.area = 0.0
+        self.exam.reset()
+        self.states = [CameraState(int(v), 0, 0, 0) for v in ep.starts]
+        self.clocks = np.zeros(model.m)
+        self.live = np.ones(model.m, dtype=bool)
+        # teammates' last broadcast positions; the starts are announced at reset
+        self.broadcast_viewpoints = np.array(ep.starts, dtype=np.int64)
+        self.found_by: int | None = None
+        self.found_time: float | None = None
+        self.messages = 0
+
+    @property
+    def target(self) -> int:
+        return self.episode.target
+
+    @property
+    def detection_probability(self) -> float:
+        """Team P[F] of all executed operations, formula (4)."""
+        return 1.0 - self.team.mass
+
+    def valid_moves(self, agent: int) -> np.ndarray:
+        """Which of the len(MOVES) moves are allowed from the agent's viewpoint (0 always)."""
+        return self.model.region.neighbours[self.states[agent].viewpoint] >= 0
+
+    # -- dynamics --------------------------------------------------------------------------
+
+    def step(self, ops: dict[int, tuple[int, int]], rng: np.random.Generator) -> StepResult:
+        """Execute ``{agent: (move, look)}`` for live agents; see the module docstring."""
+        model, det = self.model, self.model.detection
+        before = self.team.mass
+        done: list[Operation] = []
+        out_of_time = []
+        found: list[tuple[float, int]] = []
+        for i in sorted(ops):
+            move, look = ops[i]
+            if not self.live[i]:
+                raise ValueError(f"agent {i} is no longer searching")
+            state = self.states[i]
+            target_vp = self._neighbours[state.viewpoint][move]
+            invalid = target_vp < 0
+            if invalid:
+                target_vp = state.viewpoint
+            t = model.cost.action_time(state, target_vp, look)
+            start = float(self.clocks[i])
+            if start + t > self.budget:
+                self.live[i] = False
+                out_of_time.append(i)
+                done.append(Operation(i, target_vp, look, start, start, False, invalid, False, 0, 0))
+                continue
+            end = float(start + t)
+            self.clocks[i] = end
+            pan, tilt, zoom, _ = det.look_components(look)
+            self.states[i] = CameraState(target_vp, pan, tilt, zoom)
+            table = det.table(target_vp)
+            idx, val, miss = table.update_args(look)
+            hit = False
+            if self.target < model.n:
+                k = int(idx.searchsorted(self.target))
+                if k < idx.size and idx[k] == self.target:
+                    hit = bool(rng.random() < val[k])
+            ev = table.ev_cells(look)
+            redundant = int(np.count_nonzero(self.exam.others_at(i, ev)))
+            done.append(Operation(i, target_vp, look, start, end, True, invalid, hit, ev.size, redundant))
+            self.team.update(idx, val, miss)
+            heapq.heappush(self._pending, (end, self._seq, idx, val, miss))
+            self._seq += 1
+            if hit:
+                found.append((end, i))
+                continue
+            self.beliefs[i].update(idx, val, miss)
+            self.broadcast_viewpoints[i] = target_vp
+            self.messages += 1
+            if self.ev_broadcast:
+                self.exam.receive(i, ev)
+        if found:
+            self.found_time, self.found_by = min(found)
+            self.live[:] = False
+        delta_area = self._commit(final=not self.live.any())
+        return StepResult(
+            done, before - self.team.mass, delta_area, self.found_by, self.found_time, out_of_time
+        )
+
+    def _commit(self, final: bool) -> float:
+        """Commit pending operations in completion order up to the earliest live clock."""
+        horizon = np.inf if final else float(self.clocks[self.live].min())
+        gained = 0.0
+        while self._pending and self._pending[0][0] <= horizon:
+            end, _, idx, val, miss = heapq.heappop(self._pending)
+            before = self._area_belief.mass
+            self._area_belief.update(idx, val, miss)
+            gained += (before - self._area_belief.mass) * (1.0 - end / self.budget)
+        self.area += gained
+        return gained
+
+    def pose(self, agent: int) -> CameraState:
+        return self.states[agent]
+

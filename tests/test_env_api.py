@@ -1,0 +1,72 @@
+"""PettingZoo's own tests over a grid of scenarios and options."""
+
+import itertools
+import os
+import warnings
+
+import pytest
+from pettingzoo import test as pzt
+
+from cosearch import SearchModel, load_scenario
+from cosearch.envs import object_search_v0
+
+ENCODINGS = ("discrete", "multidiscrete")
+VIEWS = ("3d", "2d")
+REWARDS = ("anytime", "p_detect", "sparse")
+TINY_GRID = [
+    {"action_encoding": e, "map_view": v, "reward": r}
+    for e, v, r in itertools.product(ENCODINGS, VIEWS, REWARDS)
+]
+OFFICE_GRID = [
+    {"action_encoding": "discrete", "map_view": "3d", "reward": "anytime"},
+    {"action_encoding": "multidiscrete", "map_view": "2d", "reward": "sparse"},
+]
+
+
+@pytest.fixture(scope="module")
+def office_model():
+    return SearchModel(load_scenario("office"))
+
+
+def grid_cases():
+    for opts in TINY_GRID:
+        yield pytest.param("tiny", opts, id="tiny-" + "-".join(opts.values()))
+    for opts in OFFICE_GRID:
+        yield pytest.param("office", opts, id="office-" + "-".join(opts.values()))
+
+
+@pytest.fixture
+def make(request, office_model):
+    def build(name, opts, aec=False, **extra):
+        scenario = office_model if name == "office" else name
+        fn = object_search_v0.env if aec else object_search_v0.parallel_env
+        return fn(scenario, **opts, **extra)
+
+    return build
+
+
+@pytest.mark.parametrize(("name", "opts"), list(grid_cases()))
+def test_pettingzoo_suite(make, name, opts):
+    cycles = 60 if name == "office" else 200
+    with warnings.catch_warnings():
+        # api_test recommends Box/Discrete spaces; Dict observations are deliberate here
+        warnings.filterwarnings("ignore", message=".*probably should be.*")
+        pzt.parallel_api_test(make(name, opts), num_cycles=cycles)
+        pzt.parallel_seed_test(lambda: make(name, opts), num_cycles=cycles)
+        pzt.api_test(make(name, opts, aec=True), num_cycles=cycles)
+        pzt.seed_test(lambda: make(name, opts, aec=True), num_cycles=cycles)
+        pzt.state_test(make(name, opts, aec=True), make(name, opts), num_cycles=10)
+
+
+def test_render_test(monkeypatch):
+    monkeypatch.setitem(os.environ, "SDL_VIDEODRIVER", "dummy")
+    pzt.render_test(lambda render_mode=None: object_search_v0.env("tiny", render_mode=render_mode))
+
+
+def test_rgb_array_frame_shows_agents():
+    e = object_search_v0.parallel_env("office", render_mode="rgb_array")
+    e.reset(seed=1)
+    frame = e.render()
+    assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype.name == "uint8"
+    for colour in ([230, 25, 75], [60, 180, 75]):  # searcher_0 and searcher_1
+        assert (frame == colour).all(axis=-1).any()
