@@ -87,7 +87,7 @@ def replay_breakdown(env, steps: int, seed: int = 1) -> dict[str, float]:
     target = env.model.n // 2
     out = {}
     t = time.perf_counter()
-    for i, v, look in ops:
+    for _, v, look in ops:
         table = det.table(v)
         idx, val, miss = table.update_args(look)
         table.ev_cells(look)
@@ -147,9 +147,7 @@ def main() -> None:
         ("warehouse", {}),
     ]
     print("\nobject_search_v0 (detection tables of every viewpoint built before timing):")
-    header = "  scenario          agents     n   steps/s  " + "  ".join(
-        f"x{k:<16}" for k in refs
-    )
+    header = "  scenario          agents     n   steps/s  " + "  ".join(f"x{k:<16}" for k in refs)
     print(header + "  sim us/step  obs us/step")
     sims = {}
     for name, overrides in cases:

@@ -55,13 +55,16 @@ class ObjectSearchEnv(ParallelEnv):
 
     ## Observation space
 
-    | key | shape | meaning |
-    | --- | --- | --- |
-    | ``belief`` | (nz, ny, nx) float32 in [0, 1] | the agent's own belief p(a_i, c) (``2d``: summed over z) |
-    | ``examined`` | same, float32 in [0, 1) | E / (1 + E), E = sum over teammates j of E(a_j, c) (``2d``: max over z) |
-    | ``occupancy`` | same, float32 {0, 1} | solid cells (``2d``: max over z) |
-    | ``vector`` | (8 + 2 (m - 1),) float32 in [-1, 1] | x / X, y / Y, cos pan, sin pan, tilt / 90 deg, zoom level / (Z - 1), remaining budget fraction, own p(a_i, c_out), then each teammate's last broadcast x / X, y / Y (teammates in index order) |
-    | ``action_mask`` | (N,) int8 | ``"discrete"`` only, see above |
+    - ``belief``: (nz, ny, nx) float32 in [0, 1], the agent's own belief p(a_i, c)
+      (``map_view="2d"``: (ny, nx), summed over z).
+    - ``examined``: same shape, float32 in [0, 1): E / (1 + E) with E = sum over teammates
+      j of E(a_j, c) (``2d``: max over z).
+    - ``occupancy``: same shape, float32 {0, 1}: solid cells (``2d``: max over z); static,
+      one read-only array shared by all observations.
+    - ``vector``: (8 + 2 (m - 1),) float32 in [-1, 1]: x / X, y / Y, cos pan, sin pan,
+      tilt / 90 deg, zoom level / (Z - 1), remaining budget fraction, own p(a_i, c_out), then
+      each teammate's last broadcast x / X, y / Y (teammates in index order).
+    - ``action_mask``: (N,) int8, ``"discrete"`` only, see above.
 
     An agent never sees another agent's belief or the team-consistent belief.
 
@@ -168,6 +171,7 @@ class ObjectSearchEnv(ParallelEnv):
         self._extent = np.array([nx, ny]) * region.cell_size
         solid = region.solid.astype(np.float32)
         self._occupancy = solid if map_view == "3d" else solid.max(axis=0)
+        self._occupancy.flags.writeable = False  # static: every observation shares it
         self._vp_xy = (region.viewpoint_xy() / self._extent).astype(np.float32)
         self._pan_cs = np.array([[math.cos(p), math.sin(p)] for p in det.pans], np.float32)
         self._tilt_norm = np.array(det.tilts, np.float32) / np.float32(math.pi / 2)
@@ -226,7 +230,8 @@ class ObjectSearchEnv(ParallelEnv):
     def encode_action(self, move: int, pan: int, tilt: int, zoom: int, recognizer: int) -> int:
         """The Discrete index of (move, pan, tilt, zoom, recognizer)."""
         parts = (move, pan, tilt, zoom, recognizer)
-        for name, v, k in zip(("move", "pan", "tilt", "zoom", "recognizer"), parts, self.action_nvec, strict=True):
+        names = ("move", "pan", "tilt", "zoom", "recognizer")
+        for name, v, k in zip(names, parts, self.action_nvec, strict=True):
             if not 0 <= int(v) < k:
                 raise ValueError(f"{name} must lie in [0, {k}), got {v!r}")
         return int(np.ravel_multi_index(parts, self.action_nvec))
@@ -306,9 +311,7 @@ class ObjectSearchEnv(ParallelEnv):
         observations = {a: self._observe(self._index[a]) for a in agents}
         rewards = dict.fromkeys(agents, float(reward))
         terminations = dict.fromkeys(agents, found)
-        truncations = {
-            a: (not found) and not self.search.live[self._index[a]] for a in agents
-        }
+        truncations = {a: (not found) and not self.search.live[self._index[a]] for a in agents}
         infos = {a: self._info(self._index[a], by_agent.get(self._index[a])) for a in agents}
         self.agents = [a for a in agents if not (terminations[a] or truncations[a])]
         if self.render_mode == "human":
@@ -328,7 +331,7 @@ class ObjectSearchEnv(ParallelEnv):
         obs = {
             "belief": belief,
             "examined": examined,
-            "occupancy": self._occupancy.copy(),
+            "occupancy": self._occupancy,
             "vector": self._vector(i),
         }
         if self.action_encoding == "discrete":
@@ -338,8 +341,12 @@ class ObjectSearchEnv(ParallelEnv):
     def _pose(self, out: np.ndarray, i: int) -> None:
         """x / X, y / Y, cos pan, sin pan, tilt / 90 deg, zoom level / (Z - 1) into out[:6]."""
         v, pan, tilt, zoom = self.search.states[i]
-        out[:6] = (*self._vp_xy_list[v], *self._pan_cs_list[pan], self._tilt_list[tilt],
-                   self._zoom_list[zoom])
+        out[:6] = (
+            *self._vp_xy_list[v],
+            *self._pan_cs_list[pan],
+            self._tilt_list[tilt],
+            self._zoom_list[zoom],
+        )
 
     def _vector(self, i: int) -> np.ndarray:
         s = self.search

@@ -105,7 +105,8 @@ def fixed_sequence_returns(reward, steps=40):
                 look = env.decode_action(actions[a])
                 lk = env.model.detection.look_index(*look[1:])
                 assert env.search.clocks[i] > before[i]
-                ops.append((float(env.search.clocks[i]), env.model.detection.dense(st.viewpoint, lk)))
+                b = env.model.detection.dense(st.viewpoint, lk)
+                ops.append((float(env.search.clocks[i]), b))
     return env, total, ops
 
 

@@ -45,8 +45,7 @@ class CostModel:
         self._fixed = camera.picture_time + camera.update_time
         # nested lists: scalar lookups in action_time are several times faster than numpy's
         self._lists = tuple(
-            x.tolist()
-            for x in (self._pan_time, self._tilt_time, self._zoom_time, self._rec_time)
+            x.tolist() for x in (self._pan_time, self._tilt_time, self._zoom_time, self._rec_time)
         )
         self._path = (detection.region.path_length / speed).tolist()
 

@@ -56,6 +56,7 @@ class SearchModel:
         self._support = np.append(np.flatnonzero(self.surface), self.n)
         self._support_centres = self.region.cell_centres()[self._support[:-1]]
         self._truth_support = self.truth[self._support]
+        self._truth_cdf = np.cumsum(self._truth_support)
         starts = scenario.agents.starts
         self.fixed_starts = None
         if starts is not None:
@@ -106,5 +107,7 @@ class SearchModel:
         else:
             n_vp = len(self.region.viewpoints)
             starts = rng.choice(n_vp, size=self.m, replace=n_vp < self.m)
-        target = int(self._support[rng.choice(self._support.size, p=self._truth_support)])
+        # inverse-CDF draw: rng.choice(p=...) re-validates p, ~20x slower
+        k = int(self._truth_cdf.searchsorted(rng.random() * self._truth_cdf[-1], side="right"))
+        target = int(self._support[min(k, self._support.size - 1)])
         return Episode(priors, starts, target)

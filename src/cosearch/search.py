@@ -20,7 +20,7 @@ import numpy as np
 from cosearch.belief import Belief
 from cosearch.cost import CameraState
 from cosearch.model import Episode, SearchModel
-from cosearch.team import ExaminationMaps, fuse_priors
+from cosearch.team import ExaminationMaps, fuse_checked
 
 __all__ = ["Operation", "StepResult", "TeamSearch"]
 
@@ -63,8 +63,6 @@ class TeamSearch:
         self,
         model: SearchModel,
         fusion_weights: np.ndarray | None = None,
-        *,
-        ev_broadcast: bool = True,
     ) -> None:
         self.model = model
         m = model.m
@@ -80,7 +78,6 @@ class TeamSearch:
                 f"fusion_weights must be non-negative and sum to 1, got {fusion_weights!r}"
             )
         self.fusion_weights = fusion_weights
-        self.ev_broadcast = ev_broadcast
         self.budget = model.scenario.budget
         self.exam = ExaminationMaps(m, model.n)
         self._neighbours = model.region.neighbours.tolist()
@@ -97,7 +94,8 @@ class TeamSearch:
                 raise ValueError(f"target must be a cell in [0, {model.n}], got {target!r}")
             ep = Episode(ep.priors, ep.starts, int(target))
         self.episode = ep
-        self.p0 = fuse_priors(ep.priors, self.fusion_weights)
+        # the model's priors are distributions by construction; the weights were checked above
+        self.p0 = fuse_checked(ep.priors, self.fusion_weights)
         self.team = Belief(self.p0)
         self.beliefs = [self.team.copy() for _ in range(model.m)]
         self._area_belief = self.team.copy()
@@ -132,8 +130,9 @@ class TeamSearch:
 
     def step(self, ops: dict[int, tuple[int, int]], rng: np.random.Generator) -> StepResult:
         """Execute ``{agent: (move, look)}`` for live agents; see the module docstring."""
-        model, det = self.model, self.model.detection
-        before = self.team.mass
+        det, cost, exam, team = self.model.detection, self.model.cost, self.exam, self.team
+        target, n, budget = self.episode.target, self.model.n, self.budget
+        before = team.mass
         done: list[Operation] = []
         out_of_time = []
         found: list[tuple[float, int]] = []
@@ -142,62 +141,60 @@ class TeamSearch:
             if not self.live[i]:
                 raise ValueError(f"agent {i} is no longer searching")
             state = self.states[i]
-            target_vp = self._neighbours[state.viewpoint][move]
-            invalid = target_vp < 0
+            vp = self._neighbours[state.viewpoint][move]
+            invalid = vp < 0
             if invalid:
-                target_vp = state.viewpoint
-            t = model.cost.action_time(state, target_vp, look)
+                vp = state.viewpoint
             start = float(self.clocks[i])
-            if start + t > self.budget:
+            end = start + cost.action_time(state, vp, look)
+            if end > budget:
                 self.live[i] = False
                 out_of_time.append(i)
-                done.append(Operation(i, target_vp, look, start, start, False, invalid, False, 0, 0))
+                done.append(Operation(i, vp, look, start, start, False, invalid, False, 0, 0))
                 continue
-            end = float(start + t)
             self.clocks[i] = end
             pan, tilt, zoom, _ = det.look_components(look)
-            self.states[i] = CameraState(target_vp, pan, tilt, zoom)
-            table = det.table(target_vp)
+            self.states[i] = CameraState(vp, pan, tilt, zoom)
+            table = det.table(vp)
             idx, val, miss = table.update_args(look)
             hit = False
-            if self.target < model.n:
-                k = int(idx.searchsorted(self.target))
-                if k < idx.size and idx[k] == self.target:
+            if target < n:
+                k = int(idx.searchsorted(target))
+                if k < idx.size and idx[k] == target:
                     hit = bool(rng.random() < val[k])
             ev = table.ev_cells(look)
-            redundant = int(np.count_nonzero(self.exam.others_at(i, ev)))
-            done.append(Operation(i, target_vp, look, start, end, True, invalid, hit, ev.size, redundant))
-            self.team.update(idx, val, miss)
+            redundant = int(np.count_nonzero(exam.others_at(i, ev)))
+            done.append(Operation(i, vp, look, start, end, True, invalid, hit, ev.size, redundant))
+            team.update(idx, val, miss)
             heapq.heappush(self._pending, (end, self._seq, idx, val, miss))
             self._seq += 1
             if hit:
                 found.append((end, i))
                 continue
             self.beliefs[i].update(idx, val, miss)
-            self.broadcast_viewpoints[i] = target_vp
+            self.broadcast_viewpoints[i] = vp
             self.messages += 1
-            if self.ev_broadcast:
-                self.exam.receive(i, ev)
+            exam.receive(i, ev)
         if found:
             self.found_time, self.found_by = min(found)
             self.live[:] = False
         delta_area = self._commit(final=not self.live.any())
         return StepResult(
-            done, before - self.team.mass, delta_area, self.found_by, self.found_time, out_of_time
+            done, before - team.mass, delta_area, self.found_by, self.found_time, out_of_time
         )
 
     def _commit(self, final: bool) -> float:
         """Commit pending operations in completion order up to the earliest live clock."""
         horizon = np.inf if final else float(self.clocks[self.live].min())
+        pending, belief, budget = self._pending, self._area_belief, self.budget
         gained = 0.0
-        while self._pending and self._pending[0][0] <= horizon:
-            end, _, idx, val, miss = heapq.heappop(self._pending)
-            before = self._area_belief.mass
-            self._area_belief.update(idx, val, miss)
-            gained += (before - self._area_belief.mass) * (1.0 - end / self.budget)
+        while pending and pending[0][0] <= horizon:
+            end, _, idx, val, miss = heapq.heappop(pending)
+            mass = belief.mass
+            # the mass removed is P(f) (of the normalised belief) times the mass before
+            gained += belief.update(idx, val, miss) * mass * (1.0 - end / budget)
         self.area += gained
         return gained
 
     def pose(self, agent: int) -> CameraState:
         return self.states[agent]
-

@@ -39,7 +39,8 @@ class ExaminationMaps:
         """Every teammate of ``sender`` records its broadcast of EV(f)."""
         if not 0 <= sender < self.m:
             raise ValueError(f"sender must lie in [0, {self.m}), got {sender!r}")
-        self.counts[sender, ev_cells] += 1
+        row = self.counts[sender]  # a row view first: mixed scalar/array indexing is slower
+        row[ev_cells] += 1
         self.total[ev_cells] += 1
 
     def of(self, agent: int, other: int) -> np.ndarray:
@@ -56,7 +57,7 @@ class ExaminationMaps:
 
     def others_at(self, agent: int, cells: np.ndarray) -> np.ndarray:
         """sum_{j != agent} E(a_j, c) for the given cells only: O(len(cells))."""
-        return self.total[cells] - self.counts[agent, cells]
+        return self.total[cells] - self.counts[agent][cells]
 
     def reset(self) -> None:
         self.counts[:] = 0
@@ -123,4 +124,10 @@ def fuse_priors(priors: np.ndarray, weights: np.ndarray) -> np.ndarray:
         raise ValueError(f"weights must sum to 1, got {weights.sum()!r}")
     for k, row in enumerate(priors):
         as_belief(row, f"priors[{k}]")
+    return fuse_checked(priors, weights)
+
+
+def fuse_checked(priors: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """:func:`fuse_priors` without the argument checks, for priors and weights already
+    validated (the environment's reset path)."""
     return weights @ priors
