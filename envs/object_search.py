@@ -98,6 +98,14 @@ class ObjectSearchEnv(ParallelEnv):
     - Truncation: an agent whose operation does not fit in its remaining budget K is not
       executed and that agent is truncated; the episode ends when no agent is left.
 
+    ## Infos
+
+    Per agent: ``time`` (its clock), ``p_detect`` (team P[F]), ``found_by`` / ``found_time``
+    (None until found), ``executed`` (False when the operation did not fit the budget),
+    ``invalid_move``, ``ev_cells`` (|EV(f)| broadcast), ``redundant_cells`` (of those, cells a
+    teammate had already examined), ``messages`` (broadcasts sent by the team so far), and
+    with ``"multidiscrete"`` the ``action_mask`` tuple.
+
     ## Arguments
 
     - ``scenario``: a shipped config name (``tiny``, ``office``, ``warehouse``), a YAML path,
@@ -366,6 +374,9 @@ class ObjectSearchEnv(ParallelEnv):
             "found_time": s.found_time,
             "executed": bool(op.executed) if op is not None else False,
             "invalid_move": bool(op.invalid_move) if op is not None else False,
+            "ev_cells": op.ev_cells if op is not None else 0,
+            "redundant_cells": op.redundant_cells if op is not None else 0,
+            "messages": s.messages,
         }
         if self.action_encoding == "multidiscrete":
             moves = self._move_masks[s.states[i].viewpoint].copy()

@@ -103,6 +103,8 @@ class TeamSearch:
         self._pending: list[tuple] = []
         self._seq = 0
         self.area = 0.0
+        # (t, P[F(t)]) after each committed operation: the detection-probability curve
+        self.curve: list[tuple[float, float]] = []
         self.exam.reset()
         self.states = [CameraState(int(v), 0, 0, 0) for v in ep.starts]
         self.clocks = np.zeros(model.m)
@@ -193,6 +195,7 @@ class TeamSearch:
             mass = belief.mass
             # the mass removed is P(f) (of the normalised belief) times the mass before
             gained += belief.update(idx, val, miss) * mass * (1.0 - end / budget)
+            self.curve.append((end, 1.0 - belief.mass))
         self.area += gained
         return gained
 

@@ -1,0 +1,153 @@
+"""The one policy interface, and what a heuristic may read from an agent's observation."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse.csgraph import dijkstra
+
+from cosearch.cost import CameraState
+from cosearch.model import SearchModel
+
+Observation = dict[str, dict[str, np.ndarray]]
+Actions = dict[str, Any]
+
+
+class Policy:
+    """Every policy of cosearch: heuristics, references and PPO alike.
+
+    ``predict`` follows Stable-Baselines3 (``PolicyPredictor``) over the ParallelEnv's dicts:
+    it maps ``{agent: observation}`` to ``({agent: action}, state)``. ``episode_start`` is
+    True on the first call of an episode. ``episode_end`` receives the last observations
+    and infos of every episode; a policy that learns across episodes (``stateful = True``)
+    uses it, the others ignore it. Heuristics read only their own agent's observation and
+    the sensing model (an agent knows its own detection ability), never the hidden target or
+    the team belief, except references whose names say so.
+    """
+
+    name = "policy"
+    stateful = False
+
+    def __init__(self, env) -> None:
+        self.env = env
+
+    def predict(
+        self,
+        observation: Observation,
+        state: Any = None,
+        episode_start: bool | None = None,
+        deterministic: bool = True,
+    ) -> tuple[Actions, Any]:
+        raise NotImplementedError
+
+    def episode_end(self, observation: Observation, infos: dict[str, dict]) -> None:
+        """Called once after every episode; no-op unless the policy learns across episodes."""
+
+    def seed(self, seed: int | None) -> None:
+        """Seed the policy's own random choices (if any)."""
+
+
+@dataclass(frozen=True)
+class AgentView:
+    """What one agent's observation says, decoded with the sensing model."""
+
+    state: CameraState
+    belief: np.ndarray  # (n + 1,) float64: own belief over the cells and c_out
+    examined: np.ndarray  # (n,) sum over teammates of E(a_j, c), decoded from E / (1 + E)
+    budget_left: float  # seconds
+    mates: np.ndarray  # teammates' last broadcast viewpoints (index order of the others)
+
+
+class ModelTools:
+    """Model-derived lookups the heuristics share: decoding observations into an AgentView,
+    the lattice's next-hop table along shortest free paths, and the sensed spheres SS(x, y)
+    of all viewpoints as one sparse (V, n) indicator matrix."""
+
+    def __init__(self, env) -> None:
+        self.env = env
+        self.model: SearchModel = env.model
+        region, det = self.model.region, self.model.detection
+        if env.map_view != "3d":
+            raise ValueError(
+                f"heuristic policies read the 3d maps; got map_view={env.map_view!r}"
+            )
+        self.n_looks = det.n_looks
+        xy = env._vp_xy.astype(np.float64)
+        self._xy_index = {tuple(np.float32(v) for v in row): k for k, row in enumerate(xy)}
+        self.xy = region.viewpoint_xy()
+        self._pans = np.array([[math.cos(p), math.sin(p)] for p in det.pans])
+        self._tilts = np.asarray(det.tilts) / (math.pi / 2)
+        z = len(det.zooms)
+        self._zooms = np.arange(z) / max(1, z - 1)
+        self.next_move, self.distance = self._lattice_routes()
+        self._sensed: sparse.csr_matrix | None = None
+
+    def _lattice_routes(self) -> tuple[np.ndarray, np.ndarray]:
+        region = self.model.region
+        nb = region.neighbours
+        V = len(nb)
+        rows, cols, w = [], [], []
+        for v in range(V):
+            for m in range(1, nb.shape[1]):
+                t = nb[v, m]
+                if t >= 0:
+                    rows.append(v)
+                    cols.append(t)
+                    w.append(region.path_length[v, t])
+        graph = sparse.csr_matrix((w, (rows, cols)), shape=(V, V))
+        dist, pred = dijkstra(graph, directed=True, return_predecessors=True)
+        move_to = {(v, int(nb[v, m])): m for v in range(V) for m in range(1, nb.shape[1])}
+        nxt = np.zeros((V, V), dtype=np.int64)  # move index of the first step from v to g
+        for v in range(V):
+            for g in range(V):
+                if v == g or not np.isfinite(dist[v, g]):
+                    continue
+                step = g
+                while pred[v, step] != v:
+                    step = pred[v, step]
+                nxt[v, g] = move_to[(v, int(step))]
+        return nxt, dist
+
+    @property
+    def sensed(self) -> sparse.csr_matrix:
+        """(V, n) 0/1 matrix: row v is SS(x_v, y_v), the cells some look at v can sense."""
+        if self._sensed is None:
+            det = self.model.detection
+            rows = [det.table(v).sensed for v in range(len(self.model.region.viewpoints))]
+            indptr = np.concatenate([[0], np.cumsum([r.size for r in rows])])
+            data = np.ones(int(indptr[-1]))
+            self._sensed = sparse.csr_matrix(
+                (data, np.concatenate(rows), indptr), shape=(len(rows), self.model.n)
+            )
+        return self._sensed
+
+    def viewpoint_of(self, xy: np.ndarray) -> int:
+        key = (np.float32(xy[0]), np.float32(xy[1]))
+        if key not in self._xy_index:
+            raise ValueError(f"observation position {tuple(xy)} is not a viewpoint")
+        return self._xy_index[key]
+
+    def view(self, obs: dict[str, np.ndarray]) -> AgentView:
+        vec = obs["vector"].astype(np.float64)
+        v = self.viewpoint_of(vec[0:2])
+        pan = int(np.argmin(np.abs(self._pans - vec[2:4]).sum(axis=1)))
+        tilt = int(np.argmin(np.abs(self._tilts - vec[4])))
+        zoom = int(np.argmin(np.abs(self._zooms - vec[5])))
+        cells = obs["belief"].astype(np.float64).ravel()
+        belief = np.append(cells, vec[7])
+        belief /= belief.sum()
+        x = obs["examined"].astype(np.float64).ravel()
+        examined = np.rint(x / np.maximum(1.0 - x, 1e-12))
+        mates = np.array([self.viewpoint_of(p) for p in vec[8:].reshape(-1, 2)], dtype=np.int64)
+        budget_left = float(vec[6]) * self.model.scenario.budget
+        return AgentView(CameraState(v, pan, tilt, zoom), belief, examined, budget_left, mates)
+
+    def action(self, move: int, look: int) -> Any:
+        """The env action of (move, look) in its encoding."""
+        if self.env.action_encoding == "discrete":
+            return move * self.n_looks + look
+        return np.array([move, *self.model.detection.look_components(look)], dtype=np.int64)

@@ -1,0 +1,256 @@
+"""Paired, seeded evaluation of policies on object_search_v0, with 95 % confidence intervals.
+
+Episode i resets the env with seed ``seed + i`` for every policy, so layout draws, priors,
+starts and the hidden target are the same across policies (paired episodes).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .base import Policy
+
+METRICS = (
+    "success",
+    "time_to_detection",
+    "p_detect",
+    "auc",
+    "redundant",
+    "messages",
+    "decisions_per_s",
+)
+GRID_POINTS = 101
+
+
+@dataclass
+class EpisodeRecord:
+    """One episode of one policy.
+
+    ``time_to_detection`` is censored at K: an episode without detection counts K (so its
+    mean is the restricted mean time within the budget). ``p_detect`` is the team P[F] at the
+    end (formula (4) on the team-consistent belief), ``auc`` the normalised area under
+    P[F](t) over [0, K], ``redundant`` the share of broadcast EV cells a teammate had already
+    examined.
+    """
+
+    policy: str
+    episode: int
+    success: float
+    time_to_detection: float
+    p_detect: float
+    auc: float
+    redundant: float
+    messages: float
+    decisions_per_s: float
+    steps: int
+
+
+def run_episode(env, policy: Policy, seed: int, episode: int) -> tuple[EpisodeRecord, np.ndarray]:
+    """Play one episode; returns its record and P[F](t) on a grid of GRID_POINTS over [0, K]."""
+    obs, infos = env.reset(seed=seed)
+    policy.seed(seed)
+    start, steps, decisions, thinking = True, 0, 0, 0.0
+    ev = redundant = 0
+    last = infos
+    while env.agents:
+        live = {a: obs[a] for a in env.agents}
+        t = time.perf_counter()
+        actions, _ = policy.predict(live, episode_start=start)
+        thinking += time.perf_counter() - t
+        decisions += len(live)
+        start = False
+        obs, _, _, _, infos = env.step(actions)
+        steps += 1
+        for info in infos.values():
+            ev += info["ev_cells"]
+            redundant += info["redundant_cells"]
+        last = infos
+    policy.episode_end(obs, last)
+    s = env.search
+    budget = s.budget
+    found = s.found_by is not None
+    record = EpisodeRecord(
+        policy=policy.name,
+        episode=episode,
+        success=float(found),
+        time_to_detection=float(s.found_time) if found else budget,
+        p_detect=float(s.detection_probability),
+        auc=float(s.area),
+        redundant=redundant / ev if ev else 0.0,
+        messages=float(s.messages),
+        decisions_per_s=decisions / thinking if thinking > 0 else float("inf"),
+        steps=steps,
+    )
+    grid = np.linspace(0.0, budget, GRID_POINTS)
+    times = np.array([t for t, _ in s.curve]) if s.curve else np.zeros(0)
+    values = np.array([p for _, p in s.curve]) if s.curve else np.zeros(0)
+    k = np.searchsorted(times, grid, side="right")
+    curve = np.where(k > 0, values[np.maximum(k - 1, 0)] if values.size else 0.0, 0.0)
+    return record, curve
+
+
+def evaluate(
+    make_env: Callable[[], object],
+    policies: dict[str, Callable[[object], Policy]],
+    episodes: int,
+    seed: int = 0,
+    progress: Callable[[int, int], None] | None = None,
+) -> tuple[dict[str, list[EpisodeRecord]], dict[str, np.ndarray]]:
+    """Run every policy on the same ``episodes`` seeded episodes."""
+    if episodes <= 0:
+        raise ValueError(f"episodes must be > 0, got {episodes}")
+    records: dict[str, list[EpisodeRecord]] = {}
+    curves: dict[str, np.ndarray] = {}
+    total, done = episodes * len(policies), 0
+    for name, factory in policies.items():
+        env = make_env()
+        policy = factory(env)
+        policy.name = name
+        rows, cs = [], []
+        for i in range(episodes):
+            rec, curve = run_episode(env, policy, seed + i, i)
+            rows.append(rec)
+            cs.append(curve)
+            done += 1
+            if progress:
+                progress(done, total)
+        records[name] = rows
+        curves[name] = np.array(cs)
+        env.close()
+    return records, curves
+
+
+def mean_ci(x: np.ndarray) -> tuple[float, float, float]:
+    """Mean and normal-approximation 95 % interval."""
+    x = np.asarray(x, dtype=np.float64)
+    m = float(x.mean())
+    if x.size < 2:
+        return m, m, m
+    half = 1.96 * float(x.std(ddof=1)) / math.sqrt(x.size)
+    return m, m - half, m + half
+
+
+def wilson_ci(successes: np.ndarray) -> tuple[float, float, float]:
+    """Proportion and its Wilson 95 % interval."""
+    n = len(successes)
+    p = float(np.mean(successes))
+    z = 1.96
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return p, centre - half, centre + half
+
+
+def summarize(records: dict[str, list[EpisodeRecord]]) -> dict[str, dict[str, list[float]]]:
+    out = {}
+    for name, rows in records.items():
+        stats = {}
+        for metric in METRICS:
+            values = np.array([getattr(r, metric) for r in rows])
+            stats[metric] = list(wilson_ci(values) if metric == "success" else mean_ci(values))
+        out[name] = stats
+    return out
+
+
+def paired_differences(
+    records: dict[str, list[EpisodeRecord]], baseline: str
+) -> dict[str, dict[str, list[float]]]:
+    """Per policy and metric: mean of (policy - baseline) over paired episodes, 95 % CI."""
+    if baseline not in records:
+        raise ValueError(f"baseline {baseline!r} is not among the policies {sorted(records)}")
+    base = records[baseline]
+    out = {}
+    for name, rows in records.items():
+        if name == baseline:
+            continue
+        out[name] = {
+            metric: list(
+                mean_ci(np.array([getattr(a, metric) - getattr(b, metric) for a, b in zip(rows, base, strict=True)]))
+            )
+            for metric in METRICS
+            if metric != "decisions_per_s"
+        }
+    return out
+
+
+def write_results(
+    out: Path,
+    records: dict[str, list[EpisodeRecord]],
+    curves: dict[str, np.ndarray],
+    summary: dict,
+    differences: dict | None,
+    budget: float,
+    meta: dict,
+) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "results.csv", "w", newline="") as f:
+        rows = [asdict(r) for rs in records.values() for r in rs]
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    payload = {"meta": meta, "summary": summary, "paired_differences": differences}
+    (out / "results.json").write_text(json.dumps(payload, indent=2))
+    plot_curves(out / "detection_curves.png", curves, budget)
+
+
+def plot_curves(path: Path, curves: dict[str, np.ndarray], budget: float) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    grid = np.linspace(0.0, budget, GRID_POINTS)
+    fig, ax = plt.subplots(figsize=(7, 4.5), dpi=110)
+    for name, c in curves.items():
+        mean = c.mean(axis=0)
+        half = 1.96 * c.std(axis=0, ddof=1) / math.sqrt(len(c)) if len(c) > 1 else 0 * mean
+        ax.plot(grid, mean, label=name)
+        ax.fill_between(grid, mean - half, mean + half, alpha=0.2)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("team P[F](t)")
+    ax.set_xlim(0, budget)
+    ax.set_ylim(0, 1)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right")
+    ax.set_title("detection probability over time (mean, 95 % band)")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def format_table(summary: dict, differences: dict | None, baseline: str | None) -> str:
+    cols = [
+        ("success", "success", "{:.3f}"),
+        ("time_to_detection", "time (s)", "{:.1f}"),
+        ("p_detect", "P[F] at K", "{:.3f}"),
+        ("auc", "AUC", "{:.3f}"),
+        ("redundant", "redundant", "{:.3f}"),
+        ("messages", "messages", "{:.1f}"),
+        ("decisions_per_s", "decisions/s", "{:.0f}"),
+    ]
+    def cell(v, fmt):
+        m, lo, hi = v
+        return f"{fmt.format(m)} [{fmt.format(lo)}, {fmt.format(hi)}]"
+
+    header = ["policy"] + [c[1] for c in cols]
+    rows = [[name] + [cell(s[k], f) for k, _, f in cols] for name, s in summary.items()]
+    text = _grid(header, rows)
+    if differences:
+        header = [f"policy - {baseline}"] + [c[1] for c in cols[:-1]]
+        rows = [[name] + [cell(d[k], f) for k, _, f in cols[:-1]] for name, d in differences.items()]
+        text += "\n\npaired differences (mean [95 % CI]):\n" + _grid(header, rows)
+    return text
+
+
+def _grid(header: list[str], rows: list[list[str]]) -> str:
+    widths = [max(len(str(x)) for x in col) for col in zip(header, *rows, strict=True)]
+    line = "+".join("-" * (w + 2) for w in widths)
+    fmt = lambda r: "|".join(f" {str(x):<{w}} " for x, w in zip(r, widths, strict=True))  # noqa: E731
+    return "\n".join([fmt(header), line, *(fmt(r) for r in rows)])

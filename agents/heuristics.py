@@ -1,0 +1,415 @@
+"""The paper's heuristics, baselines and references, all behind :class:`Policy`.
+
+Scoring every candidate look at a viewpoint is one sparse product of the cached detection
+matrix (looks x cells) with the belief.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+from scipy import sparse
+
+from cosearch.scenario import ScenarioError
+from cosearch.team import coordination, update_distance_weights
+
+from .base import AgentView, ModelTools, Observation, Policy
+
+@dataclass(frozen=True)
+class GreedyParams:
+    """move_fraction: move when the best look here is worth less than this fraction of the
+    best sensible probability S_prob elsewhere."""
+
+    move_fraction: float = 0.25
+
+
+@dataclass(frozen=True)
+class PaperParams:
+    """w1, w2: eq (5) and (8); w3: eq (8); delta: the distance-weight learning rate."""
+
+    w1: float = 1.0
+    w2: float = 0.002
+    w3: float = 0.01
+    move_fraction: float = 0.25
+    delta: float = 0.8
+
+
+def load_params(section: str, cls, path: str | Path | None = None):
+    """Read one section of the heuristics config; unknown keys and bad values are errors."""
+    path = Path(path) if path else _default_config()
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise ScenarioError(f"cannot read heuristics config {path}: {exc}") from None
+    raw = data.get(section, {})
+    allowed = {f.name for f in fields(cls)}
+    unknown = sorted(set(raw) - allowed)
+    if unknown:
+        raise ScenarioError(f"unknown key {section}.{unknown[0]} in {path} (allowed: {allowed})")
+    for k, v in raw.items():
+        if isinstance(v, bool) or not isinstance(v, int | float) or v < 0:
+            raise ScenarioError(f"{section}.{k} must be a non-negative number, got {v!r}")
+    params = cls(**{k: float(v) for k, v in raw.items()})
+    if getattr(params, "delta", 0.0) > 1.0:
+        raise ScenarioError(f"{section}.delta must lie in [0, 1], got {params.delta!r}")
+    return params
+
+
+def _default_config() -> Path:
+    from importlib import resources
+
+    return Path(str(resources.files("cosearch.configs") / "heuristics.yaml"))
+
+
+class _ModelPolicy(Policy):
+    """A policy that decodes observations with the sensing model."""
+
+    def __init__(self, env) -> None:
+        super().__init__(env)
+        self.tools = ModelTools(env)
+        self.model = self.tools.model
+        self.rng = np.random.default_rng()
+
+    def seed(self, seed: int | None) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def look_scores(self, viewpoint: int, belief: np.ndarray) -> np.ndarray:
+        """P(f) of every look at ``viewpoint`` (eq 1), one sparse product."""
+        return self.model.detection.table(viewpoint).b @ belief[:-1]
+
+    def feasible(self, view: AgentView, viewpoint: int) -> np.ndarray:
+        """Time t(f) of every look at ``viewpoint`` from the agent's state, and whether it
+        fits in the remaining budget."""
+        cost = self.model.cost
+        times = cost.look_times(view.state) + cost.travel_time(view.state.viewpoint, viewpoint)
+        return times, times <= view.budget_left + 1e-9
+
+    def choose_look(self, view, viewpoint, value, rate=False) -> int | None:
+        times, ok = self.feasible(view, viewpoint)
+        if not ok.any():
+            return None
+        score = value / times if rate else value
+        return int(np.argmax(np.where(ok, score, -np.inf)))
+
+    def step_towards(self, view: AgentView, goal: int | None) -> int:
+        v = view.state.viewpoint
+        if goal is None or goal == v or not np.isfinite(self.tools.distance[v, goal]):
+            return 0
+        return int(self.tools.next_move[v, goal])
+
+    def act(self, view: AgentView, move: int, value_fn, rate=False) -> Any:
+        """(move, best look at the destination by ``value_fn``); stays if the move leaves no
+        look within the budget."""
+        region = self.model.region
+        for m in (move, 0) if move else (0,):
+            dest = int(region.neighbours[view.state.viewpoint, m])
+            look = self.choose_look(view, dest, value_fn(dest), rate)
+            if look is not None:
+                return self.tools.action(m, look)
+        return self.tools.action(0, 0)  # nothing fits: the env truncates this agent
+
+
+class RandomPolicy(_ModelPolicy):
+    """Uniform over valid actions (valid moves x all looks)."""
+
+    name = "random"
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        nb = self.model.region.neighbours
+        actions = {}
+        for agent, obs in observation.items():
+            v = self.tools.viewpoint_of(obs["vector"][:2])
+            moves = np.flatnonzero(nb[v] >= 0)
+            move = int(self.rng.choice(moves))
+            actions[agent] = self.tools.action(move, int(self.rng.integers(self.tools.n_looks)))
+        return actions, state
+
+
+class SweepPolicy(_ModelPolicy):
+    """Systematic coverage without beliefs: at each viewpoint of a boustrophedon tour of the
+    lattice, one look per pan (middle tilt, widest zoom, first recognizer), then on to the
+    next viewpoint of the tour along shortest free paths."""
+
+    name = "sweep"
+
+    def __init__(self, env) -> None:
+        super().__init__(env)
+        lat = self.model.region.lattice
+        order = sorted(range(len(lat)), key=lambda k: (lat[k][0], lat[k][1] * (-1) ** lat[k][0]))
+        self.tour = np.array(order)
+        det = self.model.detection
+        tilt = len(det.tilts) // 2
+        self.looks = [det.look_index(p, tilt, 0, 0) for p in range(len(det.pans))]
+        self._progress: dict[str, list[int]] = {}
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        if episode_start:
+            self._progress = {}
+        actions = {}
+        for agent, obs in observation.items():
+            view = self.tools.view(obs)
+            v = view.state.viewpoint
+            if agent not in self._progress:
+                self._progress[agent] = [int(np.flatnonzero(self.tour == v)[0]), 0]
+            prog = self._progress[agent]
+            goal = int(self.tour[prog[0]])
+            if v == goal and prog[1] >= len(self.looks):
+                prog[0], prog[1] = (prog[0] + 1) % len(self.tour), 0
+                goal = int(self.tour[prog[0]])
+            if v != goal:
+                move = self.step_towards(view, goal)
+                actions[agent] = self.tools.action(move, self.looks[0])
+                continue
+            actions[agent] = self.tools.action(0, self.looks[prog[1]])
+            prog[1] += 1
+        return actions, state
+
+
+class GreedyPolicy(_ModelPolicy):
+    """Where to look next by max P(f) on the agent's own belief (``rate=True``: P(f) / t(f),
+    Ye & Tsotsos' single-agent strategy). It moves when the best look here is worth less than
+    ``move_fraction`` x the best sensible probability S_prob elsewhere, to that position along
+    a shortest free path. With ``use_broadcasts`` the sensible probability leaves out cells a
+    teammate has examined; without (``independent``), teammates' broadcasts are ignored."""
+
+    name = "greedy"
+
+    def __init__(
+        self,
+        env,
+        rate: bool = False,
+        use_broadcasts: bool = True,
+        params: GreedyParams | None = None,
+    ) -> None:
+        super().__init__(env)
+        self.rate = rate
+        self.use_broadcasts = use_broadcasts
+        self.params = params or load_params("greedy", GreedyParams)
+        self._goals: dict[str, int] = {}
+
+    def destination_scores(self, view: AgentView) -> np.ndarray:
+        p = view.belief[:-1]
+        if self.use_broadcasts:
+            p = p * (view.examined == 0)
+        return self.tools.sensed @ p
+
+    def goal(self, agent: str, view: AgentView, best_here: float) -> int | None:
+        v = view.state.viewpoint
+        goal = self._goals.get(agent)
+        if goal is not None and goal != v:
+            return goal
+        scores = self.destination_scores(view)
+        scores[v] = -np.inf
+        g = int(np.argmax(scores))
+        if best_here < self.params.move_fraction * scores[g]:
+            self._goals[agent] = g
+            return g
+        self._goals.pop(agent, None)
+        return None
+
+    def look_value(self, view: AgentView, viewpoint: int) -> np.ndarray:
+        return self.look_scores(viewpoint, view.belief)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        if episode_start:
+            self._goals = {}
+        actions = {}
+        for agent, obs in observation.items():
+            view = self.tools.view(obs)
+            here = self.look_value(view, view.state.viewpoint).max()
+            move = self.step_towards(view, self.goal(agent, view, here))
+            actions[agent] = self.act(view, move, lambda d, v=view: self.look_value(v, d), self.rate)
+        return actions, state
+
+
+class PaperPolicy(GreedyPolicy):
+    """The paper's team heuristic. Where to look next: max w1 P(f) - w2 ES(f) (eq 5, 6).
+    Where to move next: max w1 S_prob(x, y) - w2 E_s(x, y) + w3 D(x, y) (eq 7, 8, 9), with
+    the distance weights w_ij learned across episodes by w_ij <- delta w_ij + (1 - delta)
+    l_ij / l_sum after each successful search (state saved and loaded as JSON)."""
+
+    name = "paper"
+    stateful = True
+
+    def __init__(self, env, params: PaperParams | None = None) -> None:
+        self.paper = params or load_params("paper", PaperParams)
+        super().__init__(env, params=GreedyParams(self.paper.move_fraction))
+        m = self.model.m
+        self.weights = {a: np.full(m - 1, 1.0 / (m - 1)) for a in env.possible_agents} if (
+            m > 1
+        ) else {a: np.zeros(0) for a in env.possible_agents}
+        self._omega: dict[int, sparse.csr_matrix] = {}
+
+    def _pattern(self, viewpoint: int) -> sparse.csr_matrix:
+        """0/1 pattern of Omega(f) for every look at ``viewpoint``."""
+        pat = self._omega.get(viewpoint)
+        if pat is None:
+            pat = self.model.detection.table(viewpoint).b.copy()
+            pat.data[:] = 1.0
+            self._omega[viewpoint] = pat
+        return pat
+
+    def look_value(self, view: AgentView, viewpoint: int) -> np.ndarray:
+        es = self._pattern(viewpoint) @ view.examined  # eq (6), all looks at once
+        return self.paper.w1 * self.look_scores(viewpoint, view.belief) - self.paper.w2 * es
+
+    def destination_scores(self, view: AgentView, agent: str | None = None) -> np.ndarray:
+        sensed = self.tools.sensed
+        s_prob = sensed @ view.belief[:-1]  # S_prob(x, y) of every viewpoint
+        e_s = sensed @ view.examined  # eq (7)
+        score = self.paper.w1 * s_prob - self.paper.w2 * e_s
+        if len(view.mates):
+            w = self.weights[agent] if agent else np.full(len(view.mates), 1 / len(view.mates))
+            score = score + self.paper.w3 * coordination(
+                self.tools.xy, self.tools.xy[view.mates], w
+            )  # eq (9)
+        return score
+
+    def goal(self, agent: str, view: AgentView, best_here: float) -> int | None:
+        v = view.state.viewpoint
+        goal = self._goals.get(agent)
+        if goal is not None and goal != v:
+            return goal
+        p_here = self.look_scores(v, view.belief).max()
+        s_prob = self.tools.sensed @ view.belief[:-1]
+        s_prob[v] = -np.inf
+        if p_here >= self.paper.move_fraction * s_prob.max():
+            self._goals.pop(agent, None)
+            return None
+        scores = self.destination_scores(view, agent)
+        scores[v] = -np.inf
+        g = int(np.argmax(scores))
+        self._goals[agent] = g
+        return g
+
+    def episode_end(self, observation: Observation, infos: dict[str, dict]) -> None:
+        found = any(i.get("found_by") for i in infos.values())
+        if not found or self.model.m < 2:
+            return
+        for agent, obs in observation.items():
+            view = self.tools.view(obs)
+            here = self.tools.xy[view.state.viewpoint]
+            dist = np.linalg.norm(self.tools.xy[view.mates] - here, axis=1)
+            self.weights[agent] = update_distance_weights(
+                self.weights[agent], dist, self.paper.delta
+            )
+
+    def save(self, path: str | Path) -> None:
+        data = {
+            "delta": self.paper.delta,
+            "params": asdict(self.paper),
+            "weights": {a: w.tolist() for a, w in self.weights.items()},
+        }
+        Path(path).write_text(json.dumps(data, indent=2))
+
+    def load(self, path: str | Path) -> None:
+        path = Path(path)
+        try:
+            data = json.loads(path.read_text())
+            weights = {a: np.asarray(w, dtype=np.float64) for a, w in data["weights"].items()}
+        except FileNotFoundError:
+            raise ValueError(f"distance-weight file {path} does not exist") from None
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"distance-weight file {path} is malformed: {exc}") from None
+        if set(weights) != set(self.weights):
+            raise ValueError(f"{path} has weights for {sorted(weights)}, expected {sorted(self.weights)}")
+        for a, w in weights.items():
+            if w.shape != self.weights[a].shape or np.any(w < 0) or abs(w.sum() - 1) > 1e-9:
+                raise ValueError(f"{path}: weights of {a} must be {self.model.m - 1} non-negative numbers summing to 1, got {w.tolist()}")
+        self.weights = weights
+
+
+class CentralPolicy(GreedyPolicy):
+    """The perfect-communication reference: one shared team-consistent belief (read from
+    ``env.state()``, the paper's global view), joint actions by sequential greedy over the
+    agents, each choosing on the belief updated by the looks chosen before it."""
+
+    name = "central"
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        if episode_start:
+            self._goals = {}
+        n = self.model.n
+        team = self.env.state()[: n + 1].astype(np.float64)
+        team /= team.sum()
+        actions = {}
+        for agent in sorted(observation):
+            view = self.tools.view(observation[agent])
+            view = AgentView(view.state, team, np.zeros(n), view.budget_left, view.mates)
+            here = self.look_scores(view.state.viewpoint, team).max()
+            move = self.step_towards(view, self.goal(agent, view, here))
+            action = self.act(view, move, lambda d, v=view: self.look_scores(d, v.belief))
+            actions[agent] = action
+            move, look = self._decode(action)
+            dest = int(self.model.region.neighbours[view.state.viewpoint, move])
+            dest = view.state.viewpoint if dest < 0 else dest
+            idx, val = self.model.detection.table(dest).row(look)
+            team = team.copy()
+            team[idx] *= 1.0 - val
+            team /= team.sum()
+        return actions, state
+
+    def destination_scores(self, view: AgentView) -> np.ndarray:
+        return self.tools.sensed @ view.belief[:-1]
+
+    def _decode(self, action) -> tuple[int, int]:
+        if self.env.action_encoding == "discrete":
+            return divmod(int(action), self.tools.n_looks)
+        return int(action[0]), self.model.detection.look_index(*(int(a) for a in action[1:]))
+
+
+class OraclePolicy(_ModelPolicy):
+    """Knows the hidden target cell (a reference, never a baseline): each agent heads for the
+    viewpoint and look with the best b(c*, f) / t(f) and repeats it. Its time to detection is
+    a practical lower bound."""
+
+    name = "oracle"
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        target = self.env.search.target
+        det, n = self.model.detection, self.model.n
+        actions = {}
+        for agent, obs in observation.items():
+            view = self.tools.view(obs)
+            v = view.state.viewpoint
+            if target >= n:
+                actions[agent] = self.tools.action(0, 0)
+                continue
+            best, goal = -1.0, v
+            for u in range(len(self.model.region.viewpoints)):
+                if not np.isfinite(self.tools.distance[v, u]):
+                    continue
+                col = det.table(u).b[:, target].toarray().ravel()
+                times, _ = self.feasible(view, u)
+                rate = float((col / times).max())
+                if rate > best:
+                    best, goal = rate, u
+            move = self.step_towards(view, goal)
+            actions[agent] = self.act(view, move, lambda d: det.table(d).b[:, target].toarray().ravel())
+        return actions, state
+
+
+POLICIES = {
+    "random": RandomPolicy,
+    "sweep": SweepPolicy,
+    "greedy": GreedyPolicy,
+    "greedy_rate": lambda env: GreedyPolicy(env, rate=True),
+    "independent": lambda env: GreedyPolicy(env, use_broadcasts=False),
+    "paper": PaperPolicy,
+    "central": CentralPolicy,
+    "oracle": OraclePolicy,
+}
+
+
+def make_policy(name: str, env) -> Policy:
+    """A policy by name (see ``POLICIES``)."""
+    if name not in POLICIES:
+        raise ValueError(f"unknown policy {name!r}; known: {sorted(POLICIES)}")
+    policy = POLICIES[name](env)
+    policy.name = name
+    return policy

@@ -1,0 +1,98 @@
+"""Benchmark policies against each other on paired, seeded episodes of object_search_v0.
+
+Example:
+    python evaluate.py --scenario office --policies random,sweep,greedy,independent,paper,central \
+        --episodes 200 --seed 0 --out results/office --baseline paper
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+
+def parse_args(argv: list[str]) -> argparse.Namespace:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--scenario", default="office", help="shipped scenario name or YAML path")
+    p.add_argument(
+        "--policies",
+        default="random,sweep,greedy,independent,paper,central",
+        help="comma-separated policy names",
+    )
+    p.add_argument("--episodes", type=int, default=200, help="paired episodes per policy")
+    p.add_argument("--seed", type=int, default=0, help="episode i uses seed + i")
+    p.add_argument("--out", default=None, help="directory for results.csv/json and the PNG")
+    p.add_argument("--baseline", default=None, help="policy for paired differences")
+    return p.parse_args(argv)
+
+
+def progress_bar(done: int, total: int, started: float) -> None:
+    if done != total and done % max(1, total // 50):
+        return
+    width = 30
+    filled = int(width * done / total)
+    rate = done / max(time.perf_counter() - started, 1e-9)
+    eta = (total - done) / rate if rate > 0 else 0.0
+    bar = "#" * filled + "-" * (width - filled)
+    print(f"\r[{bar}] {done}/{total} episodes, {eta:5.0f} s left", end="", file=sys.stderr)
+    if done == total:
+        print(file=sys.stderr)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(sys.argv[1:] if argv is None else argv)
+    from cosearch.agents.evaluation import (
+        evaluate,
+        format_table,
+        paired_differences,
+        summarize,
+        write_results,
+    )
+    from cosearch.agents.heuristics import POLICIES
+    from cosearch.envs import object_search_v0
+
+    names = [n.strip() for n in args.policies.split(",") if n.strip()]
+    unknown = [n for n in names if n not in POLICIES]
+    if unknown:
+        print(f"error: unknown policy {unknown[0]!r}; known: {sorted(POLICIES)}", file=sys.stderr)
+        return 2
+    if args.episodes <= 0:
+        print(f"error: --episodes must be > 0, got {args.episodes}", file=sys.stderr)
+        return 2
+    if args.baseline is not None and args.baseline not in names:
+        print(f"error: --baseline {args.baseline!r} is not in --policies {names}", file=sys.stderr)
+        return 2
+    try:
+        from cosearch import SearchModel, load_scenario
+
+        model = SearchModel(load_scenario(args.scenario))
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    started = time.perf_counter()
+    records, curves = evaluate(
+        lambda: object_search_v0.parallel_env(model),
+        {n: POLICIES[n] for n in names},
+        args.episodes,
+        args.seed,
+        progress=lambda d, t: progress_bar(d, t, started),
+    )
+    summary = summarize(records)
+    diffs = paired_differences(records, args.baseline) if args.baseline else None
+    print(
+        f"\n{args.scenario}: {args.episodes} paired episodes per policy, seeds "
+        f"{args.seed}..{args.seed + args.episodes - 1}, K = {model.scenario.budget} s "
+        "(time censored at K); mean [95 % CI]\n"
+    )
+    print(format_table(summary, diffs, args.baseline))
+    if args.out:
+        meta = vars(args) | {"budget": model.scenario.budget}
+        write_results(Path(args.out), records, curves, summary, diffs, model.scenario.budget, meta)
+        print(f"\nwrote {args.out}/results.csv, results.json, detection_curves.png")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
