@@ -23,10 +23,12 @@ test: lint
 	$(PY) -m pytest -q
 
 run: setup
-	$(PY) -m cosearch.demo
+	$(PY) evaluate.py --scenario office --episodes 20 --seed 0 --out results/office --baseline paper
 
 bench: setup
 	$(PY) benchmarks/bench_core.py
+	$(PY) -m pip install -q mpe2 "pettingzoo[sisl]"
+	$(PY) benchmarks/bench_env.py
 
 clean:
 	rm -rf $(VENV) build dist *.egg-info

@@ -72,9 +72,7 @@ class ModelTools:
         self.model: SearchModel = env.model
         region, det = self.model.region, self.model.detection
         if env.map_view != "3d":
-            raise ValueError(
-                f"heuristic policies read the 3d maps; got map_view={env.map_view!r}"
-            )
+            raise ValueError(f"heuristic policies read the 3d maps; got map_view={env.map_view!r}")
         self.n_looks = det.n_looks
         xy = env._vp_xy.astype(np.float64)
         self._xy_index = {tuple(np.float32(v) for v in row): k for k, row in enumerate(xy)}

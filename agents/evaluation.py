@@ -172,7 +172,14 @@ def paired_differences(
             continue
         out[name] = {
             metric: list(
-                mean_ci(np.array([getattr(a, metric) - getattr(b, metric) for a, b in zip(rows, base, strict=True)]))
+                mean_ci(
+                    np.array(
+                        [
+                            getattr(a, metric) - getattr(b, metric)
+                            for a, b in zip(rows, base, strict=True)
+                        ]
+                    )
+                )
             )
             for metric in METRICS
             if metric != "decisions_per_s"
@@ -235,6 +242,7 @@ def format_table(summary: dict, differences: dict | None, baseline: str | None) 
         ("messages", "messages", "{:.1f}"),
         ("decisions_per_s", "decisions/s", "{:.0f}"),
     ]
+
     def cell(v, fmt):
         m, lo, hi = v
         return f"{fmt.format(m)} [{fmt.format(lo)}, {fmt.format(hi)}]"
@@ -244,7 +252,9 @@ def format_table(summary: dict, differences: dict | None, baseline: str | None) 
     text = _grid(header, rows)
     if differences:
         header = [f"policy - {baseline}"] + [c[1] for c in cols[:-1]]
-        rows = [[name] + [cell(d[k], f) for k, _, f in cols[:-1]] for name, d in differences.items()]
+        rows = [
+            [name] + [cell(d[k], f) for k, _, f in cols[:-1]] for name, d in differences.items()
+        ]
         text += "\n\npaired differences (mean [95 % CI]):\n" + _grid(header, rows)
     return text
 

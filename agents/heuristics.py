@@ -20,6 +20,7 @@ from cosearch.team import coordination, update_distance_weights
 
 from .base import AgentView, ModelTools, Observation, Policy
 
+
 @dataclass(frozen=True)
 class GreedyParams:
     """move_fraction: move when the best look here is worth less than this fraction of the
@@ -132,8 +133,8 @@ class RandomPolicy(_ModelPolicy):
 
 class SweepPolicy(_ModelPolicy):
     """Systematic coverage without beliefs: at each viewpoint of a boustrophedon tour of the
-    lattice, one look per pan (middle tilt, widest zoom, first recognizer), then on to the
-    next viewpoint of the tour along shortest free paths."""
+    lattice, one look per (tilt, pan) with the widest zoom and the first recognizer, then on
+    to the next viewpoint of the tour along shortest free paths."""
 
     name = "sweep"
 
@@ -143,8 +144,9 @@ class SweepPolicy(_ModelPolicy):
         order = sorted(range(len(lat)), key=lambda k: (lat[k][0], lat[k][1] * (-1) ** lat[k][0]))
         self.tour = np.array(order)
         det = self.model.detection
-        tilt = len(det.tilts) // 2
-        self.looks = [det.look_index(p, tilt, 0, 0) for p in range(len(det.pans))]
+        self.looks = [
+            det.look_index(p, t, 0, 0) for t in range(len(det.tilts)) for p in range(len(det.pans))
+        ]
         self._progress: dict[str, list[int]] = {}
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
@@ -223,7 +225,9 @@ class GreedyPolicy(_ModelPolicy):
             view = self.tools.view(obs)
             here = self.look_value(view, view.state.viewpoint).max()
             move = self.step_towards(view, self.goal(agent, view, here))
-            actions[agent] = self.act(view, move, lambda d, v=view: self.look_value(v, d), self.rate)
+            actions[agent] = self.act(
+                view, move, lambda d, v=view: self.look_value(v, d), self.rate
+            )
         return actions, state
 
 
@@ -240,9 +244,11 @@ class PaperPolicy(GreedyPolicy):
         self.paper = params or load_params("paper", PaperParams)
         super().__init__(env, params=GreedyParams(self.paper.move_fraction))
         m = self.model.m
-        self.weights = {a: np.full(m - 1, 1.0 / (m - 1)) for a in env.possible_agents} if (
-            m > 1
-        ) else {a: np.zeros(0) for a in env.possible_agents}
+        self.weights = (
+            {a: np.full(m - 1, 1.0 / (m - 1)) for a in env.possible_agents}
+            if (m > 1)
+            else {a: np.zeros(0) for a in env.possible_agents}
+        )
         self._omega: dict[int, sparse.csr_matrix] = {}
 
     def _pattern(self, viewpoint: int) -> sparse.csr_matrix:
@@ -317,10 +323,15 @@ class PaperPolicy(GreedyPolicy):
         except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
             raise ValueError(f"distance-weight file {path} is malformed: {exc}") from None
         if set(weights) != set(self.weights):
-            raise ValueError(f"{path} has weights for {sorted(weights)}, expected {sorted(self.weights)}")
+            raise ValueError(
+                f"{path} has weights for {sorted(weights)}, expected {sorted(self.weights)}"
+            )
         for a, w in weights.items():
             if w.shape != self.weights[a].shape or np.any(w < 0) or abs(w.sum() - 1) > 1e-9:
-                raise ValueError(f"{path}: weights of {a} must be {self.model.m - 1} non-negative numbers summing to 1, got {w.tolist()}")
+                raise ValueError(
+                    f"{path}: weights of {a} must be {self.model.m - 1} non-negative numbers "
+                    f"summing to 1, got {w.tolist()}"
+                )
         self.weights = weights
 
 
@@ -390,7 +401,9 @@ class OraclePolicy(_ModelPolicy):
                 if rate > best:
                     best, goal = rate, u
             move = self.step_towards(view, goal)
-            actions[agent] = self.act(view, move, lambda d: det.table(d).b[:, target].toarray().ravel())
+            actions[agent] = self.act(
+                view, move, lambda d: det.table(d).b[:, target].toarray().ravel()
+            )
         return actions, state
 
 
