@@ -23,7 +23,7 @@ test: lint
 	$(PY) -m pytest -q
 
 run: setup
-	$(PY) evaluate.py --scenario office --episodes 20 --seed 0 --out results/office --baseline paper
+	$(PY) evaluate.py --scenario office --episodes 20 --seed 0 --out results/office --baseline random,paper
 
 bench: setup
 	$(PY) benchmarks/bench_core.py

@@ -24,7 +24,9 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--episodes", type=int, default=200, help="paired episodes per policy")
     p.add_argument("--seed", type=int, default=0, help="episode i uses seed + i")
     p.add_argument("--out", default=None, help="directory for results.csv/json and the PNG")
-    p.add_argument("--baseline", default=None, help="policy for paired differences")
+    p.add_argument(
+        "--baseline", default=None, help="comma-separated policies for paired differences"
+    )
     return p.parse_args(argv)
 
 
@@ -61,9 +63,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.episodes <= 0:
         print(f"error: --episodes must be > 0, got {args.episodes}", file=sys.stderr)
         return 2
-    if args.baseline is not None and args.baseline not in names:
-        print(f"error: --baseline {args.baseline!r} is not in --policies {names}", file=sys.stderr)
-        return 2
+    baselines = [b.strip() for b in (args.baseline or "").split(",") if b.strip()]
+    for b in baselines:
+        if b not in names:
+            print(f"error: --baseline {b!r} is not in --policies {names}", file=sys.stderr)
+            return 2
     try:
         from cosearch import SearchModel, load_scenario
 
@@ -80,13 +84,16 @@ def main(argv: list[str] | None = None) -> int:
         progress=lambda d, t: progress_bar(d, t, started),
     )
     summary = summarize(records)
-    diffs = paired_differences(records, args.baseline) if args.baseline else None
+    diffs = {b: paired_differences(records, b) for b in baselines}
     print(
         f"\n{args.scenario}: {args.episodes} paired episodes per policy, seeds "
         f"{args.seed}..{args.seed + args.episodes - 1}, K = {model.scenario.budget} s "
         "(time censored at K); mean [95 % CI]\n"
     )
-    print(format_table(summary, diffs, args.baseline))
+    print(format_table(summary))
+    for b, d in diffs.items():
+        print(f"\npaired differences, policy - {b} (mean [95 % CI]):")
+        print(format_table(d, differences=True))
     if args.out:
         meta = vars(args) | {"budget": model.scenario.budget}
         write_results(Path(args.out), records, curves, summary, diffs, model.scenario.budget, meta)

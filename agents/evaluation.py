@@ -232,7 +232,8 @@ def plot_curves(path: Path, curves: dict[str, np.ndarray], budget: float) -> Non
     plt.close(fig)
 
 
-def format_table(summary: dict, differences: dict | None, baseline: str | None) -> str:
+def format_table(summary: dict, differences: bool = False) -> str:
+    """An aligned text table of ``summarize`` (or ``paired_differences``) output."""
     cols = [
         ("success", "success", "{:.3f}"),
         ("time_to_detection", "time (s)", "{:.1f}"),
@@ -242,6 +243,8 @@ def format_table(summary: dict, differences: dict | None, baseline: str | None) 
         ("messages", "messages", "{:.1f}"),
         ("decisions_per_s", "decisions/s", "{:.0f}"),
     ]
+    if differences:
+        cols = cols[:-1]
 
     def cell(v, fmt):
         m, lo, hi = v
@@ -249,14 +252,7 @@ def format_table(summary: dict, differences: dict | None, baseline: str | None) 
 
     header = ["policy"] + [c[1] for c in cols]
     rows = [[name] + [cell(s[k], f) for k, _, f in cols] for name, s in summary.items()]
-    text = _grid(header, rows)
-    if differences:
-        header = [f"policy - {baseline}"] + [c[1] for c in cols[:-1]]
-        rows = [
-            [name] + [cell(d[k], f) for k, _, f in cols[:-1]] for name, d in differences.items()
-        ]
-        text += "\n\npaired differences (mean [95 % CI]):\n" + _grid(header, rows)
-    return text
+    return _grid(header, rows)
 
 
 def _grid(header: list[str], rows: list[list[str]]) -> str:

@@ -41,7 +41,7 @@ def test_writes_csv_json_png(tmp_path):
     assert "paired differences" in out.stdout and "greedy" in out.stdout
     data = json.loads((tmp_path / "results.json").read_text())
     assert set(data["summary"]) == {"random", "greedy"}
-    assert "greedy" in data["paired_differences"]
+    assert "greedy" in data["paired_differences"]["random"]
     rows = (tmp_path / "results.csv").read_text().strip().splitlines()
     assert len(rows) == 1 + 8
     assert (tmp_path / "detection_curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
