@@ -22,8 +22,15 @@ lint: setup
 test: lint
 	$(PY) -m pytest -q
 
+# The main job: a short default training on office, then the evaluation table with PPO
+# beside the heuristics.
+RUN_STEPS ?= 60000
 run: setup
-	$(PY) evaluate.py --scenario office --episodes 20 --seed 0 --out results/office --baseline random,paper
+	$(PY) train.py --config configs/train/office_ppo.yaml --total_timesteps $(RUN_STEPS) \
+		--run_name make_run
+	$(PY) evaluate.py --scenario office --episodes 20 --seed 0 --out results/office \
+		--policies random,sweep,greedy,independent,paper,central,ppo:runs/make_run/model.zip \
+		--baseline random,paper
 
 bench: setup
 	$(PY) benchmarks/bench_core.py

@@ -27,6 +27,9 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument(
         "--baseline", default=None, help="comma-separated policies for paired differences"
     )
+    p.add_argument(
+        "--fusion", default=None, help="JSON of learned fusion weights (train.py fusion)"
+    )
     return p.parse_args(argv)
 
 
@@ -43,6 +46,17 @@ def progress_bar(done: int, total: int, started: float) -> None:
         print(file=sys.stderr)
 
 
+def ppo_spec(path: str, model, common: dict):
+    """(factory, env kwargs) of a trained model; checks the file before any episode runs."""
+    from cosearch.agents.ppo import PPOPolicy, load_model, run_env_kwargs
+    from cosearch.envs import object_search_v0
+
+    load_model(path)  # a missing or corrupt file fails here, with a one-line message
+    kwargs = run_env_kwargs(path) | common
+    PPOPolicy(object_search_v0.parallel_env(model, **kwargs), path)  # spaces must match
+    return (lambda env: PPOPolicy(env, path)), kwargs
+
+
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
     from cosearch.agents.evaluation import (
@@ -56,9 +70,12 @@ def main(argv: list[str] | None = None) -> int:
     from cosearch.envs import object_search_v0
 
     names = [n.strip() for n in args.policies.split(",") if n.strip()]
-    unknown = [n for n in names if n not in POLICIES]
+    unknown = [n for n in names if n not in POLICIES and not n.startswith("ppo:")]
     if unknown:
-        print(f"error: unknown policy {unknown[0]!r}; known: {sorted(POLICIES)}", file=sys.stderr)
+        print(
+            f"error: unknown policy {unknown[0]!r}; known: {sorted(POLICIES)} or ppo:PATH",
+            file=sys.stderr,
+        )
         return 2
     if args.episodes <= 0:
         print(f"error: --episodes must be > 0, got {args.episodes}", file=sys.stderr)
@@ -72,13 +89,24 @@ def main(argv: list[str] | None = None) -> int:
         from cosearch import SearchModel, load_scenario
 
         model = SearchModel(load_scenario(args.scenario))
+        common = {}
+        if args.fusion:
+            from cosearch.agents.fusion import load_fusion_weights
+
+            common["fusion_weights"] = load_fusion_weights(args.fusion)
+        specs = {}
+        for n in names:
+            if n.startswith("ppo:"):
+                specs[n] = ppo_spec(n[4:], model, common)
+            else:
+                specs[n] = (POLICIES[n], common)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     started = time.perf_counter()
     records, curves = evaluate(
-        lambda: object_search_v0.parallel_env(model),
-        {n: POLICIES[n] for n in names},
+        lambda **kw: object_search_v0.parallel_env(model, **kw),
+        specs,
         args.episodes,
         args.seed,
         progress=lambda d, t: progress_bar(d, t, started),

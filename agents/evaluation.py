@@ -98,20 +98,26 @@ def run_episode(env, policy: Policy, seed: int, episode: int) -> tuple[EpisodeRe
 
 
 def evaluate(
-    make_env: Callable[[], object],
-    policies: dict[str, Callable[[object], Policy]],
+    make_env: Callable[..., object],
+    policies: dict[str, Callable[[object], Policy] | tuple[Callable, dict]],
     episodes: int,
     seed: int = 0,
     progress: Callable[[int, int], None] | None = None,
 ) -> tuple[dict[str, list[EpisodeRecord]], dict[str, np.ndarray]]:
-    """Run every policy on the same ``episodes`` seeded episodes."""
+    """Run every policy on the same ``episodes`` seeded episodes.
+
+    ``policies`` maps a name to a factory ``f(env) -> Policy``, or to ``(factory, kwargs)``
+    where ``kwargs`` go to ``make_env`` (a trained model's map view, say); the seeds, and so
+    the drawn priors, starts and targets, are the same whatever the env options.
+    """
     if episodes <= 0:
         raise ValueError(f"episodes must be > 0, got {episodes}")
     records: dict[str, list[EpisodeRecord]] = {}
     curves: dict[str, np.ndarray] = {}
     total, done = episodes * len(policies), 0
-    for name, factory in policies.items():
-        env = make_env()
+    for name, spec in policies.items():
+        factory, kwargs = spec if isinstance(spec, tuple) else (spec, {})
+        env = make_env(**kwargs)
         policy = factory(env)
         policy.name = name
         rows, cs = [], []

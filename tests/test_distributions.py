@@ -50,6 +50,9 @@ def test_prior_mixture_and_reliability_extremes(furnished):
     np.testing.assert_allclose(exact[:-1], truth[:-1] / 0.9 * 0.7)
     fooled = make_prior(truth, wrong, reliability=0.0, p_out=0.3)
     np.testing.assert_allclose(fooled[:-1], wrong / wrong.sum() * 0.7)
+    # the misleading map lives on resting cells only, and ignores their truth weights
+    surface = surface_cells(r, weights)
+    assert wrong[surface == 0].sum() == 0 and wrong.max() == pytest.approx(1.0)
     half = make_prior(truth, wrong, reliability=0.5, p_out=0.3)
     np.testing.assert_allclose(half, 0.5 * exact + 0.5 * fooled)
     with pytest.raises(ValueError, match="reliability"):

@@ -55,28 +55,29 @@ def uniform_prior(region: Region, p_out: float = 0.5) -> np.ndarray:
 def misleading_distribution(
     region: Region, surface: np.ndarray, rng: np.random.Generator, spots: int = 3
 ) -> np.ndarray:
-    """A wrong but plausible belief over the cells: the ``surface`` weights (from
-    :func:`surface_cells`) concentrated near ``spots`` random surface cells (a Gaussian of
-    1 m), with no c_out entry (length n)."""
+    """A wrong but plausible belief over the cells: on the cells where a target can rest
+    (``surface`` > 0, from :func:`surface_cells`), a Gaussian of 0.5 m around each of
+    ``spots`` such cells drawn at random, ignoring where the truth puts its mass; no c_out
+    entry (length n)."""
     cand = np.flatnonzero(surface)
     out = np.zeros(region.n)
-    out[cand] = misleading_weights(region.cell_centres()[cand], surface[cand], rng, spots)
+    out[cand] = misleading_weights(region.cell_centres()[cand], rng, spots)
     return out
 
 
 def misleading_weights(
-    centres: np.ndarray, weights: np.ndarray, rng: np.random.Generator, spots: int = 3
+    centres: np.ndarray, rng: np.random.Generator, spots: int = 3, width: float = 0.5
 ) -> np.ndarray:
-    """:func:`misleading_distribution` restricted to the k surface cells with ``centres``
-    (k, 3) and ``weights`` (k,): the weights times a Gaussian of 1 m around ``spots`` of
-    them drawn at random."""
+    """:func:`misleading_distribution` on the k resting cells with ``centres`` (k, 3): the
+    largest of ``spots`` Gaussians of standard deviation ``width`` metres centred on cells
+    drawn at random."""
     k = len(centres)
     picks = centres[rng.choice(k, size=min(spots, k), replace=False)]
     x, y, z = np.asarray(centres, dtype=np.float64).T
     d2 = np.full(k, np.inf)
     for px, py, pz in picks:  # per axis: ~5x faster than broadcasting (k, spots, 3)
         np.minimum(d2, (x - px) ** 2 + (y - py) ** 2 + (z - pz) ** 2, out=d2)
-    return weights * np.exp(-d2 / 2.0)
+    return np.exp(-d2 / (2.0 * width * width))
 
 
 def make_prior(

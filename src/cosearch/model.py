@@ -96,9 +96,8 @@ class SearchModel:
     def sample_episode(self, rng: np.random.Generator) -> Episode:
         """Priors of the stated reliabilities, start viewpoints and the hidden target."""
         priors = np.zeros((self.m, self.n + 1))
-        surface = self.surface[self._support[:-1]]
         for k, p in enumerate(self.scenario.agents.priors):
-            wrong = misleading_weights(self._support_centres, surface, rng)
+            wrong = misleading_weights(self._support_centres, rng)
             priors[k, self._support] = make_prior(
                 self._truth_support, wrong, p.reliability, p.p_out
             )

@@ -1,0 +1,87 @@
+"""The paper's training of the fusion weights w_k of the common initial distribution.
+
+Each training set draws a scenario episode and runs m team searches, case k using agent k's
+prior alone as the common initial distribution (no weighted sum); the same seed gives every
+case the same priors, starts and target. Agent k wins the set when its case finds the target
+soonest (a tie splits the win). After Q sets, w_k = wins_k / Q. A set in which no case finds
+the target has no winner and is replaced by a fresh draw (up to 10 Q draws).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from cosearch import SearchModel, load_scenario
+
+from .evaluation import run_episode
+from .heuristics import POLICIES
+
+
+def train_fusion_weights(
+    scenario: str,
+    sets: int,
+    policy: str = "paper",
+    seed: int = 0,
+    progress: Callable[[int, int], None] | None = None,
+) -> dict:
+    if sets <= 0:
+        raise ValueError(f"sets must be > 0, got {sets}")
+    if policy not in POLICIES:
+        raise ValueError(f"unknown policy {policy!r}; known: {sorted(POLICIES)}")
+    from cosearch.envs import object_search_v0
+
+    model = SearchModel(load_scenario(scenario))
+    m = model.m
+    envs = [object_search_v0.parallel_env(model, fusion_weights=np.eye(m)[k]) for k in range(m)]
+    policies = [POLICIES[policy](env) for env in envs]
+    wins = np.zeros(m)
+    decided = draws = 0
+    while decided < sets and draws < 10 * sets:
+        times = []
+        for k in range(m):
+            record, _ = run_episode(envs[k], policies[k], seed + draws, draws)
+            times.append(record.time_to_detection if record.success else np.inf)
+        draws += 1
+        best = min(times)
+        if not np.isfinite(best):
+            continue
+        winners = [k for k in range(m) if times[k] == best]
+        wins[winners] += 1.0 / len(winners)
+        decided += 1
+        if progress:
+            progress(decided, sets)
+    if decided == 0:
+        raise ValueError(f"no case found the target in {draws} draws; no weights learned")
+    return {
+        "scenario": scenario,
+        "policy": policy,
+        "sets": decided,
+        "draws": draws,
+        "seed": seed,
+        "wins": wins.tolist(),
+        "weights": (wins / decided).tolist(),
+    }
+
+
+def save_fusion_weights(result: dict, path: str | Path) -> None:
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(json.dumps(result, indent=2))
+
+
+def load_fusion_weights(path: str | Path) -> list[float]:
+    """The weights of a fusion JSON; a missing, corrupt or invalid file raises ValueError."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+        w = np.asarray(data["weights"], dtype=np.float64)
+    except FileNotFoundError:
+        raise ValueError(f"fusion weights file {path} does not exist") from None
+    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+        raise ValueError(f"fusion weights file {path} is malformed: {exc}") from None
+    if w.ndim != 1 or np.any(w < 0) or abs(w.sum() - 1.0) > 1e-9:
+        raise ValueError(f"fusion weights in {path} must be >= 0 and sum to 1, got {w.tolist()}")
+    return w.tolist()

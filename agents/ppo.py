@@ -1,0 +1,363 @@
+"""PPO with parameters shared across agents (Stable-Baselines3), its config, and the policy
+wrapper that lets evaluate.py load a trained model like any other policy."""
+
+from __future__ import annotations
+
+import ast
+import inspect
+import sys
+import time
+import zipfile
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from cosearch.scenario import ScenarioError
+
+from .base import Policy
+
+ALGOS = ("ppo", "maskable_ppo")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """PPO training on object_search_v0; every field is also a ``train.py`` flag."""
+
+    scenario: str = "office"
+    """shipped scenario name or YAML path"""
+    algo: str = "maskable_ppo"
+    """ppo (SB3) or maskable_ppo (sb3-contrib, uses the action masks)"""
+    total_timesteps: int = 200_000
+    """agent-steps to train for (each env step gives m of them)"""
+    seed: int = 0
+    """seed of the env copies (copy k gets seed + k * m) and of torch"""
+    n_copies: int = 4
+    """independent env copies; each contributes m agent slots"""
+    map_view: str = "2d"
+    """2d (Conv2d over (3, ny, nx)) or 3d (Conv3d over (3, nz, ny, nx))"""
+    action_encoding: str = "discrete"
+    """discrete or multidiscrete"""
+    reward: str = "anytime"
+    """anytime, p_detect or sparse"""
+    fusion: str = ""
+    """JSON of learned fusion weights for the common prior (empty: uniform)"""
+    n_steps: int = 128
+    """rollout length per slot"""
+    batch_size: int = 256
+    """minibatch size"""
+    n_epochs: int = 4
+    """epochs per update"""
+    learning_rate: float = 3e-4
+    """Adam step size"""
+    gamma: float = 0.99
+    """discount"""
+    gae_lambda: float = 0.95
+    """GAE lambda"""
+    clip_range: float = 0.2
+    """PPO clip range"""
+    ent_coef: float = 0.01
+    """entropy bonus"""
+    features_dim: int = 128
+    """width of the joint map + vector features"""
+    cnn_channels: tuple[int, ...] = (16, 32)
+    """channels of the convolution layers"""
+    checkpoint_every: int = 50_000
+    """agent-steps between checkpoints"""
+    run_dir: str = "runs"
+    """parent directory of the run directories"""
+    run_name: str = ""
+    """name of the run directory (empty: {scenario}__{algo}__{seed}__{time})"""
+    threads: int = 1
+    """torch threads (two threads were ~30x slower on a busy 2-core machine)"""
+    resume: str = ""
+    """checkpoint .zip to continue from (empty: start fresh)"""
+
+    def __post_init__(self) -> None:
+        checks = {
+            "algo": self.algo in ALGOS,
+            "total_timesteps": self.total_timesteps > 0,
+            "n_copies": self.n_copies >= 1,
+            "map_view": self.map_view in ("2d", "3d"),
+            "action_encoding": self.action_encoding in ("discrete", "multidiscrete"),
+            "reward": self.reward in ("anytime", "p_detect", "sparse"),
+            "n_steps": self.n_steps >= 2,
+            "batch_size": self.batch_size >= 2,
+            "n_epochs": self.n_epochs >= 1,
+            "learning_rate": self.learning_rate > 0,
+            "gamma": 0 < self.gamma <= 1,
+            "gae_lambda": 0 <= self.gae_lambda <= 1,
+            "clip_range": self.clip_range > 0,
+            "ent_coef": self.ent_coef >= 0,
+            "features_dim": self.features_dim >= 1,
+            "cnn_channels": len(self.cnn_channels) >= 1 and min(self.cnn_channels) >= 1,
+            "checkpoint_every": self.checkpoint_every >= 1,
+            "threads": self.threads >= 1,
+        }
+        bad = [k for k, ok in checks.items() if not ok]
+        if bad:
+            raise ScenarioError(f"bad training config value {bad[0]}={getattr(self, bad[0])!r}")
+
+    @classmethod
+    def from_mapping(cls, data: dict, source: str = "config") -> TrainConfig:
+        known = {f.name: f for f in fields(cls)}
+        unknown = sorted(set(data) - set(known))
+        if unknown:
+            raise ScenarioError(f"unknown key {unknown[0]!r} in {source} (known: {sorted(known)})")
+        values = {}
+        for k, v in data.items():
+            default = known[k].default
+            if isinstance(default, tuple):
+                if not isinstance(v, list | tuple) or not all(isinstance(x, int) for x in v):
+                    raise ScenarioError(f"{k} in {source} must be a list of integers, got {v!r}")
+                v = tuple(v)
+            elif isinstance(default, bool) or not isinstance(v, type(default)):
+                if isinstance(default, float) and isinstance(v, int) and not isinstance(v, bool):
+                    v = float(v)
+                else:
+                    raise ScenarioError(
+                        f"{k} in {source} must be {type(default).__name__}, got {v!r}"
+                    )
+            values[k] = v
+        return cls(**values)
+
+    @classmethod
+    def load(cls, path: str | Path) -> TrainConfig:
+        path = Path(path)
+        try:
+            data = yaml.safe_load(path.read_text()) or {}
+        except OSError as exc:
+            raise ScenarioError(f"cannot read training config {path}: {exc.strerror}") from None
+        except yaml.YAMLError as exc:
+            mark = getattr(exc, "problem_mark", None)
+            where = f"{path}:{mark.line + 1}" if mark else str(path)
+            raise ScenarioError(f"YAML error in {where}: {getattr(exc, 'problem', exc)}") from None
+        if not isinstance(data, dict):
+            raise ScenarioError(f"training config {path} must hold a mapping")
+        return cls.from_mapping(data, str(path))
+
+
+def field_docs(cls=TrainConfig) -> dict[str, str]:
+    """The attribute docstrings of a dataclass (the string right after each field)."""
+    tree = ast.parse(inspect.getsource(cls))
+    body = tree.body[0].body
+    docs = {}
+    for a, b in zip(body, body[1:], strict=False):
+        if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr):
+            if isinstance(b.value, ast.Constant) and isinstance(b.value.value, str):
+                docs[a.target.id] = b.value.value
+    return docs
+
+
+def env_kwargs(config: TrainConfig) -> dict[str, Any]:
+    kwargs = {
+        "map_view": config.map_view,
+        "action_encoding": config.action_encoding,
+        "reward": config.reward,
+    }
+    if config.fusion:
+        from .fusion import load_fusion_weights
+
+        kwargs["fusion_weights"] = load_fusion_weights(config.fusion)
+    return kwargs
+
+
+def _algo_class(name: str):
+    if name == "ppo":
+        from stable_baselines3 import PPO
+
+        return PPO
+    from sb3_contrib import MaskablePPO
+
+    return MaskablePPO
+
+
+def train(config: TrainConfig, log=print) -> Path:
+    """Train; returns the run directory holding config.yaml, tb/, checkpoints/, model.zip."""
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+
+    from cosearch import SearchModel, load_scenario
+    from cosearch.envs import object_search_v0
+
+    from .networks import MapFeatures
+    from .sb3_env import SharedParameterVecEnv
+
+    torch.set_num_threads(config.threads)
+    torch.manual_seed(config.seed)
+    model_data = SearchModel(load_scenario(config.scenario))
+    kwargs = env_kwargs(config)
+    venv = SharedParameterVecEnv(
+        lambda: object_search_v0.parallel_env(model_data, **kwargs), config.n_copies, config.seed
+    )
+    if config.resume:
+        resume = Path(config.resume)
+        run = resume.parent.parent if resume.parent.name == "checkpoints" else resume.parent
+    else:
+        name = Path(config.scenario).stem
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        auto = f"{name}__{config.algo}__{config.seed}__{stamp}"
+        run = Path(config.run_dir) / (config.run_name or auto)
+    (run / "checkpoints").mkdir(parents=True, exist_ok=True)
+    (run / "config.yaml").write_text(yaml.safe_dump(_plain(asdict(config)), sort_keys=False))
+    Algo = _algo_class(config.algo)
+    if config.resume:
+        model = load_model(config.resume, config.algo, env=venv)
+    else:
+        model = Algo(
+            "MultiInputPolicy",
+            venv,
+            n_steps=config.n_steps,
+            batch_size=config.batch_size,
+            n_epochs=config.n_epochs,
+            learning_rate=config.learning_rate,
+            gamma=config.gamma,
+            gae_lambda=config.gae_lambda,
+            clip_range=config.clip_range,
+            ent_coef=config.ent_coef,
+            seed=config.seed,
+            tensorboard_log=str(run / "tb"),
+            policy_kwargs={
+                "features_extractor_class": MapFeatures,
+                "features_extractor_kwargs": {
+                    "features_dim": config.features_dim,
+                    "channels": tuple(config.cnn_channels),
+                },
+                "normalize_images": False,
+            },
+            verbose=0,
+        )
+
+    class Progress(BaseCallback):
+        """Progress on the terminal, and time to detection into TensorBoard."""
+
+        def _on_training_start(self) -> None:
+            self.t0 = time.perf_counter()
+            self.start_steps = self.num_timesteps
+            self.last = -1
+            self.times: list[float] = []
+
+        def _on_step(self) -> bool:
+            for info, done in zip(self.locals["infos"], self.locals["dones"], strict=True):
+                if done and "episode" in info:
+                    found = info.get("found_time")
+                    self.times.append(found if found is not None else model_data.scenario.budget)
+            if len(self.times) >= 20:
+                self.logger.record("rollout/time_to_detection", float(np.mean(self.times)))
+                self.times = []
+            pct = int(100 * (self.num_timesteps - self.start_steps) / config.total_timesteps)
+            if pct != self.last:
+                self.last = pct
+                rate = (self.num_timesteps - self.start_steps) / (time.perf_counter() - self.t0)
+                print(f"\rtraining {pct:3d}%  {rate:6.0f} agent-steps/s", end="", file=sys.stderr)
+            return True
+
+    progress = Progress()
+    checkpoints = CheckpointCallback(
+        max(1, config.checkpoint_every // venv.num_envs), str(run / "checkpoints"), "model"
+    )
+    t0 = time.perf_counter()
+    start = model.num_timesteps
+    model.learn(
+        config.total_timesteps,
+        callback=[progress, checkpoints],
+        reset_num_timesteps=not config.resume,
+        tb_log_name="ppo",
+    )
+    wall = time.perf_counter() - t0
+    print(file=sys.stderr)
+    model.save(run / "model.zip")
+    steps = model.num_timesteps - start
+    log(
+        f"trained {steps} agent-steps in {wall:.0f} s: {steps / wall:.0f} agent-steps/s, "
+        f"{steps / wall / model_data.m:.0f} env-steps/s ({model_data.m} agents, "
+        f"{config.n_copies} env copies); run directory {run}"
+    )
+    venv.close()
+    return run
+
+
+def _plain(value):
+    return list(value) if isinstance(value, tuple) else value
+
+
+def load_model(path: str | Path, algo: str | None = None, env=None):
+    """Load a saved SB3 model; a missing or corrupt file raises a one-line ValueError."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"model file {path} does not exist")
+    if not zipfile.is_zipfile(path):
+        raise ValueError(f"model file {path} is not an SB3 .zip (corrupt or wrong file)")
+    algo = algo or _run_algo(path)
+    try:
+        return _algo_class(algo).load(path, env=env, device="cpu")
+    except Exception as exc:  # SB3 raises many kinds on a damaged archive
+        raise ValueError(
+            f"model file {path} cannot be loaded: {type(exc).__name__}: {exc}"
+        ) from None
+
+
+def _run_algo(path: Path) -> str:
+    for cfg in (path.parent / "config.yaml", path.parent.parent / "config.yaml"):
+        if cfg.is_file():
+            algo = (yaml.safe_load(cfg.read_text()) or {}).get("algo")
+            if algo in ALGOS:
+                return algo
+    return "maskable_ppo"
+
+
+def run_env_kwargs(path: str | Path) -> dict[str, Any]:
+    """The env options a saved model was trained with (from its run's config.yaml)."""
+    path = Path(path)
+    for cfg in (path.parent / "config.yaml", path.parent.parent / "config.yaml"):
+        if cfg.is_file():
+            data = yaml.safe_load(cfg.read_text()) or {}
+            return env_kwargs(TrainConfig.from_mapping(data, str(cfg)))
+    return {}
+
+
+class PPOPolicy(Policy):
+    """A trained SB3 model behind the common interface: one batched forward pass over the
+    live agents' observations (shared parameters), with action masks for MaskablePPO."""
+
+    name = "ppo"
+
+    def __init__(self, env, path: str | Path) -> None:
+        super().__init__(env)
+        import torch
+
+        torch.set_num_threads(1)
+        self.model = load_model(path)
+        self.masked = type(self.model).__name__ == "MaskablePPO"
+        expected = env.observation_space(env.possible_agents[0])
+        have = self.model.observation_space
+        for key, space in have.spaces.items():
+            if key not in expected.spaces or expected[key].shape != space.shape:
+                raise ValueError(
+                    f"model {path} expects observation {key!r} of shape {space.shape}; the env "
+                    f"gives {expected.spaces.get(key)} (map_view or scenario differ)"
+                )
+        if self.model.action_space != env.action_space(env.possible_agents[0]):
+            raise ValueError(
+                f"model {path} acts in {self.model.action_space}, the env in "
+                f"{env.action_space(env.possible_agents[0])}"
+            )
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        agents = list(observation)
+        keys = list(self.model.observation_space.spaces)
+        batch = {k: np.stack([observation[a][k] for a in agents]) for k in keys}
+        kwargs = {}
+        if self.masked:
+            if "action_mask" in observation[agents[0]]:
+                masks = np.stack([observation[a]["action_mask"] for a in agents]).astype(bool)
+            else:
+                masks = None
+            kwargs["action_masks"] = masks
+        actions, _ = self.model.predict(batch, deterministic=deterministic, **kwargs)
+        out = {}
+        for a, act in zip(agents, actions, strict=True):
+            out[a] = int(act) if np.ndim(act) == 0 else np.asarray(act, dtype=np.int64)
+        return out, state

@@ -1,0 +1,189 @@
+"""A Stable-Baselines3 VecEnv over object_search_v0 with one slot per agent (shared parameters).
+
+``SharedParameterVecEnv(make_env, n_copies)`` runs ``n_copies`` independent ParallelEnvs of
+m agents each; slot ``k * m + j`` is agent j of copy k. It replaces SuperSuit's
+``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1`` + ``black_death_v3`` and avoids
+their known faults (supersuit 3.11.0 with SB3 2.9.2):
+
+- the done flag of a slot comes at the agent's own last step (not one step late), and Dict
+  observation spaces are supported;
+- a truncation (budget used up) sets ``info["TimeLimit.truncated"] = True`` with the
+  ``terminal_observation``, so SB3 bootstraps the value instead of treating it as terminal;
+- every copy is its own env with its own RNG, seeded ``seed + k`` (no shared state);
+- single process, so reset infos are plain per-slot dicts (``reset_infos``);
+- ``seed``, ``env_method``, ``get_attr``, ``set_attr`` work, and ``action_masks`` serves
+  sb3-contrib's MaskablePPO.
+
+An agent that finishes before its teammates waits: until the copy's episode ends its slot
+returns a zero observation with reward 0 and an all-valid mask; when the copy resets, that
+waiting stretch ends with ``done=True`` (no ``"episode"`` info), so no transition ever
+crosses from one real episode into the next.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv
+
+MASK_KEY = "action_mask"
+
+
+class SharedParameterVecEnv(VecEnv):
+    def __init__(self, make_env: Callable[[], Any], n_copies: int, seed: int | None = None):
+        if n_copies < 1:
+            raise ValueError(f"n_copies must be >= 1, got {n_copies}")
+        self.envs = [make_env() for _ in range(n_copies)]
+        first = self.envs[0]
+        self.agent_names = list(first.possible_agents)
+        self.m = len(self.agent_names)
+        full = first.observation_space(self.agent_names[0])
+        obs_space = spaces.Dict({k: v for k, v in full.spaces.items() if k != MASK_KEY})
+        act_space = first.action_space(self.agent_names[0])
+        super().__init__(n_copies * self.m, obs_space, act_space)
+        self._zero = {k: np.zeros(s.shape, s.dtype) for k, s in obs_space.spaces.items()}
+        if isinstance(act_space, spaces.Discrete):
+            self._all_valid = np.ones(act_space.n, dtype=bool)
+        else:
+            self._all_valid = np.ones(int(np.sum(act_space.nvec)), dtype=bool)
+        self._obs = [dict(self._zero) for _ in range(self.num_envs)]
+        self._masks = [self._all_valid for _ in range(self.num_envs)]
+        self._waiting = np.zeros(self.num_envs, dtype=bool)
+        self._returns = np.zeros(self.num_envs)
+        self._lengths = np.zeros(self.num_envs, dtype=np.int64)
+        self._actions: np.ndarray | None = None
+        if seed is not None:
+            self.seed(seed)
+
+    # -- helpers ---------------------------------------------------------------------------
+
+    def _slot_obs(self, obs: dict) -> dict:
+        return {k: v for k, v in obs.items() if k != MASK_KEY}
+
+    def _slot_mask(self, obs: dict, info: dict) -> np.ndarray:
+        if MASK_KEY in obs:
+            return obs[MASK_KEY].astype(bool)
+        if MASK_KEY in info:
+            return np.concatenate(info[MASK_KEY]).astype(bool)
+        return self._all_valid
+
+    def _stack(self) -> dict[str, np.ndarray]:
+        return {k: np.stack([o[k] for o in self._obs]) for k in self._zero}
+
+    def _reset_copy(self, k: int, seed: int | None = None, options=None) -> list[dict]:
+        obs, infos = self.envs[k].reset(seed=seed, options=options)
+        out = []
+        for j, a in enumerate(self.agent_names):
+            slot = k * self.m + j
+            self._obs[slot] = self._slot_obs(obs[a])
+            self._masks[slot] = self._slot_mask(obs[a], infos[a])
+            self._waiting[slot] = False
+            self._returns[slot] = 0.0
+            self._lengths[slot] = 0
+            out.append({key: v for key, v in infos[a].items() if key != MASK_KEY})
+        return out
+
+    # -- VecEnv API ------------------------------------------------------------------------
+
+    def reset(self):
+        self.reset_infos = []
+        for k in range(len(self.envs)):
+            seed = self._seeds[k * self.m] if self._seeds else None
+            options = self._options[k * self.m] if self._options else None
+            self.reset_infos.extend(self._reset_copy(k, seed, options or None))
+        self._reset_seeds()
+        self._reset_options()
+        return self._stack()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions)
+
+    def step_wait(self):
+        rewards = np.zeros(self.num_envs, dtype=np.float32)
+        dones = np.zeros(self.num_envs, dtype=bool)
+        infos: list[dict] = [{} for _ in range(self.num_envs)]
+        for k, env in enumerate(self.envs):
+            base = k * self.m
+            live = set(env.agents)
+            acts = {}
+            for j, a in enumerate(self.agent_names):
+                if a in live:
+                    act = self._actions[base + j]
+                    acts[a] = int(act) if np.ndim(act) == 0 else np.asarray(act, dtype=np.int64)
+            obs, rew, term, trunc, inf = env.step(acts)
+            for j, a in enumerate(self.agent_names):
+                slot = base + j
+                if a not in obs:
+                    continue  # waiting since an earlier step
+                r = float(rew[a])
+                rewards[slot] = r
+                self._returns[slot] += r
+                self._lengths[slot] += 1
+                info = {key: v for key, v in inf[a].items() if key != MASK_KEY}
+                if term[a] or trunc[a]:
+                    dones[slot] = True
+                    info["terminal_observation"] = self._slot_obs(obs[a])
+                    info["TimeLimit.truncated"] = bool(trunc[a] and not term[a])
+                    info["is_success"] = info.get("found_by") is not None
+                    info["episode"] = {
+                        "r": float(self._returns[slot]),
+                        "l": int(self._lengths[slot]),
+                    }
+                    self._obs[slot] = dict(self._zero)
+                    self._masks[slot] = self._all_valid
+                    self._waiting[slot] = True
+                else:
+                    self._obs[slot] = self._slot_obs(obs[a])
+                    self._masks[slot] = self._slot_mask(obs[a], inf[a])
+                infos[slot] = info
+            if not env.agents:
+                waited = [
+                    base + j
+                    for j, a in enumerate(self.agent_names)
+                    if a not in obs and self._waiting[base + j]
+                ]
+                for slot in waited:  # close the waiting stretch before the next episode
+                    dones[slot] = True
+                    infos[slot] = {
+                        "terminal_observation": dict(self._zero),
+                        "TimeLimit.truncated": False,
+                    }
+                self._reset_copy(k)
+        return self._stack(), rewards, dones, infos
+
+    def action_masks(self) -> np.ndarray:
+        return np.stack(self._masks)
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+
+    def _slots(self, indices) -> list[int]:
+        return list(self._get_indices(indices))
+
+    def has_attr(self, attr_name: str) -> bool:
+        return attr_name == "action_masks" or hasattr(self.envs[0], attr_name)
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        return [getattr(self.envs[i // self.m], attr_name) for i in self._slots(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        for k in sorted({i // self.m for i in self._slots(indices)}):
+            setattr(self.envs[k], attr_name, value)
+
+    def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list[Any]:
+        if method_name == "action_masks":
+            return [self._masks[i] for i in self._slots(indices)]
+        return [
+            getattr(self.envs[i // self.m], method_name)(*args, **kwargs)
+            for i in self._slots(indices)
+        ]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False for _ in self._slots(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        return [env.render() for env in self.envs]

@@ -1,0 +1,129 @@
+"""train.py: the config, PPO on tiny, resuming, model files, and the fusion weights."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from cosearch import ScenarioError
+from cosearch.agents.evaluation import evaluate, paired_differences
+from cosearch.agents.fusion import load_fusion_weights, train_fusion_weights
+from cosearch.agents.heuristics import POLICIES
+from cosearch.agents.ppo import PPOPolicy, TrainConfig, field_docs, load_model, train
+from cosearch.envs import object_search_v0
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+import train as train_cli  # noqa: E402
+
+
+def test_config_validates_and_documents_every_field(tmp_path):
+    docs = field_docs()
+    assert set(docs) == set(TrainConfig.__dataclass_fields__)
+    with pytest.raises(ScenarioError, match="unknown key 'learning_rat'"):
+        TrainConfig.from_mapping({"learning_rat": 0.1})
+    with pytest.raises(ScenarioError, match="bad training config value gamma=1.5"):
+        TrainConfig(gamma=1.5)
+    with pytest.raises(ScenarioError, match="algo"):
+        TrainConfig(algo="dqn")
+    with pytest.raises(ScenarioError, match="n_steps in x must be int, got 'many'"):
+        TrainConfig.from_mapping({"n_steps": "many"}, "x")
+    path = tmp_path / "c.yaml"
+    path.write_text("scenario: tiny\ncnn_channels: [8]\n")
+    cfg = train_cli.parse_train(["--config", str(path), "--total_timesteps", "64"])
+    assert cfg.scenario == "tiny" and cfg.cnn_channels == (8,) and cfg.total_timesteps == 64
+    shipped = TrainConfig.load(ROOT / "configs" / "train" / "office_ppo.yaml")
+    assert shipped.scenario == "office"
+
+
+def test_model_file_errors_are_one_line(tmp_path):
+    with pytest.raises(ValueError, match="does not exist"):
+        load_model(tmp_path / "none.zip")
+    bad = tmp_path / "bad.zip"
+    bad.write_bytes(b"garbage")
+    with pytest.raises(ValueError, match="not an SB3 .zip"):
+        load_model(bad)
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "evaluate.py"), "--scenario", "tiny", "--policies",
+         f"random,ppo:{bad}", "--episodes", "2"],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert out.returncode == 2
+    assert out.stderr.strip().count("\n") == 0 and "not an SB3 .zip" in out.stderr
+
+
+@pytest.mark.slow
+def test_ppo_learns_on_tiny_and_beats_random(tmp_path):
+    config = TrainConfig(
+        scenario="tiny", total_timesteps=40_000, n_steps=128, batch_size=256,
+        map_view="3d", checkpoint_every=20_000, run_dir=str(tmp_path),
+    )  # fmt: skip
+    run = train(config, log=lambda *_: None)
+    for name in ("config.yaml", "model.zip"):
+        assert (run / name).is_file()
+    assert list((run / "checkpoints").glob("model_*_steps.zip"))
+    assert any((run / "tb").rglob("events.out.tfevents.*"))
+    assert yaml.safe_load((run / "config.yaml").read_text())["total_timesteps"] == 40_000
+    path = run / "model.zip"
+    records, _ = evaluate(
+        lambda **kw: object_search_v0.parallel_env("tiny", **kw),
+        {
+            "random": POLICIES["random"],
+            "ppo": ((lambda env: PPOPolicy(env, path)), {"map_view": "3d"}),
+        },
+        40,
+        seed=100,
+    )
+    mean, lo, _ = paired_differences(records, "random")["ppo"]["auc"]
+    # stated margin: PPO's normalised AUC beats random's by >= 0.08, CI above 0
+    assert mean >= 0.08 and lo > 0, (mean, lo)
+    # resume from the checkpoint continues the same run
+    ckpt = sorted((run / "checkpoints").glob("model_*_steps.zip"))[0]
+    resumed = train(
+        TrainConfig(**{**config.__dict__, "total_timesteps": 1_024, "resume": str(ckpt)}),
+        log=lambda *_: None,
+    )
+    assert resumed == run
+    assert load_model(run / "model.zip").num_timesteps > 20_000
+
+
+def test_policy_refuses_a_model_of_other_spaces(tmp_path):
+    config = TrainConfig(
+        scenario="tiny", total_timesteps=256, n_steps=32, batch_size=64, map_view="2d",
+        run_dir=str(tmp_path),
+    )  # fmt: skip
+    run = train(config, log=lambda *_: None)
+    with pytest.raises(ValueError, match="expects observation 'belief'"):
+        PPOPolicy(object_search_v0.parallel_env("tiny", map_view="3d"), run / "model.zip")
+    policy = PPOPolicy(object_search_v0.parallel_env("tiny", map_view="2d"), run / "model.zip")
+    env = policy.env
+    obs, _ = env.reset(seed=0)
+    actions, _ = policy.predict(obs)
+    assert set(actions) == set(env.agents)
+    assert all(obs[a]["action_mask"][actions[a]] for a in actions)  # masks respected
+
+
+def test_fusion_weights_rank_reliable_above_unreliable(tmp_path):
+    data = yaml.safe_load((ROOT / "configs" / "office.yaml").read_text())
+    data["agents"] = {
+        "count": 2,
+        "priors": [{"reliability": 1.0, "p_out": 0.1}, {"reliability": 0.0, "p_out": 0.1}],
+        "starts": "random",
+    }
+    path = tmp_path / "office2.yaml"
+    path.write_text(yaml.safe_dump(data))
+    result = train_fusion_weights(str(path), sets=20, policy="greedy", seed=0)
+    w = np.array(result["weights"])
+    assert np.all(w >= 0) and w.sum() == pytest.approx(1.0)
+    assert w[0] > w[1], w
+    out = tmp_path / "w.json"
+    out.write_text(__import__("json").dumps(result))
+    assert load_fusion_weights(out) == pytest.approx(list(w))
+    out.write_text('{"weights": [0.9, 0.9]}')
+    with pytest.raises(ValueError, match="sum to 1"):
+        load_fusion_weights(out)
+    with pytest.raises(ValueError, match="does not exist"):
+        load_fusion_weights(tmp_path / "missing.json")

@@ -1,0 +1,105 @@
+"""Train PPO with shared parameters on object_search_v0, or learn the fusion weights.
+
+python train.py --config configs/train/office_ppo.yaml [--total_timesteps N ...]
+python train.py fusion --scenario office_mixed --sets 40 --policy paper --out W.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from dataclasses import fields
+
+
+def parse_train(argv: list[str]):
+    from cosearch.agents.ppo import TrainConfig, field_docs
+
+    docs = field_docs()
+    p = argparse.ArgumentParser(description="PPO with parameters shared across agents")
+    p.add_argument("--config", help="YAML of TrainConfig fields (flags override it)")
+    for f in fields(TrainConfig):
+        kind = "comma-separated ints" if isinstance(f.default, tuple) else type(f.default).__name__
+        p.add_argument(f"--{f.name}", default=None, help=f"{docs.get(f.name, '')} ({kind})")
+    args = p.parse_args(argv)
+    config = TrainConfig.load(args.config) if args.config else TrainConfig()
+    values = {}
+    for f in fields(TrainConfig):
+        raw = getattr(args, f.name)
+        if raw is None:
+            continue
+        try:
+            if isinstance(f.default, tuple):
+                values[f.name] = [int(x) for x in raw.split(",")]
+            elif isinstance(f.default, bool):
+                values[f.name] = raw.lower() in ("1", "true", "yes")
+            else:
+                values[f.name] = type(f.default)(raw)
+        except ValueError:
+            raise ValueError(
+                f"--{f.name} expects {type(f.default).__name__}, got {raw!r}"
+            ) from None
+    merged = {f.name: getattr(config, f.name) for f in fields(TrainConfig)} | values
+    return TrainConfig.from_mapping(merged, "command line")
+
+
+def fusion_main(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(description="learn the fusion weights w_k by the paper's win count")
+    p.add_argument("--scenario", default="office_mixed")
+    p.add_argument("--sets", type=int, default=40, help="training sets Q")
+    p.add_argument("--policy", default="paper", help="team policy run in every case")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default="results/fusion_weights.json")
+    p.add_argument(
+        "--compare", type=int, default=0,
+        help="then evaluate the policy with uniform vs learned weights on N paired episodes",
+    )  # fmt: skip
+    args = p.parse_args(argv)
+    from cosearch.agents.fusion import save_fusion_weights, train_fusion_weights
+
+    t0 = time.perf_counter()
+    result = train_fusion_weights(args.scenario, args.sets, args.policy, args.seed)
+    save_fusion_weights(result, args.out)
+    print(
+        f"{result['sets']} sets ({result['draws']} draws) in {time.perf_counter() - t0:.0f} s; "
+        f"wins {result['wins']}; weights {[round(w, 3) for w in result['weights']]} -> {args.out}"
+    )
+    if args.compare > 0:
+        from cosearch import SearchModel, load_scenario
+        from cosearch.agents.evaluation import evaluate, format_table, paired_differences
+        from cosearch.agents.heuristics import POLICIES
+        from cosearch.envs import object_search_v0
+
+        model = SearchModel(load_scenario(args.scenario))
+        factory = POLICIES[args.policy]
+        records, _ = evaluate(
+            lambda **kw: object_search_v0.parallel_env(model, **kw),
+            {
+                "uniform": (factory, {}),
+                "learned": (factory, {"fusion_weights": result["weights"]}),
+            },
+            args.compare,
+            seed=10_000 + args.seed,  # episodes unseen in training
+        )
+        print(f"\n{args.policy}, learned - uniform weights, {args.compare} paired episodes:")
+        print(format_table(paired_differences(records, "uniform"), differences=True))
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    try:
+        if argv and argv[0] == "fusion":
+            return fusion_main(argv[1:])
+        config = parse_train(argv)
+        from cosearch.agents.ppo import train
+
+        train(config)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
