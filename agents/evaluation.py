@@ -23,6 +23,7 @@ METRICS = (
     "time_to_detection",
     "p_detect",
     "auc",
+    "true_auc",
     "redundant",
     "messages",
     "decisions_per_s",
@@ -37,8 +38,9 @@ class EpisodeRecord:
     ``time_to_detection`` is censored at K: an episode without detection counts K (so its
     mean is the restricted mean time within the budget). ``p_detect`` is the team P[F] at the
     end (formula (4) on the team-consistent belief), ``auc`` the normalised area under
-    P[F](t) over [0, K], ``redundant`` the share of broadcast EV cells a teammate had already
-    examined.
+    P[F](t) over [0, K], ``true_auc`` the same area under the scenario's true distribution
+    (comparable across different common priors), ``redundant`` the share of broadcast EV
+    cells a teammate had already examined.
     """
 
     policy: str
@@ -47,6 +49,7 @@ class EpisodeRecord:
     time_to_detection: float
     p_detect: float
     auc: float
+    true_auc: float
     redundant: float
     messages: float
     decisions_per_s: float
@@ -84,6 +87,7 @@ def run_episode(env, policy: Policy, seed: int, episode: int) -> tuple[EpisodeRe
         time_to_detection=float(s.found_time) if found else budget,
         p_detect=float(s.detection_probability),
         auc=float(s.area),
+        true_auc=float(s.true_detection()[1]),
         redundant=redundant / ev if ev else 0.0,
         messages=float(s.messages),
         decisions_per_s=decisions / thinking if thinking > 0 else float("inf"),
@@ -245,6 +249,7 @@ def format_table(summary: dict, differences: bool = False) -> str:
         ("time_to_detection", "time (s)", "{:.1f}"),
         ("p_detect", "P[F] at K", "{:.3f}"),
         ("auc", "AUC", "{:.3f}"),
+        ("true_auc", "AUC (truth)", "{:.3f}"),
         ("redundant", "redundant", "{:.3f}"),
         ("messages", "messages", "{:.1f}"),
         ("decisions_per_s", "decisions/s", "{:.0f}"),

@@ -39,7 +39,7 @@ recognizers:
     detection: {kind: analytic, peak: 0.9, near: 0.3, far: 4.0, border_falloff: 0.2}
 target:
   p_out: 0.05
-  surface_weights: {floor: 1.0, table: 6.0, shelf: 4.0}
+  surface_weights: {floor: 0.05, table: 6.0, shelf: 4.0}  # the target is nearly always on furniture
 agents:
   count: 4
   priors:                   # the truth mixed with a misleading map by reliability

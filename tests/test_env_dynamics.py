@@ -294,3 +294,13 @@ def test_spaces_are_identical_objects_across_agents():
     spaces_ = {id(env.observation_space(a)) for a in env.possible_agents}
     assert len(spaces_) == 1
     assert env.action_space("searcher_0") is env.action_space("searcher_3")
+
+
+def test_true_detection_uses_the_scenario_truth():
+    env, _, ops = fixed_sequence_returns("anytime", steps=200)
+    truth = env.model.truth
+    p_true, area_true = env.search.true_detection()
+    B = np.array([b for _, b in ops])
+    assert p_true == pytest.approx(allocation_detection_probability(truth, B), abs=1e-12)
+    assert not np.allclose(truth, env.search.p0)  # the team's prior is not the truth
+    assert 0 < area_true < p_true

@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 
+from cosearch import _kernels
 from cosearch._checks import as_belief, as_detection, check_cells
 
 __all__ = ["Belief", "bayes_update", "detection_probability"]
@@ -51,17 +52,15 @@ class Belief:
 
     # The running total loses relative precision as it shrinks (each subtraction errs by
     # ~eps times the last exact total), so it is recomputed exactly and the weights rescaled
-    # to 1 once it falls below _RESCALE; that is O(n) once per 1000-fold drop. Weights below
-    # _FLUSH are dropped to zero because subnormal floats make the same update ~8x slower.
+    # to 1 once it falls below _RESCALE; that is O(n) once per 1000-fold drop. Updates drop
+    # weights below _FLUSH to zero (see cosearch._kernels).
     _RESCALE = 1e-3
-    _FLUSH = 1e-250
-    _FLUSH_EVERY = 8
+    _FLUSH = _kernels.FLUSH
 
     def __init__(self, p0: np.ndarray) -> None:
         self._w = as_belief(p0, "p0").copy()
         self._total = float(self._w.sum())
         self._log_scale = 0.0
-        self._updates = 0
 
     @property
     def n(self) -> int:
@@ -98,19 +97,14 @@ class Belief:
         """Bayes update after the action (idx, vals) failed; returns its P(f) before the update.
 
         ``miss`` = 1 - vals may be passed precomputed (the detection cache keeps it).
+        ``idx`` must hold distinct cells (as every detection row does).
         """
-        old = self._w[idx]
-        removed = float(old @ vals)
+        removed = _kernels.update(
+            self._w, idx, vals, 1.0 - vals if miss is None else miss, self._total
+        )
         remaining = self._total - removed
         if remaining <= 0.0:
             raise ValueError("action detects the target with certainty; a failure is impossible")
-        new = old * (1.0 - vals if miss is None else miss)
-        self._updates += 1
-        if self._updates % self._FLUSH_EVERY == 0:
-            # Checking every update costs as much as the update; a cell can only go
-            # subnormal (< 2e-308) between checks after a 1e-58 fall in that many looks.
-            new[new < self._FLUSH] = 0.0  # the dropped mass is below 1e-250: not tracked
-        self._w[idx] = new
         p_f = removed / self._total
         self._total = remaining
         if remaining < self._RESCALE:
@@ -132,5 +126,4 @@ class Belief:
         other._w = self._w.copy()
         other._total = self._total
         other._log_scale = self._log_scale
-        other._updates = self._updates
         return other

@@ -105,6 +105,7 @@ class TeamSearch:
         self.area = 0.0
         # (t, P[F(t)]) after each committed operation: the detection-probability curve
         self.curve: list[tuple[float, float]] = []
+        self.log: list[tuple] = []  # (end, cells, b) of every executed operation
         self.exam.reset()
         self.states = [CameraState(int(v), 0, 0, 0) for v in ep.starts]
         self.clocks = np.zeros(model.m)
@@ -165,18 +166,19 @@ class TeamSearch:
                 if k < idx.size and idx[k] == target:
                     hit = bool(rng.random() < val[k])
             ev = table.ev_cells(look)
-            redundant = int(np.count_nonzero(exam.others_at(i, ev)))
-            done.append(Operation(i, vp, look, start, end, True, invalid, hit, ev.size, redundant))
             team.update(idx, val, miss)
             heapq.heappush(self._pending, (end, self._seq, idx, val, miss))
+            self.log.append((end, idx, val))
             self._seq += 1
             if hit:
+                redundant = int(np.count_nonzero(exam.others_at(i, ev)))
                 found.append((end, i))
-                continue
-            self.beliefs[i].update(idx, val, miss)
-            self.broadcast_viewpoints[i] = vp
-            self.messages += 1
-            exam.receive(i, ev)
+            else:
+                self.beliefs[i].update(idx, val, miss)
+                self.broadcast_viewpoints[i] = vp
+                self.messages += 1
+                redundant = exam.receive(i, ev)
+            done.append(Operation(i, vp, look, start, end, True, invalid, hit, ev.size, redundant))
         if found:
             self.found_time, self.found_by = min(found)
             self.live[:] = False
@@ -198,6 +200,17 @@ class TeamSearch:
             self.curve.append((end, 1.0 - belief.mass))
         self.area += gained
         return gained
+
+    def true_detection(self) -> tuple[float, float]:
+        """(P[F], normalised area under P[F](t)) of the executed operations under the
+        scenario's true distribution rather than the team's prior: the measure that compares
+        teams with different priors (fusion weights)."""
+        belief = Belief(self.model.truth)
+        area = 0.0
+        for end, idx, val in sorted(self.log, key=lambda op: op[0]):
+            mass = belief.mass
+            area += belief.update(idx, val) * mass * (1.0 - end / self.budget)
+        return 1.0 - belief.mass, area
 
     def pose(self, agent: int) -> CameraState:
         return self.states[agent]

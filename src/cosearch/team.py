@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from cosearch import _kernels
 from cosearch._checks import BELIEF_TOL, as_belief, as_nonnegative
 
 __all__ = [
@@ -35,13 +36,14 @@ class ExaminationMaps:
     def m(self) -> int:
         return self.counts.shape[0]
 
-    def receive(self, sender: int, ev_cells: np.ndarray) -> None:
-        """Every teammate of ``sender`` records its broadcast of EV(f)."""
+    def receive(self, sender: int, ev_cells: np.ndarray) -> int:
+        """Every teammate of ``sender`` records its broadcast of EV(f) (distinct cells).
+
+        Returns how many of those cells some other agent had already examined.
+        """
         if not 0 <= sender < self.m:
             raise ValueError(f"sender must lie in [0, {self.m}), got {sender!r}")
-        row = self.counts[sender]  # a row view first: mixed scalar/array indexing is slower
-        row[ev_cells] += 1
-        self.total[ev_cells] += 1
+        return _kernels.broadcast(self.counts[sender], self.total, ev_cells)
 
     def of(self, agent: int, other: int) -> np.ndarray:
         """E(a_other, c) as ``agent`` knows it (read-only view)."""

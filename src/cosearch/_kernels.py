@@ -1,0 +1,76 @@
+"""The two per-operation hot loops, in numba when it is installed, else in numpy.
+
+Both paths compute the same thing (tests/test_kernels.py checks they agree); numba fuses
+each into one pass and saves the ~1 us dispatch of every numpy call. Set the environment
+variable COSEARCH_NUMPY_KERNELS=1 to force the numpy path.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+FLUSH = 1e-250  # weights below this are dropped: subnormal floats make updates ~8x slower
+
+
+def update_numpy(
+    w: np.ndarray, idx: np.ndarray, vals: np.ndarray, miss: np.ndarray, total: float
+) -> float:
+    """removed = sum(w[idx] * vals); unless that empties the ``total`` (then w is left as
+    it is), w[idx] *= miss with weights below FLUSH set to 0. Returns removed."""
+    old = w[idx]
+    removed = float(old @ vals)
+    if removed >= total:
+        return removed
+    new = old * miss
+    new[new < FLUSH] = 0.0
+    w[idx] = new
+    return removed
+
+
+def broadcast_numpy(row: np.ndarray, total: np.ndarray, ev: np.ndarray) -> int:
+    """Count the cells of ``ev`` that others (total - row) examined, then add ``ev`` to the
+    sender's ``row`` and the ``total``."""
+    redundant = int(np.count_nonzero(total[ev] - row[ev]))
+    row[ev] += 1
+    total[ev] += 1
+    return redundant
+
+
+def _compile():
+    try:
+        import numba
+    except ImportError:
+        return None, None
+
+    @numba.njit(cache=True, nogil=True)
+    def update(w, idx, vals, miss, total):  # pragma: no cover - compiled
+        removed = 0.0
+        for k in range(idx.size):
+            removed += w[idx[k]] * vals[k]
+        if removed >= total:
+            return removed
+        for k in range(idx.size):
+            new = w[idx[k]] * miss[k]
+            w[idx[k]] = new if new >= FLUSH else 0.0
+        return removed
+
+    @numba.njit(cache=True, nogil=True)
+    def broadcast(row, total, ev):  # pragma: no cover - compiled
+        redundant = 0
+        for k in range(ev.size):
+            c = ev[k]
+            if total[c] - row[c] > 0:
+                redundant += 1
+            row[c] += 1
+            total[c] += 1
+        return redundant
+
+    return update, broadcast
+
+
+_NUMBA = (None, None) if os.environ.get("COSEARCH_NUMPY_KERNELS") else _compile()
+HAVE_NUMBA = _NUMBA[0] is not None
+update = _NUMBA[0] or update_numpy
+broadcast = _NUMBA[1] or broadcast_numpy

@@ -1,0 +1,82 @@
+"""The numba and numpy paths of the hot loops agree (cosearch._kernels)."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from cosearch import _kernels
+
+pytestmark = pytest.mark.skipif(not _kernels.HAVE_NUMBA, reason="numba is not installed")
+
+
+def test_update_kernels_agree():
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        n = int(rng.integers(5, 300))
+        w = rng.random(n + 1) * (rng.random(n + 1) < 0.8)
+        w[rng.random(n + 1) < 0.05] = 1e-260  # below the flush threshold after an update
+        idx = np.sort(rng.choice(n, size=int(rng.integers(1, n)), replace=False)).astype(np.intp)
+        vals = rng.random(idx.size)
+        a, b = w.copy(), w.copy()
+        ra = _kernels.update_numpy(a, idx, vals, 1 - vals, float(w.sum()))
+        rb = _kernels.update(b, idx, vals, 1 - vals, float(w.sum()))
+        assert ra == pytest.approx(rb, rel=1e-12, abs=1e-300)
+        np.testing.assert_array_equal(a, b)
+    full = np.array([0.5, 0.5, 0.0])
+    for fn in (_kernels.update_numpy, _kernels.update):  # a certain detection changes nothing
+        w = full.copy()
+        fn(w, np.array([0, 1]), np.array([1.0, 1.0]), np.array([0.0, 0.0]), 1.0)
+        np.testing.assert_array_equal(w, full)
+
+
+def test_broadcast_kernels_agree():
+    rng = np.random.default_rng(1)
+    for _ in range(50):
+        n = 100
+        row = rng.integers(0, 3, n).astype(np.int32)
+        total = row + rng.integers(0, 3, n).astype(np.int32)
+        ev = np.sort(rng.choice(n, size=30, replace=False)).astype(np.intp)
+        r1, t1, r2, t2 = row.copy(), total.copy(), row.copy(), total.copy()
+        assert _kernels.broadcast_numpy(r1, t1, ev) == _kernels.broadcast(r2, t2, ev)
+        np.testing.assert_array_equal(r1, r2)
+        np.testing.assert_array_equal(t1, t2)
+
+
+ROLLOUT = """
+import json, numpy as np
+from cosearch import _kernels
+from cosearch.envs import object_search_v0
+env = object_search_v0.parallel_env("office")
+rng = np.random.default_rng(0)
+out = []
+for ep in range(3):
+    obs, _ = env.reset(seed=ep)
+    while env.agents:
+        acts = {a: int(rng.choice(np.flatnonzero(obs[a]["action_mask"]))) for a in env.agents}
+        obs, rew, term, trunc, infos = env.step(acts)
+    s = env.search
+    out.append([s.detection_probability, s.area, float(s.clocks.sum()), int(s.exam.total.sum()),
+                s.found_by, float(s.beliefs[0].probabilities()[:-1].max())])
+print(json.dumps({"numba": _kernels.HAVE_NUMBA, "out": out}))
+"""
+
+
+def test_env_rollouts_agree_with_and_without_numba():
+    results = {}
+    for flag in ("", "1"):
+        env = dict(os.environ, COSEARCH_NUMPY_KERNELS=flag)
+        if not flag:
+            env.pop("COSEARCH_NUMPY_KERNELS")
+        out = subprocess.run(
+            [sys.executable, "-c", ROLLOUT], env=env, capture_output=True, text=True, check=True
+        )
+        data = json.loads(out.stdout)
+        results[data["numba"]] = data["out"]
+    assert set(results) == {True, False}
+    for a, b in zip(results[True], results[False], strict=True):
+        assert a[4] == b[4] and a[3] == b[3]  # same finder, same broadcast counts
+        np.testing.assert_allclose(a[:3] + a[5:], b[:3] + b[5:], rtol=1e-12)
