@@ -356,7 +356,7 @@ class CentralPolicy(GreedyPolicy):
             move = self.step_towards(view, self.goal(agent, view, here))
             action = self.act(view, move, lambda d, v=view: self.look_scores(d, v.belief))
             actions[agent] = action
-            move, look = self._decode(action)
+            move, look = self.env._parse_action(agent, action)
             dest = int(self.model.region.neighbours[view.state.viewpoint, move])
             dest = view.state.viewpoint if dest < 0 else dest
             idx, val = self.model.detection.table(dest).row(look)
@@ -367,11 +367,6 @@ class CentralPolicy(GreedyPolicy):
 
     def destination_scores(self, view: AgentView) -> np.ndarray:
         return self.tools.sensed @ view.belief[:-1]
-
-    def _decode(self, action) -> tuple[int, int]:
-        if self.env.action_encoding == "discrete":
-            return divmod(int(action), self.tools.n_looks)
-        return int(action[0]), self.model.detection.look_index(*(int(a) for a in action[1:]))
 
 
 class OraclePolicy(_ModelPolicy):
