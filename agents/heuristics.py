@@ -194,7 +194,8 @@ class GreedyPolicy(_ModelPolicy):
         self.params = params or load_params("greedy", GreedyParams)
         self._goals: dict[str, int] = {}
 
-    def destination_scores(self, view: AgentView) -> np.ndarray:
+    def destination_scores(self, view: AgentView, agent: str) -> np.ndarray:
+        """Score of every viewpoint as the next position (here: S_prob)."""
         p = view.belief[:-1]
         if self.use_broadcasts:
             p = p * (view.examined == 0)
@@ -205,7 +206,7 @@ class GreedyPolicy(_ModelPolicy):
         goal = self._goals.get(agent)
         if goal is not None and goal != v:
             return goal
-        scores = self.destination_scores(view)
+        scores = self.destination_scores(view, agent)
         scores[v] = -np.inf
         g = int(np.argmax(scores))
         if best_here < self.params.move_fraction * scores[g]:
@@ -243,12 +244,8 @@ class PaperPolicy(GreedyPolicy):
     def __init__(self, env, params: PaperParams | None = None) -> None:
         self.paper = params or load_params("paper", PaperParams)
         super().__init__(env, params=GreedyParams(self.paper.move_fraction))
-        m = self.model.m
-        self.weights = (
-            {a: np.full(m - 1, 1.0 / (m - 1)) for a in env.possible_agents}
-            if (m > 1)
-            else {a: np.zeros(0) for a in env.possible_agents}
-        )
+        mates = self.model.m - 1  # w_ij starts uniform: 1 / (m - 1) (no teammates: empty)
+        self.weights = {a: np.full(mates, 1.0 / max(mates, 1)) for a in env.possible_agents}
         self._omega: dict[int, sparse.csr_matrix] = {}
 
     def _pattern(self, viewpoint: int) -> sparse.csr_matrix:
@@ -264,13 +261,13 @@ class PaperPolicy(GreedyPolicy):
         es = self._pattern(viewpoint) @ view.examined  # eq (6), all looks at once
         return self.paper.w1 * self.look_scores(viewpoint, view.belief) - self.paper.w2 * es
 
-    def destination_scores(self, view: AgentView, agent: str | None = None) -> np.ndarray:
+    def destination_scores(self, view: AgentView, agent: str) -> np.ndarray:
         sensed = self.tools.sensed
         s_prob = sensed @ view.belief[:-1]  # S_prob(x, y) of every viewpoint
         e_s = sensed @ view.examined  # eq (7)
         score = self.paper.w1 * s_prob - self.paper.w2 * e_s
         if len(view.mates):
-            w = self.weights[agent] if agent else np.full(len(view.mates), 1 / len(view.mates))
+            w = self.weights[agent]
             score = score + self.paper.w3 * coordination(
                 self.tools.xy, self.tools.xy[view.mates], w
             )  # eq (9)
@@ -365,7 +362,7 @@ class CentralPolicy(GreedyPolicy):
             team /= team.sum()
         return actions, state
 
-    def destination_scores(self, view: AgentView) -> np.ndarray:
+    def destination_scores(self, view: AgentView, agent: str) -> np.ndarray:
         return self.tools.sensed @ view.belief[:-1]
 
 
