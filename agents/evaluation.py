@@ -228,14 +228,15 @@ def plot_curves(path: Path, curves: dict[str, np.ndarray], budget: float) -> Non
     for name, c in curves.items():
         mean = c.mean(axis=0)
         half = 1.96 * c.std(axis=0, ddof=1) / math.sqrt(len(c)) if len(c) > 1 else 0 * mean
-        ax.plot(grid, mean, label=name)
+        label = f"ppo:{Path(name[4:]).parent.name}" if name.startswith("ppo:") else name
+        ax.plot(grid, mean, label=label)
         ax.fill_between(grid, mean - half, mean + half, alpha=0.2)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("team P[F](t)")
     ax.set_xlim(0, budget)
     ax.set_ylim(0, 1)
     ax.grid(alpha=0.3)
-    ax.legend(loc="lower right")
+    ax.legend(loc="upper left", fontsize="small", ncol=2)
     ax.set_title("detection probability over time (mean, 95 % band)")
     fig.tight_layout()
     fig.savefig(path)
