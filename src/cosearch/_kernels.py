@@ -52,7 +52,8 @@ def _compile():
         if removed >= total:
             return removed
         for k in range(idx.size):
-            new = w[idx[k]] * miss[k]
+            # 1 - vals[k] equals miss[k] bit for bit; not reading miss saves memory traffic
+            new = w[idx[k]] * (1.0 - vals[k])
             w[idx[k]] = new if new >= FLUSH else 0.0
         return removed
 
