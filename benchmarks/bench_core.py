@@ -10,7 +10,7 @@ import time
 import numpy as np
 from scipy import sparse
 
-from cosearch import Belief, SearchModel, load_scenario
+from cosearch import Belief, SearchModel, _kernels, load_scenario
 
 
 def per_call(fn, repeats: int = 5, number: int = 2000) -> float:
@@ -24,8 +24,8 @@ def per_call(fn, repeats: int = 5, number: int = 2000) -> float:
     return best
 
 
-def bench_bayes(rng: np.random.Generator, k: int = 500) -> None:
-    print(f"Bayes update (lazy normaliser), |Omega(f)| = {k}:")
+def bench_bayes(rng: np.random.Generator, k: int = 500, label: str = "") -> None:
+    print(f"Bayes update (lazy normaliser), |Omega(f)| = {k}, {label}:")
     times = {}
     for n in (5_000, 100_000, 1_000_000):
         belief = Belief(np.full(n + 1, 1.0 / (n + 1)))
@@ -78,8 +78,12 @@ def bench_detection() -> None:
 
 
 def main() -> None:
-    rng = np.random.default_rng(0)
-    bench_bayes(rng)
+    compiled = _kernels.update
+    _kernels.update = _kernels.update_numpy  # Belief.update looks the kernel up per call
+    bench_bayes(np.random.default_rng(0), label="numpy path (the core without extras)")
+    _kernels.update = compiled
+    if _kernels.HAVE_NUMBA:
+        bench_bayes(np.random.default_rng(0), label="numba path (cosearch[fast])")
     bench_detection()
 
 
