@@ -33,6 +33,24 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
+def show(title: str, header: list[str], rows: list[list[str]]) -> None:
+    """A Rich table on the terminal when rich is installed, else aligned text."""
+    try:
+        from rich.console import Console
+        from rich.table import Table
+    except ImportError:
+        from cosearch.agents.evaluation import _grid
+
+        print(f"\n{title}\n{_grid(header, rows)}")
+        return
+    table = Table(title=title, title_justify="left")
+    for i, h in enumerate(header):
+        table.add_column(h, style="bold" if i == 0 else None, no_wrap=True)
+    for r in rows:
+        table.add_row(*r)
+    Console(width=max(200, sum(len(h) for h in header) * 3)).print(table)
+
+
 def progress_bar(done: int, total: int, started: float) -> None:
     if done != total and done % max(1, total // 50):
         return
@@ -61,9 +79,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parse_args(sys.argv[1:] if argv is None else argv)
     from cosearch.agents.evaluation import (
         evaluate,
-        format_table,
         paired_differences,
         summarize,
+        table_rows,
         write_results,
     )
     from cosearch.agents.heuristics import POLICIES
@@ -113,15 +131,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     summary = summarize(records)
     diffs = {b: paired_differences(records, b) for b in baselines}
-    print(
-        f"\n{args.scenario}: {args.episodes} paired episodes per policy, seeds "
+    show(
+        f"{args.scenario}: {args.episodes} paired episodes per policy, seeds "
         f"{args.seed}..{args.seed + args.episodes - 1}, K = {model.scenario.budget} s "
-        "(time censored at K); mean [95 % CI]\n"
+        "(time censored at K); mean [95 % CI]",
+        *table_rows(summary),
     )
-    print(format_table(summary))
     for b, d in diffs.items():
-        print(f"\npaired differences, policy - {b} (mean [95 % CI]):")
-        print(format_table(d, differences=True))
+        show(f"paired differences, policy - {b} (mean [95 % CI]):", *table_rows(d, True))
     if args.out:
         meta = vars(args) | {"budget": model.scenario.budget}
         write_results(Path(args.out), records, curves, summary, diffs, model.scenario.budget, meta)

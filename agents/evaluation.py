@@ -245,6 +245,11 @@ def plot_curves(path: Path, curves: dict[str, np.ndarray], budget: float) -> Non
 
 def format_table(summary: dict, differences: bool = False) -> str:
     """An aligned text table of ``summarize`` (or ``paired_differences``) output."""
+    return _grid(*table_rows(summary, differences))
+
+
+def table_rows(summary: dict, differences: bool = False) -> tuple[list[str], list[list[str]]]:
+    """(header, rows) of the results table: 'mean [95 % CI]' per metric."""
     cols = [
         ("success", "success", "{:.3f}"),
         ("time_to_detection", "time (s)", "{:.1f}"),
@@ -264,7 +269,7 @@ def format_table(summary: dict, differences: bool = False) -> str:
 
     header = ["policy"] + [c[1] for c in cols]
     rows = [[name] + [cell(s[k], f) for k, _, f in cols] for name, s in summary.items()]
-    return _grid(header, rows)
+    return header, rows
 
 
 def _grid(header: list[str], rows: list[list[str]]) -> str:
