@@ -91,3 +91,20 @@ def test_episode_sampling_is_seeded(tiny):
     inside = tiny.truth[:-1] / tiny.truth[:-1].sum()
     np.testing.assert_allclose(a.priors[0, :-1], inside * 0.8)
     assert math.isclose(a.priors[0, -1], 0.2)
+
+
+def test_update_rows_are_the_rows_on_the_support(tiny):
+    det, support = tiny.detection, tiny.support
+    assert support.sum() < support.size  # mid-air cells are off the support
+    for v in range(len(tiny.region.viewpoints)):
+        table = det.table(v)
+        for look in range(det.n_looks):
+            cells, b = table.row(look)
+            u_cells, u_b, u_miss = table.update_args(look)
+            keep = support[cells]
+            np.testing.assert_array_equal(u_cells, cells[keep])
+            np.testing.assert_array_equal(u_b, b[keep])
+            np.testing.assert_array_equal(u_miss, 1.0 - b[keep])
+    # every distribution the model draws has no mass off the support
+    ep = tiny.sample_episode(np.random.default_rng(0))
+    assert not ep.priors[:, :-1][:, ~support].any() and not tiny.truth[:-1][~support].any()

@@ -95,21 +95,40 @@ class LookTable:
     b: sparse.csr_matrix
     ev: sparse.csr_matrix  # 0/1 pattern of EV(f), same rows
     sensed: np.ndarray  # SS(x, y): cells any look here can sense (sorted flat indices)
+    support: np.ndarray | None = None  # (n,) bool: the only cells a belief can weigh
     # Per-row views as intp (fancy indexing with int32 is ~3x slower) and 1 - b, so a Bayes
     # update needs no conversion and one multiplication.
     cells: np.ndarray = field(init=False)
     miss: np.ndarray = field(init=False)
     ev_flat: np.ndarray = field(init=False)
 
+    # The rows restricted to ``support`` for Bayes updates: a cell off the support has zero
+    # belief forever, so updating it is wasted work (~89 % of Omega(f) on office).
+    upd_indptr: np.ndarray = field(init=False)
+    upd_cells: np.ndarray = field(init=False)
+    upd_vals: np.ndarray = field(init=False)
+    upd_miss: np.ndarray = field(init=False)
+
     def __post_init__(self) -> None:
-        object.__setattr__(self, "cells", self.b.indices.astype(np.intp))
+        cells = self.b.indices.astype(np.intp)
+        object.__setattr__(self, "cells", cells)
         object.__setattr__(self, "miss", 1.0 - self.b.data)
         object.__setattr__(self, "ev_flat", self.ev.indices.astype(np.intp))
+        keep = np.ones(cells.size, bool) if self.support is None else self.support[cells]
+        kept = np.concatenate([[0], np.cumsum(keep)])
+        indptr = kept[self.b.indptr].astype(np.int64)  # row r keeps kept[p[r]:p[r+1]]
+        object.__setattr__(self, "upd_indptr", indptr)
+        object.__setattr__(self, "upd_cells", cells[keep])
+        object.__setattr__(self, "upd_vals", self.b.data[keep])
+        object.__setattr__(self, "upd_miss", self.miss[keep])
 
     @property
     def nbytes(self) -> int:
         m = (self.b, self.ev)
-        extra = (self.sensed, self.cells, self.miss, self.ev_flat)
+        extra = (
+            self.sensed, self.cells, self.miss, self.ev_flat,
+            self.upd_indptr, self.upd_cells, self.upd_vals, self.upd_miss,
+        )  # fmt: skip
         return sum(x.data.nbytes + x.indices.nbytes + x.indptr.nbytes for x in m) + sum(
             x.nbytes for x in extra
         )
@@ -120,9 +139,10 @@ class LookTable:
         return self.cells[a:z], self.b.data[a:z]
 
     def update_args(self, look: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(cells, b, 1 - b) of a look, the arguments of :meth:`Belief.update`."""
-        a, z = self.b.indptr[look], self.b.indptr[look + 1]
-        return self.cells[a:z], self.b.data[a:z], self.miss[a:z]
+        """(cells, b, 1 - b) of a look on the support only: the arguments of
+        :meth:`Belief.update` for a belief with no mass off the support."""
+        a, z = self.upd_indptr[look], self.upd_indptr[look + 1]
+        return self.upd_cells[a:z], self.upd_vals[a:z], self.upd_miss[a:z]
 
     def ev_cells(self, look: int) -> np.ndarray:
         """EV(f): cells with b at or above the recognizer's EV threshold."""
@@ -145,12 +165,14 @@ class DetectionModel:
         reference_zoom: tuple[float, float],
         recognizers: tuple[Recognizer, ...],
         cache_bytes: int = 512 * 2**20,
+        support: np.ndarray | None = None,
     ) -> None:
         self.region = region
         self.pans, self.tilts, self.zooms = tuple(pans), tuple(tilts), tuple(zooms)
         self.reference_zoom = reference_zoom
         self.recognizers = tuple(recognizers)
         self.cache_bytes = int(cache_bytes)
+        self.support = None if support is None else np.asarray(support, dtype=bool)
         self._parts = [tuple(int(v) for v in p) for p in np.ndindex(*self.shape)]
         self._tables: OrderedDict[int, LookTable] = OrderedDict()
         self._bytes = 0
@@ -221,7 +243,7 @@ class DetectionModel:
         b_mat = _csr(b_rows, n)
         ev_mat = _csr([(e, np.ones(e.size)) for e in ev_rows], n)
         sensed = np.unique(b_mat.indices)
-        return LookTable(b_mat, ev_mat, sensed)
+        return LookTable(b_mat, ev_mat, sensed, self.support)
 
     def table(self, viewpoint: int) -> LookTable:
         """All looks at ``viewpoint`` (built on first use, then cached)."""

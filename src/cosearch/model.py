@@ -39,6 +39,11 @@ class SearchModel:
         self.region: Region = build_region(scenario.region, scenario.robot)
         cam = scenario.camera
         recognizers = tuple(self._recognizer(scenario, r) for r in scenario.recognizers)
+        self.surface_weights = dict(scenario.target.surface_weights)
+        self.surface = surface_cells(self.region, self.surface_weights)
+        # every distribution the model draws (truth, priors) lives on the resting cells, so
+        # Bayes updates need only those cells of each detection row
+        self.support = self.surface > 0
         self.detection = DetectionModel(
             self.region,
             cam.pans,
@@ -47,11 +52,10 @@ class SearchModel:
             cam.reference_zoom,
             recognizers,
             cache_bytes=cache_bytes,
+            support=self.support,
         )
         self.cost = CostModel(self.detection, cam, scenario.robot.speed)
-        self.surface_weights = dict(scenario.target.surface_weights)
         self.truth = true_distribution(self.region, self.surface_weights, scenario.target.p_out)
-        self.surface = surface_cells(self.region, self.surface_weights)
         # Priors and truth live on the surface cells (plus c_out): sample on that support.
         self._support = np.append(np.flatnonzero(self.surface), self.n)
         self._support_centres = self.region.cell_centres()[self._support[:-1]]

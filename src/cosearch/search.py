@@ -96,6 +96,9 @@ class TeamSearch:
         self.episode = ep
         # the model's priors are distributions by construction; the weights were checked above
         self.p0 = fuse_checked(ep.priors, self.fusion_weights)
+        support = self.model.detection.support
+        if support is not None and self.p0[:-1][~support].any():
+            raise ValueError("the common prior has mass off the detection rows' support")
         self.team = Belief(self.p0)
         self.beliefs = [self.team.copy() for _ in range(model.m)]
         self._area_belief = self.team.copy()
@@ -159,12 +162,13 @@ class TeamSearch:
             pan, tilt, zoom, _ = det.look_components(look)
             self.states[i] = CameraState(vp, pan, tilt, zoom)
             table = det.table(vp)
-            idx, val, miss = table.update_args(look)
             hit = False
             if target < n:
-                k = int(idx.searchsorted(target))
-                if k < idx.size and idx[k] == target:
-                    hit = bool(rng.random() < val[k])
+                cells, b = table.row(look)  # the full row: a fixed target may be anywhere
+                k = int(cells.searchsorted(target))
+                if k < cells.size and cells[k] == target:
+                    hit = bool(rng.random() < b[k])
+            idx, val, miss = table.update_args(look)  # the support: where beliefs have mass
             ev = table.ev_cells(look)
             team.update(idx, val, miss)
             heapq.heappush(self._pending, (end, self._seq, idx, val, miss))
