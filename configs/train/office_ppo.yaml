@@ -1,13 +1,13 @@
 # Default PPO run on office (fields of cosearch.agents.ppo.TrainConfig; flags override).
 scenario: office
 algo: maskable_ppo
-total_timesteps: 900000         # ~23 min here (650 agent-steps/s)
+total_timesteps: 900000         # ~21 min here (718 agent-steps/s)
 seed: 0
-n_copies: 4
+n_copies: 8
 map_view: 2d
 action_encoding: discrete
 reward: anytime
-n_steps: 128
+n_steps: 64
 batch_size: 256
 n_epochs: 4
 learning_rate: 0.0005
