@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -77,10 +76,8 @@ class ModelTools:
         xy = env._vp_xy.astype(np.float64)
         self._xy_index = {tuple(np.float32(v) for v in row): k for k, row in enumerate(xy)}
         self.xy = region.viewpoint_xy()
-        self._pans = np.array([[math.cos(p), math.sin(p)] for p in det.pans])
-        self._tilts = np.asarray(det.tilts) / (math.pi / 2)
-        z = len(det.zooms)
-        self._zooms = np.arange(z) / max(1, z - 1)
+        # the env's own encoding tables, so decoding matches what it wrote exactly
+        self._pans, self._tilts, self._zooms = env._pan_cs, env._tilt_norm, env._zoom_frac
         self.next_move, self.distance = self._lattice_routes()
         self._sensed: sparse.csr_matrix | None = None
 

@@ -50,7 +50,7 @@ class CostModel:
         self._path = (detection.region.path_length / speed).tolist()
 
     def travel_time(self, start: int, end: int) -> float:
-        return float(self.detection.region.path_length[start, end] / self.speed)
+        return self._path[start][end]
 
     def look_times(self, state: CameraState) -> np.ndarray:
         """Time of every look (flat look index) from ``state``, travel excluded."""

@@ -96,10 +96,8 @@ class LookTable:
     ev: sparse.csr_matrix  # 0/1 pattern of EV(f), same rows
     sensed: np.ndarray  # SS(x, y): cells any look here can sense (sorted flat indices)
     support: np.ndarray | None = None  # (n,) bool: the only cells a belief can weigh
-    # Per-row views as intp (fancy indexing with int32 is ~3x slower) and 1 - b, so a Bayes
-    # update needs no conversion and one multiplication.
+    # Row cells as intp: fancy indexing with int32 is ~3x slower.
     cells: np.ndarray = field(init=False)
-    miss: np.ndarray = field(init=False)
     ev_flat: np.ndarray = field(init=False)
 
     # The rows restricted to ``support`` for Bayes updates: a cell off the support has zero
@@ -112,7 +110,6 @@ class LookTable:
     def __post_init__(self) -> None:
         cells = self.b.indices.astype(np.intp)
         object.__setattr__(self, "cells", cells)
-        object.__setattr__(self, "miss", 1.0 - self.b.data)
         object.__setattr__(self, "ev_flat", self.ev.indices.astype(np.intp))
         keep = np.ones(cells.size, bool) if self.support is None else self.support[cells]
         kept = np.concatenate([[0], np.cumsum(keep)])
@@ -120,13 +117,13 @@ class LookTable:
         object.__setattr__(self, "upd_indptr", indptr)
         object.__setattr__(self, "upd_cells", cells[keep])
         object.__setattr__(self, "upd_vals", self.b.data[keep])
-        object.__setattr__(self, "upd_miss", self.miss[keep])
+        object.__setattr__(self, "upd_miss", 1.0 - self.b.data[keep])  # one multiply per update
 
     @property
     def nbytes(self) -> int:
         m = (self.b, self.ev)
         extra = (
-            self.sensed, self.cells, self.miss, self.ev_flat,
+            self.sensed, self.cells, self.ev_flat,
             self.upd_indptr, self.upd_cells, self.upd_vals, self.upd_miss,
         )  # fmt: skip
         return sum(x.data.nbytes + x.indices.nbytes + x.indptr.nbytes for x in m) + sum(

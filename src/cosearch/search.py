@@ -215,6 +215,3 @@ class TeamSearch:
             mass = belief.mass
             area += belief.update(idx, val) * mass * (1.0 - end / self.budget)
         return 1.0 - belief.mass, area
-
-    def pose(self, agent: int) -> CameraState:
-        return self.states[agent]
