@@ -12,6 +12,12 @@ import time
 from dataclasses import fields
 
 
+def kind_of(default) -> str:
+    if isinstance(default, tuple):
+        return "comma-separated ints"
+    return "true or false" if isinstance(default, bool) else type(default).__name__
+
+
 def parse_train(argv: list[str]):
     from cosearch.agents.ppo import TrainConfig, field_docs
 
@@ -19,7 +25,7 @@ def parse_train(argv: list[str]):
     p = argparse.ArgumentParser(description="PPO with parameters shared across agents")
     p.add_argument("--config", help="YAML of TrainConfig fields (flags override it)")
     for f in fields(TrainConfig):
-        kind = "comma-separated ints" if isinstance(f.default, tuple) else type(f.default).__name__
+        kind = kind_of(f.default)
         p.add_argument(f"--{f.name}", default=None, help=f"{docs.get(f.name, '')} ({kind})")
     args = p.parse_args(argv)
     config = TrainConfig.load(args.config) if args.config else TrainConfig()
@@ -32,12 +38,15 @@ def parse_train(argv: list[str]):
             if isinstance(f.default, tuple):
                 values[f.name] = [int(x) for x in raw.split(",")]
             elif isinstance(f.default, bool):
-                values[f.name] = raw.lower() in ("1", "true", "yes")
+                flag = {"1": True, "true": True, "yes": True, "0": False, "false": False, "no": False}
+                if raw.lower() not in flag:
+                    raise ValueError
+                values[f.name] = flag[raw.lower()]
             else:
                 values[f.name] = type(f.default)(raw)
         except ValueError:
             raise ValueError(
-                f"--{f.name} expects {type(f.default).__name__}, got {raw!r}"
+                f"--{f.name} expects {kind_of(f.default)}, got {raw!r}"
             ) from None
     merged = {f.name: getattr(config, f.name) for f in fields(TrainConfig)} | values
     return TrainConfig.from_mapping(merged, "command line")

@@ -79,7 +79,6 @@ class ModelTools:
         # the env's own encoding tables, so decoding matches what it wrote exactly
         self._pans, self._tilts, self._zooms = env._pan_cs, env._tilt_norm, env._zoom_frac
         self.next_move, self.distance = self._lattice_routes()
-        self._sensed: sparse.csr_matrix | None = None
 
     def _lattice_routes(self) -> tuple[np.ndarray, np.ndarray]:
         region = self.model.region
@@ -110,15 +109,7 @@ class ModelTools:
     @property
     def sensed(self) -> sparse.csr_matrix:
         """(V, n) 0/1 matrix: row v is SS(x_v, y_v), the cells some look at v can sense."""
-        if self._sensed is None:
-            det = self.model.detection
-            rows = [det.table(v).sensed for v in range(len(self.model.region.viewpoints))]
-            indptr = np.concatenate([[0], np.cumsum([r.size for r in rows])])
-            data = np.ones(int(indptr[-1]))
-            self._sensed = sparse.csr_matrix(
-                (data, np.concatenate(rows), indptr), shape=(len(rows), self.model.n)
-            )
-        return self._sensed
+        return self.model.detection.sensed_matrix
 
     def viewpoint_of(self, xy: np.ndarray) -> int:
         key = (np.float32(xy[0]), np.float32(xy[1]))

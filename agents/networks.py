@@ -70,3 +70,95 @@ class MapFeatures(BaseFeaturesExtractor):
         mates = self._positions(vec[:, 8:].reshape(vec.shape[0], -1, 2), belief)
         maps = torch.stack([belief / peak, obs["examined"], obs["occupancy"], own, mates], dim=1)
         return self.head(torch.cat([self.cnn(maps), self.vector(vec)], dim=1))
+
+
+class ActionScoringFeatures(MapFeatures):
+    """:class:`MapFeatures` followed by the flattened ``action_features`` rows, passed
+    through untouched for :class:`ActionScoringHead` to score."""
+
+    def __init__(self, observation_space: spaces.Dict, features_dim: int = 128, **kwargs) -> None:
+        if "action_features" not in observation_space.spaces:
+            raise ValueError("ActionScoringFeatures needs the env option action_features=True")
+        rows = observation_space["action_features"].shape
+        super().__init__(observation_space, features_dim, **kwargs)
+        self.context_dim = features_dim
+        self.action_shape = rows
+        self._features_dim = features_dim + rows[0] * rows[1]
+
+    def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        context = super().forward(obs)
+        return torch.cat([context, obs["action_features"].flatten(1)], dim=1)
+
+
+class ActionScoringHead(nn.Module):
+    """SB3's ``mlp_extractor`` for action scoring: logit(a) = phi(x_a) . (W g + w0), with x_a
+    the agent's feature row of action a, phi a small MLP shared by all actions and g the map
+    context, so the same weights rank any number of actions; the critic reads g and the
+    max and mean of the rows. ``latent_pi`` is the logits (the policy's action_net is the
+    identity)."""
+
+    def __init__(self, context_dim: int, action_shape: tuple[int, int], hidden: int = 16):
+        super().__init__()
+        self.context_dim = context_dim
+        self.action_shape = tuple(action_shape)
+        n_actions, n_features = self.action_shape
+        self.embed = nn.Sequential(nn.Linear(n_features, hidden), nn.ReLU())
+        self.weights = nn.Linear(context_dim, hidden)
+        self.critic = nn.Sequential(nn.Linear(context_dim + 2 * n_features, 64), nn.Tanh())
+        self.latent_dim_pi = n_actions
+        self.latent_dim_vf = 64
+
+    def _split(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        context = features[:, : self.context_dim]
+        return context, features[:, self.context_dim :].view(-1, *self.action_shape)
+
+    def forward_actor(self, features: torch.Tensor) -> torch.Tensor:
+        context, rows = self._split(features)
+        return torch.einsum("bah,bh->ba", self.embed(rows), self.weights(context))
+
+    def forward_critic(self, features: torch.Tensor) -> torch.Tensor:
+        context, rows = self._split(features)
+        return self.critic(torch.cat([context, rows.amax(dim=1), rows.mean(dim=1)], dim=1))
+
+    def forward(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.forward_actor(features), self.forward_critic(features)
+
+
+class _ActionScoring:
+    """Mixin for SB3 actor-critic policies: the ActionScoringHead as mlp_extractor, no
+    action_net, and a near-uniform initial policy."""
+
+    def _build_mlp_extractor(self) -> None:
+        fe = self.features_extractor
+        self.mlp_extractor = ActionScoringHead(fe.context_dim, fe.action_shape)
+
+    def _build(self, lr_schedule) -> None:
+        super()._build(lr_schedule)
+        self.action_net = nn.Identity()
+        nn.init.orthogonal_(self.mlp_extractor.weights.weight, gain=0.01)
+        nn.init.zeros_(self.mlp_extractor.weights.bias)
+        self.optimizer = self.optimizer_class(
+            self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+        )
+
+
+def scoring_policy(algo: str) -> type:
+    """The action-scoring policy class for ``ppo`` or ``maskable_ppo``."""
+    return ScoringMaskablePolicy if algo == "maskable_ppo" else ScoringPolicy
+
+
+try:  # sb3-contrib is part of the train extra; plain PPO does not need it
+    from sb3_contrib.common.maskable.policies import MaskableMultiInputActorCriticPolicy
+except ImportError:  # pragma: no cover
+    MaskableMultiInputActorCriticPolicy = None
+from stable_baselines3.common.policies import MultiInputActorCriticPolicy  # noqa: E402
+
+
+class ScoringPolicy(_ActionScoring, MultiInputActorCriticPolicy):
+    """PPO policy over ActionScoringFeatures."""
+
+
+if MaskableMultiInputActorCriticPolicy is not None:
+
+    class ScoringMaskablePolicy(_ActionScoring, MaskableMultiInputActorCriticPolicy):
+        """MaskablePPO policy over ActionScoringFeatures."""

@@ -64,6 +64,9 @@ class TrainConfig:
     """width of the joint map + vector features"""
     cnn_channels: tuple[int, ...] = (16, 32)
     """channels of the convolution layers"""
+    action_features: bool = False
+    """score every action from its action_features row (env option) instead of one logit
+    per action from the map features (needs action_encoding discrete)"""
     checkpoint_every: int = 50_000
     """agent-steps between checkpoints"""
     run_dir: str = "runs"
@@ -95,6 +98,7 @@ class TrainConfig:
             "cnn_channels": len(self.cnn_channels) >= 1 and min(self.cnn_channels) >= 1,
             "checkpoint_every": self.checkpoint_every >= 1,
             "threads": self.threads >= 1,
+            "action_features": not self.action_features or self.action_encoding == "discrete",
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
@@ -109,11 +113,14 @@ class TrainConfig:
         values = {}
         for k, v in data.items():
             default = known[k].default
-            if isinstance(default, tuple):
+            if isinstance(default, bool):
+                if not isinstance(v, bool):
+                    raise ScenarioError(f"{k} in {source} must be true or false, got {v!r}")
+            elif isinstance(default, tuple):
                 if not isinstance(v, list | tuple) or not all(isinstance(x, int) for x in v):
                     raise ScenarioError(f"{k} in {source} must be a list of integers, got {v!r}")
                 v = tuple(v)
-            elif isinstance(default, bool) or not isinstance(v, type(default)):
+            elif not isinstance(v, type(default)):
                 if isinstance(default, float) and isinstance(v, int) and not isinstance(v, bool):
                     v = float(v)
                 else:
@@ -156,6 +163,7 @@ def env_kwargs(config: TrainConfig) -> dict[str, Any]:
         "map_view": config.map_view,
         "action_encoding": config.action_encoding,
         "reward": config.reward,
+        "action_features": config.action_features,
     }
     if config.fusion:
         from .fusion import load_fusion_weights
@@ -182,7 +190,7 @@ def train(config: TrainConfig, log=print) -> Path:
     from cosearch import SearchModel, load_scenario
     from cosearch.envs import object_search_v0
 
-    from .networks import MapFeatures
+    from .networks import ActionScoringFeatures, MapFeatures, scoring_policy
     from .sb3_env import SharedParameterVecEnv
 
     torch.set_num_threads(config.threads)
@@ -206,8 +214,9 @@ def train(config: TrainConfig, log=print) -> Path:
     if config.resume:
         model = load_model(config.resume, config.algo, env=venv)
     else:
+        scoring = config.action_features
         model = Algo(
-            "MultiInputPolicy",
+            scoring_policy(config.algo) if scoring else "MultiInputPolicy",
             venv,
             n_steps=config.n_steps,
             batch_size=config.batch_size,
@@ -220,7 +229,7 @@ def train(config: TrainConfig, log=print) -> Path:
             seed=config.seed,
             tensorboard_log=str(run / "tb"),
             policy_kwargs={
-                "features_extractor_class": MapFeatures,
+                "features_extractor_class": ActionScoringFeatures if scoring else MapFeatures,
                 "features_extractor_kwargs": {
                     "features_dim": config.features_dim,
                     "channels": tuple(config.cnn_channels),

@@ -16,8 +16,25 @@ from cosearch.scenario import load_scenario
 from cosearch.search import TeamSearch
 
 ACTION_ENCODINGS = ("discrete", "multidiscrete")
+ACTION_FEATURES = (
+    "p_own",  # P(f) on the own belief / the best action's
+    "p_new",  # P(f) on cells no teammate examined / the best action's
+    "log_p_new",  # 1 + log10(P_new) / 6, clipped to [0, 1]
+    "time",  # t(f) / the slowest feasible action's
+    "fits",  # 1 if the move is valid and t(f) fits in the remaining budget
+    "rate",  # P_new / t(f) / the best action's
+    "sensible",  # S_prob over unexamined cells at the destination / the best viewpoint's
+    "closer",  # metres gained towards the best viewpoint / the longest lattice step
+)
+N_ACTION_FEATURES = len(ACTION_FEATURES)
 MAP_VIEWS = ("3d", "2d")
 REWARDS = ("anytime", "p_detect", "sparse")
+
+
+def _relative(x: np.ndarray, top: float | None = None) -> np.ndarray:
+    """x / max(x) (or / top), 0 where the maximum is 0."""
+    top = float(x.max()) if top is None else top
+    return x / top if top > 0.0 else np.zeros_like(x)
 
 
 class ObjectSearchEnv(ParallelEnv):
@@ -65,6 +82,15 @@ class ObjectSearchEnv(ParallelEnv):
       tilt / 90 deg, zoom level / (Z - 1), remaining budget fraction, own p(a_i, c_out), then
       each teammate's last broadcast x / X, y / Y (teammates in index order).
     - ``action_mask``: (N,) int8, ``"discrete"`` only, see above.
+    - ``action_features`` (only with ``action_features=True``): (N, 8) float32 in [-1, 1],
+      one row per action in the order of the Discrete index, computed from what the agent
+      knows (its belief, its teammates' broadcasts, its clock) with the sensing model:
+      P(f) on its belief, P(f) on cells no teammate examined, that on a log scale, t(f),
+      whether the action is valid and fits the budget, P / t, the destination's
+      unexamined sensible probability S_prob, and the metres the move gains towards the
+      viewpoint of highest S_prob (``ACTION_FEATURES`` names them; relative values are
+      divided by the best action's). For policies that score actions rather than read
+      maps (the heuristics compute the same quantities).
 
     An agent never sees another agent's belief or the team-consistent belief.
 
@@ -117,11 +143,13 @@ class ObjectSearchEnv(ParallelEnv):
     - ``reward``: ``"anytime"`` (default), ``"p_detect"`` or ``"sparse"``.
     - ``fusion_weights``: m non-negative weights summing to 1 for the common prior, or None.
     - ``render_agent``: index of the agent whose belief is drawn, or None for the team's.
+    - ``action_features``: add the ``action_features`` observation (default False).
     - ``**overrides``: scenario keys, validated like the file (e.g. ``budget=30.0``).
 
     ## Version history
 
-    - v0: initial release.
+    - v0: initial release; ``action_features`` added as an option (default off, so the
+      default spaces are unchanged).
     """
 
     metadata = {
@@ -140,6 +168,7 @@ class ObjectSearchEnv(ParallelEnv):
         reward: str = "anytime",
         fusion_weights: Any = None,
         render_agent: int | None = None,
+        action_features: bool = False,
         **overrides: Any,
     ) -> None:
         for name, value, allowed in (
@@ -150,6 +179,9 @@ class ObjectSearchEnv(ParallelEnv):
         ):
             if value not in allowed:
                 raise ValueError(f"{name} must be one of {list(allowed)}, got {value!r}")
+        if not isinstance(action_features, bool):
+            raise ValueError(f"action_features must be True or False, got {action_features!r}")
+        self.action_features = action_features
         self.render_mode = render_mode
         self.action_encoding = action_encoding
         self.map_view = map_view
@@ -194,6 +226,9 @@ class ObjectSearchEnv(ParallelEnv):
         moves_ok = (region.neighbours >= 0).astype(np.int8)  # (V, len(MOVES))
         self._move_masks = moves_ok
         self._flat_masks = np.repeat(moves_ok, det.n_looks, axis=1)  # (V, N), per viewpoint
+        nb = region.neighbours
+        steps = [region.path_length[v, t] for v in range(len(nb)) for t in nb[v, 1:] if t >= 0]
+        self._max_step = max(steps, default=1.0)
         self._observation_space = self._make_observation_space()
         if action_encoding == "discrete":
             self._action_space = spaces.Discrete(self.n_actions)
@@ -215,6 +250,9 @@ class ObjectSearchEnv(ParallelEnv):
         }
         if self.action_encoding == "discrete":
             fields["action_mask"] = spaces.Box(0, 1, (self.n_actions,), np.int8)
+        if self.action_features:
+            shape = (self.n_actions, N_ACTION_FEATURES)
+            fields["action_features"] = spaces.Box(-1.0, 1.0, shape, np.float32)
         return spaces.Dict(fields)
 
     def observation_space(self, agent: str) -> spaces.Dict:
@@ -344,7 +382,28 @@ class ObjectSearchEnv(ParallelEnv):
         }
         if self.action_encoding == "discrete":
             obs["action_mask"] = self._flat_masks[s.states[i].viewpoint].copy()
+        if self.action_features:
+            obs["action_features"] = self._action_features(i)
         return obs
+
+    def _action_features(self, i: int) -> np.ndarray:
+        """(N, 8) float32 rows of ACTION_FEATURES, in the order of the Discrete index."""
+        val = self.search.action_values(i)
+        out = np.zeros((*val.time.shape, N_ACTION_FEATURES), np.float32)
+        fits = val.fits
+        if fits.any():
+            rate = np.where(fits, val.p_new / np.where(fits, val.time, 1.0), 0.0)
+            out[..., 0] = _relative(np.where(fits, val.p_own, 0.0))
+            out[..., 1] = _relative(np.where(fits, val.p_new, 0.0))
+            out[..., 2] = np.clip(1.0 + np.log10(val.p_new + 1e-12) / 6.0, 0.0, 1.0) * fits
+            out[..., 3] = np.where(fits, val.time, 0.0) / val.time[fits].max()
+            out[..., 5] = _relative(rate)
+        out[..., 4] = fits
+        dests = self.model.region.neighbours[self.search.states[i].viewpoint]
+        sens = val.sensible[np.maximum(dests, 0)] * (dests >= 0)
+        out[..., 6] = _relative(sens, val.sensible.max())[:, None]
+        out[..., 7] = np.clip(val.closer / self._max_step, -1.0, 1.0)[:, None]
+        return out.reshape(-1, N_ACTION_FEATURES)
 
     def _pose(self, out: np.ndarray, i: int) -> None:
         """x / X, y / Y, cos pan, sin pan, tilt / 90 deg, zoom level / (Z - 1) into out[:6]."""

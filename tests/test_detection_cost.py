@@ -102,7 +102,8 @@ def test_update_rows_are_the_rows_on_the_support(tiny):
             cells, b = table.row(look)
             u_cells, u_b, u_miss = table.update_args(look)
             keep = support[cells]
-            np.testing.assert_array_equal(u_cells, cells[keep])
+            # positions in the sorted support, which the beliefs are kept over
+            np.testing.assert_array_equal(det.support_cells[u_cells], cells[keep])
             np.testing.assert_array_equal(u_b, b[keep])
             np.testing.assert_array_equal(u_miss, 1.0 - b[keep])
     # every distribution the model draws has no mass off the support

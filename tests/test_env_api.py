@@ -31,6 +31,8 @@ def office_model():
 def grid_cases():
     for opts in TINY_GRID:
         yield pytest.param("tiny", opts, id="tiny-" + "-".join(opts.values()))
+    feats = {"action_encoding": "discrete", "map_view": "2d", "reward": "anytime"}
+    yield pytest.param("tiny", feats | {"action_features": True}, id="tiny-action-features")
     for opts in OFFICE_GRID:
         yield pytest.param("office", opts, id="office-" + "-".join(opts.values()))
 

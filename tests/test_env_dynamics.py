@@ -304,3 +304,53 @@ def test_true_detection_uses_the_scenario_truth():
     assert p_true == pytest.approx(allocation_detection_probability(truth, B), abs=1e-12)
     assert not np.allclose(truth, env.search.p0)  # the team's prior is not the truth
     assert 0 < area_true < p_true
+
+
+def test_action_values_match_dense_computation():
+    env = object_search_v0.parallel_env("tiny")
+    random_rollout(env, 3, 4)  # teammates have broadcast, beliefs have moved
+    s, det, cost = env.search, env.model.detection, env.model.cost
+    for i in range(env.model.m):
+        val = s.action_values(i)
+        p = s.beliefs[i].probabilities()[:-1]
+        keep = s.exam.others(i) == 0
+        state = s.states[i]
+        nb = env.model.region.neighbours[state.viewpoint]
+        for m, d in enumerate(nb):
+            for look in range(det.n_looks):
+                if d < 0:
+                    assert val.p_own[m, look] == 0 and not val.fits[m, look]
+                    continue
+                b = det.dense(int(d), look)
+                assert val.p_own[m, look] == pytest.approx(p @ b, abs=1e-12)
+                assert val.p_new[m, look] == pytest.approx((p * keep) @ b, abs=1e-12)
+                t = cost.action_time(state, int(d), look)
+                assert val.time[m, look] == pytest.approx(t)
+                assert val.fits[m, look] == (s.clocks[i] + t <= s.budget)
+        sensed = det.sensed_matrix.toarray()
+        assert np.allclose(val.sensible, sensed @ (p * keep))
+        goal = int(np.argmax(val.sensible))
+        dist = env.model.region.path_length[:, goal]
+        for m, d in enumerate(nb):
+            want = dist[state.viewpoint] - dist[d] if d >= 0 else 0.0
+            assert val.closer[m] == pytest.approx(want)
+
+
+def test_action_features_observation():
+    env = object_search_v0.parallel_env("tiny", action_features=True)
+    space = env.observation_space("searcher_0")["action_features"]
+    obs, _ = env.reset(seed=2)
+    for _ in range(5):
+        for a in env.agents:
+            f = obs[a]["action_features"]
+            assert space.contains(f)
+            mask = obs[a]["action_mask"].astype(bool)
+            # fits: only valid moves, and every invalid action's row is all zero
+            assert np.all(f[~mask] == 0) and np.all(f[:, 4] <= mask)
+            best = int(np.argmax(f[:, 1]))
+            val = env.search.action_values(env._index[a])
+            assert f[best, 1] == 1.0 and val.p_new.ravel()[best] == val.p_new[val.fits].max()
+        obs, *_ = env.step({a: int(np.argmax(obs[a]["action_features"][:, 5])) for a in env.agents})
+    with pytest.raises(ValueError, match="action_features must be True or False"):
+        object_search_v0.parallel_env("tiny", action_features="yes")
+    assert "action_features" not in object_search_v0.parallel_env("tiny").reset(seed=0)[0]["searcher_0"]

@@ -12,7 +12,14 @@ from cosearch import ScenarioError
 from cosearch.agents.evaluation import evaluate, paired_differences
 from cosearch.agents.fusion import load_fusion_weights, train_fusion_weights
 from cosearch.agents.heuristics import POLICIES
-from cosearch.agents.ppo import PPOPolicy, TrainConfig, field_docs, load_model, train
+from cosearch.agents.ppo import (
+    PPOPolicy,
+    TrainConfig,
+    field_docs,
+    load_model,
+    run_env_kwargs,
+    train,
+)
 from cosearch.envs import object_search_v0
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -88,6 +95,36 @@ def test_ppo_learns_on_tiny_and_beats_random(tmp_path):
     )
     assert resumed == run
     assert load_model(run / "model.zip").num_timesteps > 20_000
+
+
+@pytest.mark.slow
+def test_action_scoring_ppo_learns_fast_on_tiny(tmp_path):
+    config = TrainConfig(
+        scenario="tiny", total_timesteps=8_000, n_steps=128, batch_size=256, map_view="2d",
+        action_features=True, run_dir=str(tmp_path),
+    )  # fmt: skip
+    run = train(config, log=lambda *_: None)
+    path = run / "model.zip"
+    with pytest.raises(ValueError, match="expects observation 'action_features'"):
+        PPOPolicy(object_search_v0.parallel_env("tiny", map_view="2d"), path)
+    records, _ = evaluate(
+        lambda **kw: object_search_v0.parallel_env("tiny", **kw),
+        {
+            "random": POLICIES["random"],
+            "ppo": ((lambda env: PPOPolicy(env, path)), run_env_kwargs(path)),
+        },
+        40,
+        seed=100,
+    )
+    mean, lo, _ = paired_differences(records, "random")["ppo"]["auc"]
+    # stated margin: a fifth of the plain network's steps reach the same >= 0.08 AUC margin
+    assert mean >= 0.08 and lo > 0, (mean, lo)
+    with pytest.raises(ScenarioError, match="action_features"):
+        TrainConfig(action_features=True, action_encoding="multidiscrete")
+    with pytest.raises(ScenarioError, match="action_features in x must be true or false"):
+        TrainConfig.from_mapping({"action_features": "yes"}, "x")
+    with pytest.raises(ValueError, match="--action_features expects true or false"):
+        train_cli.parse_train(["--action_features", "maybe"])
 
 
 def test_policy_refuses_a_model_of_other_spaces(tmp_path):

@@ -57,15 +57,37 @@ class Belief:
     _RESCALE = 1e-3
     _FLUSH = _kernels.FLUSH
 
-    def __init__(self, p0: np.ndarray) -> None:
-        self._w = as_belief(p0, "p0").copy()
+    def __init__(self, p0: np.ndarray, cells: np.ndarray | None = None) -> None:
+        """``cells``: the sorted flat indices of the only cells that can hold mass (a
+        support). The weights are then kept over those cells and c_out alone, so the
+        working set shrinks with the support, and update indices are positions in
+        ``cells``. Without it, the weights cover all n cells."""
+        p0 = as_belief(p0, "p0")
+        self._n = p0.shape[0] - 1
+        if cells is None:
+            self._cells = None
+            self._w = p0.copy()
+        else:
+            cells = np.asarray(cells, dtype=np.intp)
+            if cells.ndim != 1 or np.any(np.diff(cells) <= 0):
+                raise ValueError("cells must be a sorted 1-D array of distinct cell indices")
+            if cells.size and not (cells[0] >= 0 and cells[-1] < self._n):
+                raise ValueError(
+                    f"cells must lie in [0, {self._n}), got [{cells[0]}, {cells[-1]}]"
+                )
+            off = p0[:-1].copy()
+            off[cells] = 0.0
+            if off.any():
+                raise ValueError(f"p0 has mass {off.sum():.3g} off the given cells")
+            self._cells = cells
+            self._w = np.append(p0[cells], p0[-1])
         self._total = float(self._w.sum())
         self._log_scale = 0.0
 
     @property
     def n(self) -> int:
         """Number of cells in the region (c_out excluded)."""
-        return self._w.shape[0] - 1
+        return self._n
 
     @property
     def mass(self) -> float:
@@ -73,12 +95,26 @@ class Belief:
         return self._total * math.exp(self._log_scale)
 
     def probabilities(self, out: np.ndarray | None = None) -> np.ndarray:
-        """The normalised belief (a fresh array, or written into ``out``)."""
-        return np.multiply(self._w, 1.0 / self._total, out=out)
+        """The normalised belief over the n cells and c_out (a fresh array, or written into
+        ``out``)."""
+        if self._cells is None:
+            return np.multiply(self._w, 1.0 / self._total, out=out)
+        if out is None:
+            out = np.zeros(self._n + 1)
+        else:
+            out[:] = 0
+        inv = 1.0 / self._total
+        out[self._cells] = self._w[:-1] * inv
+        out[-1] = self._w[-1] * inv
+        return out
 
     def cell_probabilities(self, dtype: type = np.float64) -> np.ndarray:
         """The normalised belief over the n cells (c_out left out), as a new ``dtype`` array."""
-        out = self._w[:-1].astype(dtype)
+        if self._cells is None:
+            out = self._w[:-1].astype(dtype)
+        else:
+            out = np.zeros(self._n, dtype)
+            out[self._cells] = self._w[:-1]
         out *= out.dtype.type(1.0 / self._total)
         return out
 
@@ -86,18 +122,22 @@ class Belief:
         return float(self._w[-1] / self._total)
 
     def detection_probability(self, idx: np.ndarray, vals: np.ndarray) -> float:
-        """P(f) of a sparse detection vector (cells ``idx`` with values ``vals``), eq (1)."""
+        """P(f) of a sparse detection vector (weight positions ``idx`` with values ``vals``:
+        cells, or positions in ``cells`` for a belief over a support), eq (1)."""
         return float(self._w[idx] @ vals) / self._total
 
     def score(self, matrix) -> np.ndarray:
         """P(f) for every row of a sparse (q, n) detection matrix, as one product."""
-        return matrix @ self._w[:-1] / self._total
+        if self._cells is None:
+            return matrix @ self._w[:-1] / self._total
+        return matrix @ self.cell_probabilities()
 
     def update(self, idx: np.ndarray, vals: np.ndarray, miss: np.ndarray | None = None) -> float:
         """Bayes update after the action (idx, vals) failed; returns its P(f) before the update.
 
         ``miss`` = 1 - vals may be passed precomputed (the detection cache keeps it).
-        ``idx`` must hold distinct cells (as every detection row does).
+        ``idx`` must hold distinct weight positions (as every detection row does): cells,
+        or positions in ``cells`` for a belief over a support.
         """
         removed = _kernels.update(
             self._w, idx, vals, 1.0 - vals if miss is None else miss, self._total
@@ -123,6 +163,8 @@ class Belief:
 
     def copy(self) -> Belief:
         other = Belief.__new__(Belief)
+        other._n = self._n
+        other._cells = self._cells  # shared: never written
         other._w = self._w.copy()
         other._total = self._total
         other._log_scale = self._log_scale

@@ -111,11 +111,15 @@ class LookTable:
         cells = self.b.indices.astype(np.intp)
         object.__setattr__(self, "cells", cells)
         object.__setattr__(self, "ev_flat", self.ev.indices.astype(np.intp))
-        keep = np.ones(cells.size, bool) if self.support is None else self.support[cells]
+        if self.support is None:
+            keep, position = np.ones(cells.size, bool), cells
+        else:
+            keep = self.support[cells]
+            position = (np.cumsum(self.support) - 1)[cells]  # rank of a cell in the support
         kept = np.concatenate([[0], np.cumsum(keep)])
         indptr = kept[self.b.indptr].astype(np.int64)  # row r keeps kept[p[r]:p[r+1]]
         object.__setattr__(self, "upd_indptr", indptr)
-        object.__setattr__(self, "upd_cells", cells[keep])
+        object.__setattr__(self, "upd_cells", position[keep].astype(np.int32))
         object.__setattr__(self, "upd_vals", self.b.data[keep])
         object.__setattr__(self, "upd_miss", 1.0 - self.b.data[keep])  # one multiply per update
 
@@ -136,8 +140,9 @@ class LookTable:
         return self.cells[a:z], self.b.data[a:z]
 
     def update_args(self, look: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(cells, b, 1 - b) of a look on the support only: the arguments of
-        :meth:`Belief.update` for a belief with no mass off the support."""
+        """(positions, b, 1 - b) of a look on the support only: the arguments of
+        :meth:`Belief.update` for a belief kept over the support cells (positions index
+        the sorted support; they are the cells themselves when there is no support)."""
         a, z = self.upd_indptr[look], self.upd_indptr[look + 1]
         return self.upd_cells[a:z], self.upd_vals[a:z], self.upd_miss[a:z]
 
@@ -188,6 +193,11 @@ class DetectionModel:
     @property
     def shape(self) -> tuple[int, int, int, int]:
         return (len(self.pans), len(self.tilts), len(self.zooms), len(self.recognizers))
+
+    @functools.cached_property
+    def support_cells(self) -> np.ndarray | None:
+        """Sorted flat indices of the support (None: every cell)."""
+        return None if self.support is None else np.flatnonzero(self.support)
 
     @functools.cached_property
     def n_looks(self) -> int:
@@ -263,6 +273,15 @@ class DetectionModel:
     @property
     def cached_bytes(self) -> int:
         return self._bytes
+
+    @functools.cached_property
+    def sensed_matrix(self) -> sparse.csr_matrix:
+        """(V, n) 0/1 matrix: row v is SS(x_v, y_v), the cells some look at v can sense
+        (builds every viewpoint's table once)."""
+        rows = [self.table(v).sensed for v in range(len(self.region.viewpoints))]
+        indptr = np.concatenate([[0], np.cumsum([r.size for r in rows])])
+        data = np.ones(int(indptr[-1]))
+        return sparse.csr_matrix((data, np.concatenate(rows), indptr), shape=(len(rows), self.region.n))
 
     def detection(self, viewpoint: int, look: int) -> tuple[np.ndarray, np.ndarray]:
         """Sparse b(., f): (cell indices of Omega(f), their detection values)."""

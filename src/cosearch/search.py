@@ -22,7 +22,7 @@ from cosearch.cost import CameraState
 from cosearch.model import Episode, SearchModel
 from cosearch.team import ExaminationMaps, fuse_checked
 
-__all__ = ["Operation", "StepResult", "TeamSearch"]
+__all__ = ["ActionValues", "Operation", "StepResult", "TeamSearch"]
 
 
 class Operation(NamedTuple):
@@ -38,6 +38,19 @@ class Operation(NamedTuple):
     detected: bool
     ev_cells: int  # |EV(f)| broadcast
     redundant_cells: int  # of those, cells a teammate had already examined
+
+
+class ActionValues(NamedTuple):
+    """What each action (move, look) of one agent is worth by what that agent knows (its
+    own belief, its teammates' broadcasts, its clock); (len(MOVES), n_looks) arrays unless
+    noted. Invalid moves get P = 0, t = inf, fits = False."""
+
+    p_own: np.ndarray  # P(f) on the agent's own belief, eq (1)
+    p_new: np.ndarray  # the same over cells no teammate has examined (E = 0)
+    time: np.ndarray  # t(f), travel included
+    fits: np.ndarray  # bool: a valid move and t(f) within the remaining budget
+    sensible: np.ndarray  # (V,) S_prob of every viewpoint over the unexamined cells
+    closer: np.ndarray  # (len(MOVES),) metres the move gains towards argmax sensible
 
 
 @dataclass
@@ -99,7 +112,7 @@ class TeamSearch:
         support = self.model.detection.support
         if support is not None and self.p0[:-1][~support].any():
             raise ValueError("the common prior has mass off the detection rows' support")
-        self.team = Belief(self.p0)
+        self.team = Belief(self.p0, self.model.detection.support_cells)
         self.beliefs = [self.team.copy() for _ in range(model.m)]
         self._area_belief = self.team.copy()
         # (end, seq, cells, b, 1 - b) of executed operations not yet in the area
@@ -131,6 +144,33 @@ class TeamSearch:
     def valid_moves(self, agent: int) -> np.ndarray:
         """Which of the len(MOVES) moves are allowed from the agent's viewpoint (0 always)."""
         return self.model.region.neighbours[self.states[agent].viewpoint] >= 0
+
+    def action_values(self, agent: int) -> ActionValues:
+        """P(f), t(f) and feasibility of every action of ``agent``, and where the unexamined
+        sensible probability lies (one sparse product per destination)."""
+        det, cost, region = self.model.detection, self.model.cost, self.model.region
+        state, belief = self.states[agent], self.beliefs[agent]
+        keep = self.exam.others(agent) == 0
+        own = belief.cell_probabilities()
+        weights = np.column_stack([own, own * keep])
+        n_moves, L = len(self._neighbours[0]), det.n_looks
+        p = np.zeros((n_moves, L, 2))
+        time = np.full((n_moves, L), np.inf)
+        looks = cost.look_times(state)
+        v = state.viewpoint
+        for m, d in enumerate(self._neighbours[v]):
+            if d >= 0:
+                p[m] = det.table(d).b @ weights
+                time[m] = looks + cost.travel_time(v, d)
+        fits = time <= self.budget - self.clocks[agent] + 1e-9
+        sensible = det.sensed_matrix @ weights[:, 1]
+        goal = int(np.argmax(sensible))
+        dist = region.path_length[:, goal]
+        dests = np.array(self._neighbours[v])
+        with np.errstate(invalid="ignore"):  # inf - inf off a disconnected lattice
+            closer = dist[v] - dist[np.maximum(dests, 0)]
+        closer = np.where((dests >= 0) & np.isfinite(closer), closer, 0.0)
+        return ActionValues(p[..., 0], p[..., 1], time, fits, sensible, closer)
 
     # -- dynamics --------------------------------------------------------------------------
 
@@ -209,7 +249,7 @@ class TeamSearch:
         """(P[F], normalised area under P[F](t)) of the executed operations under the
         scenario's true distribution rather than the team's prior: the measure that compares
         teams with different priors (fusion weights)."""
-        belief = Belief(self.model.truth)
+        belief = Belief(self.model.truth, self.model.detection.support_cells)
         area = 0.0
         for end, idx, val in sorted(self.log, key=lambda op: op[0]):
             mass = belief.mass
