@@ -38,16 +38,21 @@ def parse_train(argv: list[str]):
             if isinstance(f.default, tuple):
                 values[f.name] = [int(x) for x in raw.split(",")]
             elif isinstance(f.default, bool):
-                flag = {"1": True, "true": True, "yes": True, "0": False, "false": False, "no": False}
+                flag = {
+                    "1": True,
+                    "true": True,
+                    "yes": True,
+                    "0": False,
+                    "false": False,
+                    "no": False,
+                }
                 if raw.lower() not in flag:
                     raise ValueError
                 values[f.name] = flag[raw.lower()]
             else:
                 values[f.name] = type(f.default)(raw)
         except ValueError:
-            raise ValueError(
-                f"--{f.name} expects {kind_of(f.default)}, got {raw!r}"
-            ) from None
+            raise ValueError(f"--{f.name} expects {kind_of(f.default)}, got {raw!r}") from None
     merged = {f.name: getattr(config, f.name) for f in fields(TrainConfig)} | values
     return TrainConfig.from_mapping(merged, "command line")
 

@@ -114,3 +114,40 @@ def test_deep_decay_flushes_subnormals_and_stays_normalised():
     q = lazy.probabilities()
     assert q[0] == 0.0  # 0.5**2000 relative mass is flushed, not left subnormal
     np.testing.assert_allclose(q, [0.0, 0.5, 0.5])
+
+
+@settings(max_examples=40, deadline=None)
+@given(data=st.data(), n=st.integers(2, 30), steps=st.integers(1, 20))
+def test_belief_over_a_support_equals_the_full_belief(data, n, steps):
+    support = data.draw(arrays(bool, n, elements=st.booleans()).filter(lambda s: s.any()))
+    cells = np.flatnonzero(support)
+    p = data.draw(beliefs(n))
+    p[:-1][~support] = 0.0
+    p[-1] += 0.01  # keeps some mass when the draw put all of it off the support
+    p /= p.sum()
+    full, small = Belief(p), Belief(p, cells)
+    position = np.cumsum(support) - 1
+    for _ in range(steps):
+        b = data.draw(arrays(np.float64, n, elements=st.floats(0.0, 0.99)))
+        idx = np.flatnonzero(b * support)
+        assert small.update(position[idx], b[idx]) == pytest.approx(full.update(idx, b[idx]))
+        np.testing.assert_allclose(small.probabilities(), full.probabilities(), atol=1e-12)
+        np.testing.assert_allclose(small.cell_probabilities(), full.cell_probabilities())
+        assert small.mass == pytest.approx(full.mass, rel=1e-9)
+    assert small.n == full.n == n
+    assert small.copy().probabilities().shape == (n + 1,)
+
+
+def test_belief_over_a_support_rejects_bad_cells():
+    p = np.array([0.25, 0.25, 0.25, 0.25])
+    with pytest.raises(ValueError, match="mass 0.25 off the given cells"):
+        Belief(p, np.array([0, 1]))
+    with pytest.raises(ValueError, match="sorted 1-D array of distinct"):
+        Belief(p, np.array([2, 0, 1]))
+    with pytest.raises(ValueError, match=r"must lie in \[0, 3\), got \[0, 5\]"):
+        Belief(p, np.array([0, 1, 2, 5]))
+    from scipy import sparse
+
+    small = Belief(np.array([0.5, 0.0, 0.25, 0.25]), np.array([0, 2]))
+    B = sparse.csr_matrix(np.array([[0.5, 1.0, 0.2]]))
+    np.testing.assert_allclose(small.score(B), [0.25 + 0.05])

@@ -353,4 +353,7 @@ def test_action_features_observation():
         obs, *_ = env.step({a: int(np.argmax(obs[a]["action_features"][:, 5])) for a in env.agents})
     with pytest.raises(ValueError, match="action_features must be True or False"):
         object_search_v0.parallel_env("tiny", action_features="yes")
-    assert "action_features" not in object_search_v0.parallel_env("tiny").reset(seed=0)[0]["searcher_0"]
+    assert (
+        "action_features"
+        not in object_search_v0.parallel_env("tiny").reset(seed=0)[0]["searcher_0"]
+    )

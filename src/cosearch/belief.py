@@ -72,9 +72,7 @@ class Belief:
             if cells.ndim != 1 or np.any(np.diff(cells) <= 0):
                 raise ValueError("cells must be a sorted 1-D array of distinct cell indices")
             if cells.size and not (cells[0] >= 0 and cells[-1] < self._n):
-                raise ValueError(
-                    f"cells must lie in [0, {self._n}), got [{cells[0]}, {cells[-1]}]"
-                )
+                raise ValueError(f"cells must lie in [0, {self._n}), got [{cells[0]}, {cells[-1]}]")
             off = p0[:-1].copy()
             off[cells] = 0.0
             if off.any():
@@ -112,11 +110,16 @@ class Belief:
         """The normalised belief over the n cells (c_out left out), as a new ``dtype`` array."""
         if self._cells is None:
             out = self._w[:-1].astype(dtype)
-        else:
-            out = np.zeros(self._n, dtype)
-            out[self._cells] = self._w[:-1]
-        out *= out.dtype.type(1.0 / self._total)
+            out *= out.dtype.type(1.0 / self._total)
+            return out
+        out = np.zeros(self._n, dtype)
+        out[self._cells] = self._w[:-1] * (1.0 / self._total)
         return out
+
+    def position_probabilities(self) -> np.ndarray:
+        """The normalised belief over its weight positions (the ``cells`` of a support, or
+        all n cells), c_out left out: the vector :attr:`LookTable.b_support` scores."""
+        return self._w[:-1] / self._total
 
     def outside_probability(self) -> float:
         return float(self._w[-1] / self._total)

@@ -146,6 +146,15 @@ class LookTable:
         a, z = self.upd_indptr[look], self.upd_indptr[look + 1]
         return self.upd_cells[a:z], self.upd_vals[a:z], self.upd_miss[a:z]
 
+    @functools.cached_property
+    def b_support(self) -> sparse.csr_matrix:
+        """b restricted to the support, (looks, support size), columns in support order:
+        scores a belief kept over the support in O(nnz on the support)."""
+        k = self.b.shape[1] if self.support is None else int(self.support.sum())
+        return sparse.csr_matrix(
+            (self.upd_vals, self.upd_cells, self.upd_indptr), shape=(self.b.shape[0], k)
+        )
+
     def ev_cells(self, look: int) -> np.ndarray:
         """EV(f): cells with b at or above the recognizer's EV threshold."""
         a, z = self.ev.indptr[look], self.ev.indptr[look + 1]
@@ -281,7 +290,15 @@ class DetectionModel:
         rows = [self.table(v).sensed for v in range(len(self.region.viewpoints))]
         indptr = np.concatenate([[0], np.cumsum([r.size for r in rows])])
         data = np.ones(int(indptr[-1]))
-        return sparse.csr_matrix((data, np.concatenate(rows), indptr), shape=(len(rows), self.region.n))
+        return sparse.csr_matrix(
+            (data, np.concatenate(rows), indptr), shape=(len(rows), self.region.n)
+        )
+
+    @functools.cached_property
+    def sensed_support(self) -> sparse.csr_matrix:
+        """:attr:`sensed_matrix` restricted to the support (columns in support order)."""
+        cells = self.support_cells
+        return self.sensed_matrix if cells is None else self.sensed_matrix[:, cells].tocsr()
 
     def detection(self, viewpoint: int, look: int) -> tuple[np.ndarray, np.ndarray]:
         """Sparse b(., f): (cell indices of Omega(f), their detection values)."""

@@ -150,9 +150,11 @@ class TeamSearch:
         sensible probability lies (one sparse product per destination)."""
         det, cost, region = self.model.detection, self.model.cost, self.model.region
         state, belief = self.states[agent], self.beliefs[agent]
-        keep = self.exam.others(agent) == 0
-        own = belief.cell_probabilities()
-        weights = np.column_stack([own, own * keep])
+        # over the support: the belief is zero elsewhere, so products there add nothing
+        cells = det.support_cells
+        exam = self.exam.others(agent) if cells is None else self.exam.others_at(agent, cells)
+        own = belief.position_probabilities()
+        weights = np.column_stack([own, own * (exam == 0)])
         n_moves, L = len(self._neighbours[0]), det.n_looks
         p = np.zeros((n_moves, L, 2))
         time = np.full((n_moves, L), np.inf)
@@ -160,10 +162,10 @@ class TeamSearch:
         v = state.viewpoint
         for m, d in enumerate(self._neighbours[v]):
             if d >= 0:
-                p[m] = det.table(d).b @ weights
+                p[m] = det.table(d).b_support @ weights
                 time[m] = looks + cost.travel_time(v, d)
         fits = time <= self.budget - self.clocks[agent] + 1e-9
-        sensible = det.sensed_matrix @ weights[:, 1]
+        sensible = det.sensed_support @ weights[:, 1]
         goal = int(np.argmax(sensible))
         dist = region.path_length[:, goal]
         dests = np.array(self._neighbours[v])

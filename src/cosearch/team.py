@@ -53,9 +53,9 @@ class ExaminationMaps:
         view.flags.writeable = False
         return view
 
-    def others(self, agent: int) -> np.ndarray:
-        """sum_{j != agent} E(a_j, c) over all cells (a new array)."""
-        return self.total - self.counts[agent]
+    def others(self, agent: int, dtype: type | None = None) -> np.ndarray:
+        """sum_{j != agent} E(a_j, c) over all cells (a new array, of ``dtype`` if given)."""
+        return np.subtract(self.total, self.counts[agent], dtype=dtype)
 
     def others_at(self, agent: int, cells: np.ndarray) -> np.ndarray:
         """sum_{j != agent} E(a_j, c) for the given cells only: O(len(cells))."""
