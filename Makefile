@@ -24,7 +24,7 @@ test: lint
 
 # The main job: a short default training on office, then the evaluation table with PPO
 # beside the heuristics.
-RUN_STEPS ?= 60000
+RUN_STEPS ?= 40000
 run: setup
 	$(PY) train.py --config configs/train/office_ppo.yaml --total_timesteps $(RUN_STEPS) \
 		--run_name make_run

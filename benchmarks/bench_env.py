@@ -87,12 +87,13 @@ def replay_breakdown(env, steps: int, seed: int = 1) -> dict[str, float]:
     target = env.model.n // 2
     out = {}
     t = time.perf_counter()
-    for _, v, look in ops:
+    for _, v, look in ops:  # as TeamSearch.step: full row for the target, support rows
         table = det.table(v)
-        idx, val, miss = table.update_args(look)
+        cells, b = table.row(look)
+        k = int(cells.searchsorted(target))
+        _ = k < cells.size and cells[k] == target
+        table.update_args(look)
         table.ev_cells(look)
-        k = int(idx.searchsorted(target))
-        _ = k < idx.size and idx[k] == target
     out["sensing"] = time.perf_counter() - t
     args = [det.table(v).update_args(look) for _, v, look in ops]
     evs = [det.table(v).ev_cells(look) for _, v, look in ops]
@@ -103,8 +104,7 @@ def replay_breakdown(env, steps: int, seed: int = 1) -> dict[str, float]:
     out["bayes"] = time.perf_counter() - t
     t = time.perf_counter()
     for (i, _, _), ev in zip(ops, evs, strict=True):
-        int(np.count_nonzero(s.exam.others_at(i, ev)))
-        s.exam.receive(i, ev)
+        s.exam.receive(i, ev)  # also counts the redundant cells
     out["broadcast"] = time.perf_counter() - t
     team, area = s.team.copy(), s.team.copy()
     t = time.perf_counter()

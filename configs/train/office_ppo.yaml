@@ -1,20 +1,23 @@
 # Default PPO run on office (fields of cosearch.agents.ppo.TrainConfig; flags override).
+# Action scoring: the policy scores every action from its action_features row (the env
+# option) with weights set by a CNN over the maps. 1,602 s here (313 agent-steps/s).
 scenario: office
 algo: maskable_ppo
-total_timesteps: 900000         # ~21 min here (718 agent-steps/s)
+total_timesteps: 500000
 seed: 0
 n_copies: 8
 map_view: 2d
 action_encoding: discrete
 reward: anytime
+action_features: true
 n_steps: 64
-batch_size: 256
+batch_size: 512
 n_epochs: 4
 learning_rate: 0.0005
 gamma: 0.995
 gae_lambda: 0.95
 clip_range: 0.2
-ent_coef: 0.02
+ent_coef: 0.01
 features_dim: 64
 cnn_channels: [8, 16]
 checkpoint_every: 50000
