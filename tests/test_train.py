@@ -117,8 +117,9 @@ def test_action_scoring_ppo_learns_fast_on_tiny(tmp_path):
         seed=100,
     )
     mean, lo, _ = paired_differences(records, "random")["ppo"]["auc"]
-    # stated margin: a fifth of the plain network's steps reach the same >= 0.08 AUC margin
-    assert mean >= 0.08 and lo > 0, (mean, lo)
+    # stated margin: 8k agent-steps gain >= 0.25 AUC over random (greedy gains 0.36 here;
+    # the map-only network gains >= 0.08 after 40k)
+    assert mean >= 0.25 and lo > 0, (mean, lo)
     with pytest.raises(ScenarioError, match="action_features"):
         TrainConfig(action_features=True, action_encoding="multidiscrete")
     with pytest.raises(ScenarioError, match="action_features in x must be true or false"):
