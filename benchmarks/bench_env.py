@@ -65,6 +65,33 @@ class Split:
         env.search.step, env._observe = timed_step, timed_observe
 
 
+def simulation_only(model, steps: int, seed: int = 0, fresh_bytes: int = 0) -> float:
+    """Microseconds per TeamSearch.step driven directly with random valid operations (no
+    env, no observations); with ``fresh_bytes``, a new buffer of that size is written
+    between steps, as an env's observations are."""
+    from cosearch.search import TeamSearch
+
+    rng, env_rng = np.random.default_rng(seed), np.random.default_rng(seed + 1)
+    search = TeamSearch(model)
+    search.reset(env_rng)
+    nb, n_looks = model.region.neighbours, model.detection.n_looks
+    clock, junk = 0.0, None
+    for _ in range(steps):
+        if not search.live.any():
+            search.reset(env_rng)
+        ops = {}
+        for i in np.flatnonzero(search.live):
+            moves = np.flatnonzero(nb[search.states[i].viewpoint] >= 0)
+            ops[int(i)] = (int(rng.choice(moves)), int(rng.integers(n_looks)))
+        if fresh_bytes:
+            junk = np.ones(fresh_bytes // 8)
+        t = time.perf_counter()
+        search.step(ops, env_rng)
+        clock += time.perf_counter() - t
+    del junk
+    return clock / steps * 1e6
+
+
 def replay_breakdown(env, steps: int, seed: int = 1) -> dict[str, float]:
     """Per-operation cost of each part of the simulation, replayed on the operations of a
     random rollout: sensing (cached b(., f), EV(f), target test), the agent's Bayes update,
@@ -185,7 +212,25 @@ def main() -> None:
                 f"a plain copy of those {nbytes / 1e3:.0f} kB takes {copy:.1f} us"
             )
     ratio = sims[("warehouse", 4)] / sims[("office", 4)]
-    print(f"\nsimulation per step, warehouse / office at 4 agents: {ratio:.2f} (goal <= 1.5)")
+    print(f"\nsimulation per step, warehouse / office at 4 agents, inside the env: {ratio:.2f}")
+    print("TeamSearch.step alone (no observations), median of 3 runs, us/step:")
+    models = [
+        SearchModel(load_scenario("office")),
+        SearchModel(load_scenario("warehouse", agents={"count": 4})),
+    ]
+    for model in models:
+        for v in range(len(model.region.viewpoints)):
+            model.detection.table(v)
+    obs_bytes = 2 * models[1].n * 4 * 4  # warehouse: belief + examined maps of 4 agents
+    for label, fresh in (("alone", 0), (f"+{obs_bytes / 1e6:.1f} MB written per step", obs_bytes)):
+        office, warehouse = (
+            float(np.median([simulation_only(m, args.steps, r, fresh) for r in range(3)]))
+            for m in models
+        )
+        print(
+            f"  {label:<28} office {office:6.1f}  warehouse {warehouse:6.1f}  "
+            f"ratio {warehouse / office:.2f} (goal <= 1.5)"
+        )
 
 
 if __name__ == "__main__":

@@ -368,8 +368,7 @@ class ObjectSearchEnv(ParallelEnv):
         s = self.search
         shape = self.model.region.shape
         belief = s.beliefs[i].cell_probabilities(np.float32)
-        examined = s.exam.others(i, np.float32)
-        np.divide(examined, examined + np.float32(1.0), out=examined)
+        examined = s.exam.others_fraction(i)
         belief, examined = belief.reshape(shape), examined.reshape(shape)
         if self.map_view == "2d":
             belief = belief.sum(axis=0)

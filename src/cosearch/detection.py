@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import sparse
 
+from cosearch import _kernels
 from cosearch.region import Region
 from cosearch.sensing import StandardDetection, camera_basis, zoom_transform_tan
 
@@ -96,7 +97,8 @@ class LookTable:
     ev: sparse.csr_matrix  # 0/1 pattern of EV(f), same rows
     sensed: np.ndarray  # SS(x, y): cells any look here can sense (sorted flat indices)
     support: np.ndarray | None = None  # (n,) bool: the only cells a belief can weigh
-    # Row cells as intp: fancy indexing with int32 is ~3x slower.
+    # Row cells in the kernels' index dtype (_kernels.INDEX): int32 halves the bytes every
+    # operation reads under numba; numpy's fancy indexing wants intp.
     cells: np.ndarray = field(init=False)
     ev_flat: np.ndarray = field(init=False)
 
@@ -108,9 +110,9 @@ class LookTable:
     upd_miss: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
-        cells = self.b.indices.astype(np.intp)
+        cells = self.b.indices.astype(_kernels.INDEX, copy=False)
         object.__setattr__(self, "cells", cells)
-        object.__setattr__(self, "ev_flat", self.ev.indices.astype(np.intp))
+        object.__setattr__(self, "ev_flat", self.ev.indices.astype(_kernels.INDEX, copy=False))
         if self.support is None:
             keep, position = np.ones(cells.size, bool), cells
         else:
@@ -119,17 +121,17 @@ class LookTable:
         kept = np.concatenate([[0], np.cumsum(keep)])
         indptr = kept[self.b.indptr].astype(np.int64)  # row r keeps kept[p[r]:p[r+1]]
         object.__setattr__(self, "upd_indptr", indptr)
-        object.__setattr__(self, "upd_cells", position[keep].astype(np.int32))
+        object.__setattr__(self, "upd_cells", position[keep].astype(_kernels.INDEX))
         object.__setattr__(self, "upd_vals", self.b.data[keep])
         object.__setattr__(self, "upd_miss", 1.0 - self.b.data[keep])  # one multiply per update
 
     @property
     def nbytes(self) -> int:
         m = (self.b, self.ev)
-        extra = (
-            self.sensed, self.cells, self.ev_flat,
-            self.upd_indptr, self.upd_cells, self.upd_vals, self.upd_miss,
-        )  # fmt: skip
+        extra = [self.sensed, self.upd_indptr, self.upd_cells, self.upd_vals, self.upd_miss]
+        extra += [
+            x for x, y in ((self.cells, self.b), (self.ev_flat, self.ev)) if x is not y.indices
+        ]
         return sum(x.data.nbytes + x.indices.nbytes + x.indptr.nbytes for x in m) + sum(
             x.nbytes for x in extra
         )

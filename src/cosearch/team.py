@@ -57,6 +57,11 @@ class ExaminationMaps:
         """sum_{j != agent} E(a_j, c) over all cells (a new array, of ``dtype`` if given)."""
         return np.subtract(self.total, self.counts[agent], dtype=dtype)
 
+    def others_fraction(self, agent: int) -> np.ndarray:
+        """E / (1 + E) in float32 with E = sum_{j != agent} E(a_j, c): the examined map of
+        an observation, in one pass over the cells (a new array)."""
+        return _kernels.examined_fraction(self.total, self.counts[agent])
+
     def others_at(self, agent: int, cells: np.ndarray) -> np.ndarray:
         """sum_{j != agent} E(a_j, c) for the given cells only: O(len(cells))."""
         return self.total[cells] - self.counts[agent][cells]
