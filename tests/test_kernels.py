@@ -46,18 +46,6 @@ def test_broadcast_kernels_agree():
         np.testing.assert_array_equal(t1, t2)
 
 
-def test_examined_fraction_kernels_agree():
-    rng = np.random.default_rng(2)
-    row = rng.integers(0, 4, 500).astype(np.int32)
-    total = row + rng.integers(0, 40, 500).astype(np.int32)
-    a = _kernels.examined_fraction_numpy(total, row)
-    b = _kernels.examined_fraction(total, row)
-    assert a.dtype == b.dtype == np.float32
-    np.testing.assert_array_equal(a, b)
-    e = (total - row).astype(np.float64)
-    np.testing.assert_allclose(a, e / (1 + e), rtol=1e-6)
-
-
 ROLLOUT = """
 import json, numpy as np
 from cosearch import _kernels

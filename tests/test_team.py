@@ -109,3 +109,14 @@ def test_fuse_priors_validates_weights():
         fuse_priors(priors, np.array([1.0]))
     with pytest.raises(ValueError, match=r"^priors\[1\]"):
         fuse_priors(np.array([[0.5, 0.5], [0.2, 0.7]]), np.array([0.5, 0.5]))
+
+
+def test_others_fraction_is_e_over_one_plus_e():
+    exam = ExaminationMaps(3, 4)
+    exam.receive(0, np.array([0, 1]))
+    exam.receive(1, np.array([1]))
+    exam.receive(1, np.array([1, 3]))
+    # agent 2 sees E = (1, 3, 0, 1); agent 1 sees only agent 0's broadcast, E = (1, 1, 0, 0)
+    np.testing.assert_allclose(exam.others_fraction(2), [0.5, 0.75, 0.0, 0.5])
+    np.testing.assert_allclose(exam.others_fraction(1), [0.5, 0.5, 0.0, 0.0])
+    assert exam.others_fraction(0).dtype == np.float32

@@ -1,6 +1,6 @@
-"""The per-operation hot loops and the examined map, in numba when installed, else numpy.
+"""The two per-operation hot loops, in numba when it is installed, else in numpy.
 
-Each path computes the same thing (tests/test_kernels.py checks they agree); numba fuses
+Both paths compute the same thing (tests/test_kernels.py checks they agree); numba fuses
 each into one pass and saves the ~1 us dispatch of every numpy call. Set the environment
 variable COSEARCH_NUMPY_KERNELS=1 to force the numpy path.
 """
@@ -38,18 +38,11 @@ def broadcast_numpy(row: np.ndarray, total: np.ndarray, ev: np.ndarray) -> int:
     return redundant
 
 
-def examined_fraction_numpy(total: np.ndarray, row: np.ndarray) -> np.ndarray:
-    """E / (1 + E) as float32, E = total - row (the teammates' examination counts)."""
-    e = np.subtract(total, row, dtype=np.float32)
-    np.divide(e, e + np.float32(1.0), out=e)
-    return e
-
-
 def _compile():
     try:
         import numba
     except ImportError:
-        return None, None, None
+        return None, None
 
     @numba.njit(cache=True, nogil=True)
     def update(w, idx, vals, miss, total):  # pragma: no cover - compiled
@@ -75,22 +68,13 @@ def _compile():
             total[c] += 1
         return redundant
 
-    @numba.njit(cache=True, nogil=True)
-    def examined_fraction(total, row):  # pragma: no cover - compiled
-        out = np.empty(total.size, np.float32)
-        for c in range(total.size):
-            e = np.float32(total[c] - row[c])
-            out[c] = e / (e + np.float32(1.0))
-        return out
-
-    return update, broadcast, examined_fraction
+    return update, broadcast
 
 
-_NUMBA = (None,) * 3 if os.environ.get("COSEARCH_NUMPY_KERNELS") else _compile()
+_NUMBA = (None, None) if os.environ.get("COSEARCH_NUMPY_KERNELS") else _compile()
 HAVE_NUMBA = _NUMBA[0] is not None
 # Index dtype of the detection rows: numba loops read int32 as fast as int64 (half the
 # bytes), numpy's fancy indexing is ~2x slower on int32 (it converts to intp first).
 INDEX = np.int32 if HAVE_NUMBA else np.intp
 update = _NUMBA[0] or update_numpy
 broadcast = _NUMBA[1] or broadcast_numpy
-examined_fraction = _NUMBA[2] or examined_fraction_numpy

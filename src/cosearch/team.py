@@ -59,8 +59,9 @@ class ExaminationMaps:
 
     def others_fraction(self, agent: int) -> np.ndarray:
         """E / (1 + E) in float32 with E = sum_{j != agent} E(a_j, c): the examined map of
-        an observation, in one pass over the cells (a new array)."""
-        return _kernels.examined_fraction(self.total, self.counts[agent])
+        an observation (a new array; numpy's vectorised divide beats a numba loop here)."""
+        e = np.subtract(self.total, self.counts[agent], dtype=np.float32)
+        return np.divide(e, e + np.float32(1.0), out=e)
 
     def others_at(self, agent: int, cells: np.ndarray) -> np.ndarray:
         """sum_{j != agent} E(a_j, c) for the given cells only: O(len(cells))."""
