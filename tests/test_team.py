@@ -120,3 +120,20 @@ def test_others_fraction_is_e_over_one_plus_e():
     np.testing.assert_allclose(exam.others_fraction(2), [0.5, 0.75, 0.0, 0.5])
     np.testing.assert_allclose(exam.others_fraction(1), [0.5, 0.5, 0.0, 0.0])
     assert exam.others_fraction(0).dtype == np.float32
+
+
+def test_others_fraction_stays_equal_to_a_fresh_computation():
+    rng = np.random.default_rng(5)
+    m, n = 4, 60
+    exam = ExaminationMaps(m, n)
+    for step in range(300):
+        if step == 150:
+            exam.reset()
+        exam.receive(int(rng.integers(m)), np.sort(rng.choice(n, 12, replace=False)))
+        i = int(rng.integers(m))  # agents read at irregular times, some rarely
+        if rng.random() < 0.5:
+            e = exam.others(i).astype(np.float64)
+            np.testing.assert_allclose(exam.others_fraction(i), e / (1 + e), rtol=1e-6)
+    for i in range(m):
+        e = exam.others(i).astype(np.float64)
+        np.testing.assert_allclose(exam.others_fraction(i), e / (1 + e), rtol=1e-6)

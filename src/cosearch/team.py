@@ -31,6 +31,10 @@ class ExaminationMaps:
     def __init__(self, m: int, n: int) -> None:
         self.counts = np.zeros((m, n), dtype=np.int32)  # row j: cells broadcast by a_j
         self.total = np.zeros(n, dtype=np.int32)
+        # E / (1 + E) per agent, refreshed only where teammates broadcast since the last
+        # read, so an observation costs a copy instead of O(n) arithmetic
+        self._fraction = np.zeros((m, n), dtype=np.float32)
+        self._stale: list[list[np.ndarray]] = [[] for _ in range(m)]
 
     @property
     def m(self) -> int:
@@ -43,6 +47,9 @@ class ExaminationMaps:
         """
         if not 0 <= sender < self.m:
             raise ValueError(f"sender must lie in [0, {self.m}), got {sender!r}")
+        for i, stale in enumerate(self._stale):
+            if i != sender:
+                stale.append(ev_cells)
         return _kernels.broadcast(self.counts[sender], self.total, ev_cells)
 
     def of(self, agent: int, other: int) -> np.ndarray:
@@ -59,9 +66,15 @@ class ExaminationMaps:
 
     def others_fraction(self, agent: int) -> np.ndarray:
         """E / (1 + E) in float32 with E = sum_{j != agent} E(a_j, c): the examined map of
-        an observation (a new array; numpy's vectorised divide beats a numba loop here)."""
-        e = np.subtract(self.total, self.counts[agent], dtype=np.float32)
-        return np.divide(e, e + np.float32(1.0), out=e)
+        an observation (a new array)."""
+        stale = self._stale[agent]
+        if stale:
+            # E(agent) changes only where a teammate broadcast; repeated cells are harmless
+            cells = np.concatenate(stale) if len(stale) > 1 else stale[0]
+            e = (self.total[cells] - self.counts[agent][cells]).astype(np.float32)
+            self._fraction[agent][cells] = e / (e + np.float32(1.0))
+            stale.clear()
+        return self._fraction[agent].copy()
 
     def others_at(self, agent: int, cells: np.ndarray) -> np.ndarray:
         """sum_{j != agent} E(a_j, c) for the given cells only: O(len(cells))."""
@@ -70,6 +83,9 @@ class ExaminationMaps:
     def reset(self) -> None:
         self.counts[:] = 0
         self.total[:] = 0
+        self._fraction[:] = 0
+        for stale in self._stale:
+            stale.clear()
 
 
 def external_stimulus(omega, examined_by_others: np.ndarray) -> np.ndarray | float:
