@@ -4,8 +4,14 @@ from __future__ import annotations
 
 import torch
 from gymnasium import spaces
+from stable_baselines3.common.policies import MultiInputActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
+
+try:  # sb3-contrib is part of the train extra; plain PPO does not need it
+    from sb3_contrib.common.maskable.policies import MaskableMultiInputActorCriticPolicy
+except ImportError:  # pragma: no cover
+    MaskableMultiInputActorCriticPolicy = None
 
 MAPS = ("belief", "examined", "occupancy")
 
@@ -145,13 +151,6 @@ class _ActionScoring:
 def scoring_policy(algo: str) -> type:
     """The action-scoring policy class for ``ppo`` or ``maskable_ppo``."""
     return ScoringMaskablePolicy if algo == "maskable_ppo" else ScoringPolicy
-
-
-try:  # sb3-contrib is part of the train extra; plain PPO does not need it
-    from sb3_contrib.common.maskable.policies import MaskableMultiInputActorCriticPolicy
-except ImportError:  # pragma: no cover
-    MaskableMultiInputActorCriticPolicy = None
-from stable_baselines3.common.policies import MultiInputActorCriticPolicy  # noqa: E402
 
 
 class ScoringPolicy(_ActionScoring, MultiInputActorCriticPolicy):

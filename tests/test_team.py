@@ -137,3 +137,9 @@ def test_others_fraction_stays_equal_to_a_fresh_computation():
     for i in range(m):
         e = exam.others(i).astype(np.float64)
         np.testing.assert_allclose(exam.others_fraction(i), e / (1 + e), rtol=1e-6)
+    for _ in range(ExaminationMaps._MAX_STALE + 5):  # agent 0 never reads: full recompute
+        exam.receive(1, np.sort(rng.choice(n, 12, replace=False)))
+    assert exam._stale[0] is None
+    e = exam.others(0).astype(np.float64)
+    np.testing.assert_allclose(exam.others_fraction(0), e / (1 + e), rtol=1e-6)
+    assert exam._stale[0] == []

@@ -28,13 +28,15 @@ class ExaminationMaps:
     O(|EV(f)|), not O(m |EV(f)|).
     """
 
+    _MAX_STALE = 256  # pending broadcasts per agent before a full recompute is cheaper
+
     def __init__(self, m: int, n: int) -> None:
         self.counts = np.zeros((m, n), dtype=np.int32)  # row j: cells broadcast by a_j
         self.total = np.zeros(n, dtype=np.int32)
         # E / (1 + E) per agent, refreshed only where teammates broadcast since the last
         # read, so an observation costs a copy instead of O(n) arithmetic
         self._fraction = np.zeros((m, n), dtype=np.float32)
-        self._stale: list[list[np.ndarray]] = [[] for _ in range(m)]
+        self._stale: list[list[np.ndarray] | None] = [[] for _ in range(m)]  # None: all
 
     @property
     def m(self) -> int:
@@ -48,8 +50,10 @@ class ExaminationMaps:
         if not 0 <= sender < self.m:
             raise ValueError(f"sender must lie in [0, {self.m}), got {sender!r}")
         for i, stale in enumerate(self._stale):
-            if i != sender:
+            if i != sender and stale is not None:
                 stale.append(ev_cells)
+                if len(stale) > self._MAX_STALE:  # an agent that seldom reads: redo it all
+                    self._stale[i] = None
         return _kernels.broadcast(self.counts[sender], self.total, ev_cells)
 
     def of(self, agent: int, other: int) -> np.ndarray:
@@ -60,21 +64,25 @@ class ExaminationMaps:
         view.flags.writeable = False
         return view
 
-    def others(self, agent: int, dtype: type | None = None) -> np.ndarray:
-        """sum_{j != agent} E(a_j, c) over all cells (a new array, of ``dtype`` if given)."""
-        return np.subtract(self.total, self.counts[agent], dtype=dtype)
+    def others(self, agent: int) -> np.ndarray:
+        """sum_{j != agent} E(a_j, c) over all cells (a new array)."""
+        return self.total - self.counts[agent]
 
     def others_fraction(self, agent: int) -> np.ndarray:
         """E / (1 + E) in float32 with E = sum_{j != agent} E(a_j, c): the examined map of
         an observation (a new array)."""
-        stale = self._stale[agent]
-        if stale:
+        stale, frac = self._stale[agent], self._fraction[agent]
+        if stale is None:
+            np.subtract(self.total, self.counts[agent], out=frac, casting="unsafe")
+            np.divide(frac, frac + np.float32(1.0), out=frac)
+            self._stale[agent] = []
+        elif stale:
             # E(agent) changes only where a teammate broadcast; repeated cells are harmless
             cells = np.concatenate(stale) if len(stale) > 1 else stale[0]
             e = (self.total[cells] - self.counts[agent][cells]).astype(np.float32)
-            self._fraction[agent][cells] = e / (e + np.float32(1.0))
+            frac[cells] = e / (e + np.float32(1.0))
             stale.clear()
-        return self._fraction[agent].copy()
+        return frac.copy()
 
     def others_at(self, agent: int, cells: np.ndarray) -> np.ndarray:
         """sum_{j != agent} E(a_j, c) for the given cells only: O(len(cells))."""
@@ -84,8 +92,7 @@ class ExaminationMaps:
         self.counts[:] = 0
         self.total[:] = 0
         self._fraction[:] = 0
-        for stale in self._stale:
-            stale.clear()
+        self._stale = [[] for _ in range(self.m)]
 
 
 def external_stimulus(omega, examined_by_others: np.ndarray) -> np.ndarray | float:
