@@ -109,9 +109,7 @@ class TeamSearch:
         self.episode = ep
         # the model's priors are distributions by construction; the weights were checked above
         self.p0 = fuse_checked(ep.priors, self.fusion_weights)
-        support = self.model.detection.support
-        if support is not None and self.p0[:-1][~support].any():
-            raise ValueError("the common prior has mass off the detection rows' support")
+        # Belief refuses a prior with mass off the support (the rows skip those cells)
         self.team = Belief(self.p0, self.model.detection.support_cells)
         self.beliefs = [self.team.copy() for _ in range(model.m)]
         self._area_belief = self.team.copy()
