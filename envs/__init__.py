@@ -1,16 +1,31 @@
 """PettingZoo environments over the cosearch domain model.
 
-Importing this package registers ``cosearch/ObjectSearch-v0`` with PettingZoo's registry:
-``pettingzoo.make("parallel", "cosearch/ObjectSearch-v0", scenario="tiny")``.
+Importing this package registers ``cosearch/ObjectSearch-v1`` (the asynchronous team, the
+default) and ``cosearch/ObjectSearch-v0`` (lockstep legacy) with PettingZoo's registry:
+``pettingzoo.make("parallel", "cosearch/ObjectSearch-v1", scenario="tiny")``.
 """
 
 from pettingzoo import aec_registry, parallel_registry, register
 
-ENV_ID = "cosearch/ObjectSearch-v0"
+ENV_ID = "cosearch/ObjectSearch-v1"
+ENV_IDS = {"v0": "cosearch/ObjectSearch-v0", "v1": ENV_ID}
+ENV_VERSIONS = ("v1", "v0")
 
-if ENV_ID not in parallel_registry:
-    register("parallel", ENV_ID, entry_point="cosearch.envs.object_search_v0:parallel_env")
-if ENV_ID not in aec_registry:
-    register("aec", ENV_ID, entry_point="cosearch.envs.object_search_v0:env")
+for _version, _id in ENV_IDS.items():
+    _module = f"cosearch.envs.object_search_{_version}"
+    if _id not in parallel_registry:
+        register("parallel", _id, entry_point=f"{_module}:parallel_env")
+    if _id not in aec_registry:
+        register("aec", _id, entry_point=f"{_module}:env")
 
-__all__ = ["ENV_ID"]
+
+def env_module(version: str):
+    """The module ``object_search_<version>`` (``parallel_env``, ``env``, ``raw_env``)."""
+    if version not in ENV_VERSIONS:
+        raise ValueError(f"env version must be one of {list(ENV_VERSIONS)}, got {version!r}")
+    import importlib
+
+    return importlib.import_module(f"cosearch.envs.object_search_{version}")
+
+
+__all__ = ["ENV_ID", "ENV_IDS", "ENV_VERSIONS", "env_module"]

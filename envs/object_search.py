@@ -12,7 +12,7 @@ from pettingzoo import ParallelEnv
 
 from cosearch.model import SearchModel
 from cosearch.region import MOVES
-from cosearch.scenario import load_scenario
+from cosearch.scenario import CommunicationSpec, load_scenario
 from cosearch.search import TeamSearch
 
 ACTION_ENCODINGS = ("discrete", "multidiscrete")
@@ -158,6 +158,7 @@ class ObjectSearchEnv(ParallelEnv):
         "is_parallelizable": True,
         "render_fps": 4,
     }
+    reward_modes = REWARDS
 
     def __init__(
         self,
@@ -175,7 +176,7 @@ class ObjectSearchEnv(ParallelEnv):
             ("render_mode", render_mode, (None, *self.metadata["render_modes"])),
             ("action_encoding", action_encoding, ACTION_ENCODINGS),
             ("map_view", map_view, MAP_VIEWS),
-            ("reward", reward, REWARDS),
+            ("reward", reward, self.reward_modes),
         ):
             if value not in allowed:
                 raise ValueError(f"{name} must be one of {list(allowed)}, got {value!r}")
@@ -194,7 +195,7 @@ class ObjectSearchEnv(ParallelEnv):
             self.model = scenario
         else:
             self.model = SearchModel(load_scenario(scenario, **overrides))
-        self.search = TeamSearch(self.model, fusion_weights)
+        self.search = self._make_search(fusion_weights)
         m = self.model.m
         if render_agent is not None and not 0 <= render_agent < m:
             raise ValueError(f"render_agent must be None or in [0, {m}), got {render_agent!r}")
@@ -238,6 +239,23 @@ class ObjectSearchEnv(ParallelEnv):
         self.np_random = np.random.default_rng()
         self._renderer = None
 
+    def _make_search(self, fusion_weights: Any) -> TeamSearch:
+        scenario = self.model.scenario
+        if scenario.communication != CommunicationSpec() or scenario.repeat_looks == "none":
+            raise ValueError(
+                "object_search_v0 is the lockstep version: broadcasts are instant and "
+                "lossless and repeated looks independent trials; the scenario's "
+                f"communication {scenario.communication} / repeat_looks "
+                f"{scenario.repeat_looks!r} need object_search_v1"
+            )
+        return TeamSearch(self.model, fusion_weights)
+
+    @property
+    def vector_size(self) -> int:
+        """Length of the ``vector`` observation: the own pose, budget and c_out (8), then
+        x, y of each of the m - 1 teammates."""
+        return 8 + 2 * (self.model.m - 1)
+
     # -- spaces ----------------------------------------------------------------------------
 
     def _make_observation_space(self) -> spaces.Dict:
@@ -246,7 +264,7 @@ class ObjectSearchEnv(ParallelEnv):
             "belief": box(0.0, 1.0),
             "examined": box(0.0, 1.0),
             "occupancy": box(0.0, 1.0),
-            "vector": spaces.Box(-1.0, 1.0, (8 + 2 * (self.model.m - 1),), np.float32),
+            "vector": spaces.Box(-1.0, 1.0, (self.vector_size,), np.float32),
         }
         if self.action_encoding == "discrete":
             fields["action_mask"] = spaces.Box(0, 1, (self.n_actions,), np.int8)
@@ -416,7 +434,7 @@ class ObjectSearchEnv(ParallelEnv):
 
     def _vector(self, i: int) -> np.ndarray:
         s = self.search
-        out = np.empty(8 + 2 * (self.model.m - 1), np.float32)
+        out = np.empty(self.vector_size, np.float32)
         self._pose(out, i)
         out[6] = 1.0 - s.clocks[i] / s.budget
         out[7] = s.beliefs[i].outside_probability()

@@ -8,7 +8,7 @@ import pettingzoo
 import pytest
 
 from cosearch import allocation_detection_probability
-from cosearch.envs import ENV_ID, object_search_v0
+from cosearch.envs import ENV_IDS, object_search_v0
 from cosearch.envs.object_search import ObjectSearchEnv
 
 
@@ -271,9 +271,9 @@ def test_two_d_view_collapses_maps():
 
 
 def test_registered_with_pettingzoo():
-    env = pettingzoo.make("parallel", ENV_ID, scenario="tiny")
+    env = pettingzoo.make("parallel", ENV_IDS["v0"], scenario="tiny")
     assert isinstance(env, ObjectSearchEnv)
-    aec = pettingzoo.make("aec", ENV_ID, scenario="tiny")
+    aec = pettingzoo.make("aec", ENV_IDS["v0"], scenario="tiny")
     aec.reset(seed=0)
     assert aec.agent_selection == "searcher_0"
 

@@ -18,8 +18,10 @@ from typing import Any
 import yaml
 
 __all__ = [
+    "REPEAT_LOOKS",
     "AgentsSpec",
     "CameraSpec",
+    "CommunicationSpec",
     "FurnitureSpec",
     "PriorSpec",
     "RecognizerSpec",
@@ -213,6 +215,24 @@ class AgentsSpec:
 
 
 @dataclass(frozen=True)
+class CommunicationSpec:
+    """How a broadcast reaches each teammate (object_search_v1; v0 is instant and lossless).
+
+    ``delay``: seconds from send to delivery; ``range``: metres between sender and receiver
+    at send time beyond which the message is lost (None: unlimited); ``loss``: probability
+    that one receiver misses one message (drawn independently per receiver and message).
+    The defaults are the paper's: instant, unlimited, lossless.
+    """
+
+    delay: float = 0.0
+    range: float | None = None
+    loss: float = 0.0
+
+
+REPEAT_LOOKS = ("none", "independent")
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     region: RegionSpec
@@ -223,6 +243,11 @@ class Scenario:
     agents: AgentsSpec
     budget: float
     base_dir: str = "."
+    communication: CommunicationSpec = CommunicationSpec()
+    # "none": an exact repeat of an operation the team executed carries no new information
+    # (the paper: "repeated actions are avoided"); "independent": a fresh i.i.d. trial;
+    # None (unset): the env version's own rule (v1: "none"; v0 knows only "independent")
+    repeat_looks: str | None = None
 
     @classmethod
     def from_dict(cls, data: Mapping, base_dir: str | Path = ".") -> Scenario:
@@ -238,6 +263,12 @@ class Scenario:
         target = _target(top.section("target"))
         agents = _agents(top.section("agents"))
         budget = top.number("budget", lo=0.0, lo_open=True)
+        communication = _communication(top.section("communication", {}))
+        repeat_looks = top.get("repeat_looks", None)
+        if repeat_looks is not None and repeat_looks not in REPEAT_LOOKS:
+            raise ScenarioError(
+                f"repeat_looks must be one of {list(REPEAT_LOOKS)}, got {repeat_looks!r}"
+            )
         top.done()
         kinds = {k for k, _ in target.surface_weights}
         for i, f in enumerate(region.furniture):
@@ -251,7 +282,19 @@ class Scenario:
                 f"robot.camera_height {robot.camera_height!r} must be below the region "
                 f"height {region.size[2]!r}"
             )
-        return cls(name, region, robot, camera, recognizers, target, agents, budget, str(base_dir))
+        return cls(
+            name,
+            region,
+            robot,
+            camera,
+            recognizers,
+            target,
+            agents,
+            budget,
+            str(base_dir),
+            communication,
+            repeat_looks,
+        )
 
     def table_path(self, rec: RecognizerSpec) -> Path:
         return Path(self.base_dir, rec.table) if rec.table else Path()
@@ -408,6 +451,17 @@ def _target(s: _Section) -> TargetSpec:
         raise ScenarioError(f"{weights.path} must have a positive weight somewhere, got {pairs}")
     s.done()
     return TargetSpec(p_out, pairs)
+
+
+def _communication(s: _Section) -> CommunicationSpec:
+    reach = s.get("range", None)
+    spec = CommunicationSpec(
+        delay=s.number("delay", 0.0, lo=0.0),
+        range=None if reach is None else _number(reach, s.key("range"), 0.0),
+        loss=s.number("loss", 0.0, lo=0.0, hi=1.0),
+    )
+    s.done()
+    return spec
 
 
 def _agents(s: _Section) -> AgentsSpec:

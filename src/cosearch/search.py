@@ -22,7 +22,7 @@ from cosearch.cost import CameraState
 from cosearch.model import Episode, SearchModel
 from cosearch.team import ExaminationMaps, fuse_checked
 
-__all__ = ["ActionValues", "Operation", "StepResult", "TeamSearch"]
+__all__ = ["ActionValues", "Operation", "SearchBase", "StepResult", "TeamSearch"]
 
 
 class Operation(NamedTuple):
@@ -63,14 +63,11 @@ class StepResult:
     out_of_time: list[int] = field(default_factory=list)
 
 
-class TeamSearch:
-    """The state of a team search and its step function.
-
-    The area under the detection-probability curve, A = (1/K) int_0^K P[F(t)] dt with F(t)
-    the operations completed by time t, is accumulated exactly: an operation is committed in
-    order of completion time once no live agent can still complete one earlier (its clock
-    has passed it), so sum_f dP_f (1 - t_f / K) over committed operations telescopes to A.
-    """
+class SearchBase:
+    """What every team search holds: the common prior, each agent's belief, camera state and
+    clock, and the values of its actions by what it knows. :class:`TeamSearch` (lockstep,
+    v0) and :class:`cosearch.events.EventSearch` (the paper's asynchronous team, v1) add the
+    dynamics."""
 
     def __init__(
         self,
@@ -92,13 +89,12 @@ class TeamSearch:
             )
         self.fusion_weights = fusion_weights
         self.budget = model.scenario.budget
-        self.exam = ExaminationMaps(m, model.n)
         self._neighbours = model.region.neighbours.tolist()
         self.episode: Episode | None = None
 
     # -- episode ---------------------------------------------------------------------------
 
-    def reset(self, rng: np.random.Generator, target: int | None = None) -> None:
+    def _reset_episode(self, rng: np.random.Generator, target: int | None) -> None:
         """Draw priors, starts and the hidden target (``target`` fixes it: n = outside)."""
         model = self.model
         ep = model.sample_episode(rng)
@@ -112,20 +108,13 @@ class TeamSearch:
         # Belief refuses a prior with mass off the support (the rows skip those cells)
         self.team = Belief(self.p0, self.model.detection.support_cells)
         self.beliefs = [self.team.copy() for _ in range(model.m)]
-        self._area_belief = self.team.copy()
-        # (end, seq, cells, b, 1 - b) of executed operations not yet in the area
-        self._pending: list[tuple] = []
-        self._seq = 0
         self.area = 0.0
         # (t, P[F(t)]) after each committed operation: the detection-probability curve
         self.curve: list[tuple[float, float]] = []
         self.log: list[tuple] = []  # (end, cells, b) of every executed operation
-        self.exam.reset()
         self.states = [CameraState(int(v), 0, 0, 0) for v in ep.starts]
         self.clocks = np.zeros(model.m)
         self.live = np.ones(model.m, dtype=bool)
-        # teammates' last broadcast positions; the starts are announced at reset
-        self.broadcast_viewpoints = np.array(ep.starts, dtype=np.int64)
         self.found_by: int | None = None
         self.found_time: float | None = None
         self.messages = 0
@@ -143,6 +132,11 @@ class TeamSearch:
         """Which of the len(MOVES) moves are allowed from the agent's viewpoint (0 always)."""
         return self.model.region.neighbours[self.states[agent].viewpoint] >= 0
 
+    def known_repeats(self, agent: int) -> np.ndarray | None:
+        """(len(MOVES), n_looks) bool: actions the agent knows repeat an operation of the
+        team, or None where repeats are independent trials."""
+        return None
+
     def action_values(self, agent: int) -> ActionValues:
         """P(f), t(f) and feasibility of every action of ``agent``, and where the unexamined
         sensible probability lies (one sparse product per destination)."""
@@ -152,6 +146,7 @@ class TeamSearch:
         cells = det.support_cells
         exam = self.exam.others(agent) if cells is None else self.exam.others_at(agent, cells)
         own = belief.position_probabilities()
+        known = self.known_repeats(agent)
         weights = np.column_stack([own, own * (exam == 0)])
         n_moves, L = len(self._neighbours[0]), det.n_looks
         p = np.zeros((n_moves, L, 2))
@@ -163,6 +158,8 @@ class TeamSearch:
                 p[m] = det.table(d).b_support @ weights
                 time[m] = looks + cost.travel_time(v, d)
         fits = time <= self.budget - self.clocks[agent] + 1e-9
+        if known is not None:  # an operation the agent knows the team did is worth nothing
+            fits &= ~known
         sensible = det.sensed_support @ weights[:, 1]
         goal = int(np.argmax(sensible))
         dist = region.path_length[:, goal]
@@ -171,6 +168,42 @@ class TeamSearch:
             closer = dist[v] - dist[np.maximum(dests, 0)]
         closer = np.where((dests >= 0) & np.isfinite(closer), closer, 0.0)
         return ActionValues(p[..., 0], p[..., 1], time, fits, sensible, closer)
+
+    def true_detection(self) -> tuple[float, float]:
+        """(P[F], normalised area under P[F](t)) of the executed operations under the
+        scenario's true distribution rather than the team's prior: the measure that compares
+        teams with different priors (fusion weights)."""
+        belief = Belief(self.model.truth, self.model.detection.support_cells)
+        area = 0.0
+        for end, idx, val in sorted(self.log, key=lambda op: op[0]):
+            mass = belief.mass
+            area += belief.update(idx, val) * mass * (1.0 - end / self.budget)
+        return 1.0 - belief.mass, area
+
+
+class TeamSearch(SearchBase):
+    """The lockstep team search of object_search_v0 and its step function.
+
+    The area under the detection-probability curve, A = (1/K) int_0^K P[F(t)] dt with F(t)
+    the operations completed by time t, is accumulated exactly: an operation is committed in
+    order of completion time once no live agent can still complete one earlier (its clock
+    has passed it), so sum_f dP_f (1 - t_f / K) over committed operations telescopes to A.
+    """
+
+    def __init__(self, model: SearchModel, fusion_weights: np.ndarray | None = None) -> None:
+        super().__init__(model, fusion_weights)
+        self.exam = ExaminationMaps(model.m, model.n)
+
+    def reset(self, rng: np.random.Generator, target: int | None = None) -> None:
+        """Draw priors, starts and the hidden target (``target`` fixes it: n = outside)."""
+        self._reset_episode(rng, target)
+        self._area_belief = self.team.copy()
+        # (end, seq, cells, b, 1 - b) of executed operations not yet in the area
+        self._pending: list[tuple] = []
+        self._seq = 0
+        self.exam.reset()
+        # teammates' last broadcast positions; the starts are announced at reset
+        self.broadcast_viewpoints = np.array(self.episode.starts, dtype=np.int64)
 
     # -- dynamics --------------------------------------------------------------------------
 
@@ -244,14 +277,3 @@ class TeamSearch:
             self.curve.append((end, 1.0 - belief.mass))
         self.area += gained
         return gained
-
-    def true_detection(self) -> tuple[float, float]:
-        """(P[F], normalised area under P[F](t)) of the executed operations under the
-        scenario's true distribution rather than the team's prior: the measure that compares
-        teams with different priors (fusion weights)."""
-        belief = Belief(self.model.truth, self.model.detection.support_cells)
-        area = 0.0
-        for end, idx, val in sorted(self.log, key=lambda op: op[0]):
-            mass = belief.mass
-            area += belief.update(idx, val) * mass * (1.0 - end / self.budget)
-        return 1.0 - belief.mass, area

@@ -8,6 +8,7 @@ from cosearch import _kernels
 from cosearch._checks import BELIEF_TOL, as_belief, as_nonnegative
 
 __all__ = [
+    "DeliveredExamination",
     "ExaminationMaps",
     "coordination",
     "external_stimulus",
@@ -18,7 +19,56 @@ __all__ = [
 ]
 
 
-class ExaminationMaps:
+class _ExaminedView:
+    """The examined map E(c) = sum_{j != i} E(a_j, c) that agent i knows, with its float32
+    E / (1 + E) for observations refreshed only at cells that changed since the last read,
+    so an observation costs a copy instead of O(n) arithmetic."""
+
+    _MAX_STALE = 256  # pending changes per agent before a full recompute is cheaper
+
+    def __init__(self, m: int, n: int) -> None:
+        self._fraction = np.zeros((m, n), dtype=np.float32)
+        self._stale: list[list[np.ndarray] | None] = [[] for _ in range(m)]  # None: all
+
+    @property
+    def m(self) -> int:
+        return self._fraction.shape[0]
+
+    def others(self, agent: int) -> np.ndarray:
+        raise NotImplementedError
+
+    def others_at(self, agent: int, cells: np.ndarray) -> np.ndarray:
+        raise NotImplementedError
+
+    def _changed(self, agent: int, cells: np.ndarray) -> None:
+        stale = self._stale[agent]
+        if stale is not None:
+            stale.append(cells)
+            if len(stale) > self._MAX_STALE:  # an agent that seldom reads: redo it all
+                self._stale[agent] = None
+
+    def others_fraction(self, agent: int) -> np.ndarray:
+        """E / (1 + E) in float32 with E = sum_{j != agent} E(a_j, c): the examined map of
+        an observation (a new array)."""
+        stale, frac = self._stale[agent], self._fraction[agent]
+        if stale is None:
+            np.copyto(frac, self.others(agent), casting="unsafe")
+            np.divide(frac, frac + np.float32(1.0), out=frac)
+            self._stale[agent] = []
+        elif stale:
+            # E(agent) changes only where a teammate broadcast; repeated cells are harmless
+            cells = np.concatenate(stale) if len(stale) > 1 else stale[0]
+            e = self.others_at(agent, cells).astype(np.float32)
+            frac[cells] = e / (e + np.float32(1.0))
+            stale.clear()
+        return frac.copy()
+
+    def reset(self) -> None:
+        self._fraction[:] = 0
+        self._stale = [[] for _ in range(self.m)]
+
+
+class ExaminationMaps(_ExaminedView):
     """The examination situation maps E(a_j, c) of a team of m agents over n cells.
 
     In the paper every agent a_i keeps E(a_j, c) for every other agent a_j, updated from a_j's
@@ -28,19 +78,10 @@ class ExaminationMaps:
     O(|EV(f)|), not O(m |EV(f)|).
     """
 
-    _MAX_STALE = 256  # pending broadcasts per agent before a full recompute is cheaper
-
     def __init__(self, m: int, n: int) -> None:
+        super().__init__(m, n)
         self.counts = np.zeros((m, n), dtype=np.int32)  # row j: cells broadcast by a_j
         self.total = np.zeros(n, dtype=np.int32)
-        # E / (1 + E) per agent, refreshed only where teammates broadcast since the last
-        # read, so an observation costs a copy instead of O(n) arithmetic
-        self._fraction = np.zeros((m, n), dtype=np.float32)
-        self._stale: list[list[np.ndarray] | None] = [[] for _ in range(m)]  # None: all
-
-    @property
-    def m(self) -> int:
-        return self.counts.shape[0]
 
     def receive(self, sender: int, ev_cells: np.ndarray) -> int:
         """Every teammate of ``sender`` records its broadcast of EV(f) (distinct cells).
@@ -49,11 +90,9 @@ class ExaminationMaps:
         """
         if not 0 <= sender < self.m:
             raise ValueError(f"sender must lie in [0, {self.m}), got {sender!r}")
-        for i, stale in enumerate(self._stale):
-            if i != sender and stale is not None:
-                stale.append(ev_cells)
-                if len(stale) > self._MAX_STALE:  # an agent that seldom reads: redo it all
-                    self._stale[i] = None
+        for i in range(self.m):
+            if i != sender:
+                self._changed(i, ev_cells)
         return _kernels.broadcast(self.counts[sender], self.total, ev_cells)
 
     def of(self, agent: int, other: int) -> np.ndarray:
@@ -68,31 +107,46 @@ class ExaminationMaps:
         """sum_{j != agent} E(a_j, c) over all cells (a new array)."""
         return self.total - self.counts[agent]
 
-    def others_fraction(self, agent: int) -> np.ndarray:
-        """E / (1 + E) in float32 with E = sum_{j != agent} E(a_j, c): the examined map of
-        an observation (a new array)."""
-        stale, frac = self._stale[agent], self._fraction[agent]
-        if stale is None:
-            np.subtract(self.total, self.counts[agent], out=frac, casting="unsafe")
-            np.divide(frac, frac + np.float32(1.0), out=frac)
-            self._stale[agent] = []
-        elif stale:
-            # E(agent) changes only where a teammate broadcast; repeated cells are harmless
-            cells = np.concatenate(stale) if len(stale) > 1 else stale[0]
-            e = (self.total[cells] - self.counts[agent][cells]).astype(np.float32)
-            frac[cells] = e / (e + np.float32(1.0))
-            stale.clear()
-        return frac.copy()
-
     def others_at(self, agent: int, cells: np.ndarray) -> np.ndarray:
         """sum_{j != agent} E(a_j, c) for the given cells only: O(len(cells))."""
         return self.total[cells] - self.counts[agent][cells]
 
     def reset(self) -> None:
+        super().reset()
         self.counts[:] = 0
         self.total[:] = 0
-        self._fraction[:] = 0
-        self._stale = [[] for _ in range(self.m)]
+
+
+class DeliveredExamination(_ExaminedView):
+    """Examination situation maps built only from the broadcasts each agent received.
+
+    With a lossy or delayed channel teammates know different things, so each receiver i
+    keeps its own sum E_i(c) = sum_{j != i} E(a_j, c) over the EV(f) of the teammates'
+    operations delivered to it (the sum is all that ES, E_s and the observations read).
+    """
+
+    def __init__(self, m: int, n: int) -> None:
+        super().__init__(m, n)
+        self.counts = np.zeros((m, n), dtype=np.int32)  # row i: what agent i has received
+
+    def deliver(self, receivers: list[int], ev_cells: np.ndarray) -> None:
+        """Each of ``receivers`` records one teammate operation's EV(f) (distinct cells)."""
+        if len(receivers) == 1:
+            self.counts[receivers[0]][ev_cells] += 1
+        else:
+            self.counts[np.array(receivers)[:, None], ev_cells] += 1
+        for j in receivers:
+            self._changed(j, ev_cells)
+
+    def others(self, agent: int) -> np.ndarray:
+        return self.counts[agent].copy()
+
+    def others_at(self, agent: int, cells: np.ndarray) -> np.ndarray:
+        return self.counts[agent][cells]
+
+    def reset(self) -> None:
+        super().reset()
+        self.counts[:] = 0
 
 
 def external_stimulus(omega, examined_by_others: np.ndarray) -> np.ndarray | float:

@@ -1,0 +1,384 @@
+"""object_search_v1: the PettingZoo adapter over :class:`cosearch.events.EventSearch`."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from pettingzoo import AECEnv
+
+from cosearch.envs.object_search import ObjectSearchEnv
+from cosearch.events import EventSearch
+
+REWARDS_V1 = ("expected", "sparse", "p_detect")
+
+
+class ObjectSearchV1Env(ObjectSearchEnv):
+    """Multi-robot collaborative object search (Ye & Tsotsos), asynchronous, as a PettingZoo
+    ParallelEnv whose steps are decision events.
+
+    ## Summary
+
+    | | |
+    | --- | --- |
+    | Agents | ``searcher_0 ... searcher_{m-1}`` (m from the scenario; 4 on ``office``) |
+    | Action space | ``Discrete(moves * pans * tilts * zooms * recognizers)`` or ``MultiDiscrete`` |
+    | Observation space | ``Dict(belief, examined, occupancy, vector[, action_mask])`` |
+    | State space | ``Box(-1, 1, (n + 2 + 7 m,))`` |
+    | Import | ``from cosearch.envs import object_search_v1`` |
+
+    The paper's team search process (its Figure 8): agents select and execute operations in
+    parallel, each in sequence, in simulated time. An agent decides only when its previous
+    operation has finished, at its own clock; the next decision belongs to the agent with the
+    earliest clock (ties by index). **One env step is one decision**: the agent due to decide
+    (``vector[-1] == 1``, see ``deciding``) acts; every other agent is busy, its action is
+    ignored (it may be omitted). Its observation says so: it is the observation of its last
+    decision with ``vector[-1] == 0`` and an action mask that allows action 0 only.
+
+    Messages (see *Communication*): as soon as an agent selects an operation f it broadcasts
+    EV(f) and its pose; when f fails it broadcasts the failure with the same. A teammate
+    adds EV(f) to its examination map from the first of the two it receives and takes the
+    sender's position from the newest. A detection ends the search at the completion time of
+    the detecting operation; nothing that completes later counts.
+
+    ## Action space
+
+    As in object_search_v0: an operation f = (move, pan, tilt, zoom, recognizer), one
+    ``Discrete`` index (``encode_action`` / ``decode_action``) or ``MultiDiscrete``. An
+    operation the agent knows the team already selected (its own, or a teammate's it heard
+    of) is masked in ``action_mask`` (``"discrete"`` only) while repeats carry no
+    information (``repeat_looks: none``, the default): the paper avoids repeated actions.
+    An invalid move taken anyway is not an error: the agent stays and still looks.
+
+    ## Observation space
+
+    As in object_search_v0 (``belief``, ``examined``, ``occupancy``, ``action_mask``,
+    optional ``action_features``), built from what the agent knows when it decides: its own
+    belief, the broadcasts delivered to it, its clock. ``vector``: (9 + 2 (m - 1),) float32 in
+    [-1, 1]: x / X, y / Y, cos pan, sin pan, tilt / 90 deg, zoom level / (Z - 1), remaining
+    budget fraction, own p(a_i, c_out), each teammate's x / X, y / Y from the newest message
+    delivered to the agent (start positions are common knowledge), then ``due`` (1 if the
+    agent decides in this step, 0 if it is busy or waits its turn).
+
+    ## Rewards
+
+    Shared by the team: every live agent gets the reward of the step. Operations complete in
+    time order; for the k-th, q_k = Pr(f_k detects | f_1 ... f_(k-1) failed) under the
+    scenario's *true* distribution, t_k its completion time, K the budget. The objective is
+    J = E[1 - min(T, K) / K], T the detection time (T = inf if never found).
+
+    - ``"expected"`` (default): sum over the step's completions of q_k (1 - t_k / K). By the
+      tower property its expected return is exactly J, with much less variance than sparse.
+    - ``"sparse"``: 1 - T / K in the step of the detection, else 0. Its expected return is J
+      too (the return of one episode is 1 - min(T, K) / K).
+    - ``"p_detect"``: the step's increase of the team P[F] (formula (4), common prior);
+      the return is P[F] at the end: not time-weighted and under the prior, so not J.
+
+    The reward earned between an agent's decisions reaches it step by step (AEC: it
+    accumulates in ``_cumulative_rewards``); ``infos[agent]["elapsed"]`` is the simulated time
+    since its previous decision, for learners that discount by gamma ** elapsed.
+
+    ## Communication
+
+    The scenario's ``communication`` section (or the override ``communication={...}``):
+    ``delay`` (seconds from send to delivery), ``range`` (metres between sender and receiver
+    at send time, null = unlimited) and ``loss`` (probability that one receiver misses one
+    message, drawn from the env's RNG). Defaults are the paper's: instant, unlimited,
+    lossless. An agent's position is the viewpoint of its latest selected operation.
+
+    ## Repeats
+
+    The paper: "Repeated actions are avoided"; two identical operations are not independent
+    trials. With ``repeat_looks: none`` (default) an operation identical to one the team
+    already executed (same viewpoint, pan, tilt, zoom, recognizer) cannot detect and changes
+    no belief and no P[F] (a teammate's unheard operation can still be repeated by mistake).
+    ``repeat_looks: independent`` makes every operation a fresh trial, as in v0.
+
+    ## Starting state
+
+    As in object_search_v0; every agent is idle at time 0 and ``searcher_0`` decides first.
+
+    ## Episode end
+
+    - Termination: an operation detects the target (probability b(c*, f), drawn at its
+      completion); every live agent terminates. ``infos[agent]["found_by"]`` is the finder's
+      index and ``["found_time"]`` its completion time, both -1 until found (not None, which
+      tensor libraries cannot stack, nor NaN, which PettingZoo's seed tests cannot compare).
+    - Truncation: an agent whose selected operation does not fit in its remaining budget is
+      truncated (the operation is not executed); the episode ends when no agent is left.
+    - Actions of agents that already finished are ignored.
+
+    ## Infos
+
+    Per agent, numbers and bools only: ``time`` (its clock), ``elapsed``, ``due``,
+    ``p_detect`` (team P[F]), ``found_by``, ``found_time``, ``executed`` / ``invalid_move`` /
+    ``ev_cells`` / ``redundant_cells`` (its operation selected in this step; False / 0
+    otherwise), ``completed`` (team operations completed in this step), ``messages_sent``,
+    ``messages_delivered``, ``messages_dropped`` (per receiver, team totals so far), and
+    with ``"multidiscrete"`` the ``action_mask`` tuple plus ``action_mask_flat``.
+
+    ## Arguments
+
+    - ``scenario``: a shipped config name (``tiny``, ``office``, ``warehouse``), a YAML path,
+      or a built :class:`cosearch.SearchModel` (envs sharing one model share its detection
+      cache).
+    - ``render_mode``: None, ``"human"`` (pygame window) or ``"rgb_array"`` (HWC uint8).
+    - ``action_encoding``: ``"discrete"`` (default) or ``"multidiscrete"``.
+    - ``map_view``: ``"3d"`` (default) maps of shape (nz, ny, nx), or ``"2d"``, (ny, nx).
+    - ``reward``: ``"expected"`` (default), ``"sparse"`` or ``"p_detect"``.
+    - ``fusion_weights``: m non-negative weights summing to 1 for the common prior, or None.
+    - ``render_agent``: index of the agent whose belief is drawn, or None for the team's.
+    - ``action_features``: add the ``action_features`` observation (default False).
+    - ``**overrides``: scenario keys, validated like the file (e.g. ``budget=30.0``,
+      ``communication={"loss": 0.3}``, ``repeat_looks="independent"``).
+
+    ## Version history
+
+    - v1: the paper's asynchronous team (one decision per step, in simulated-time order),
+      broadcasts at selection and after failure through a communication model, repeats
+      without information, the ``"expected"`` reward whose expectation is J, numeric infos.
+    - v0: lockstep (every live agent acts in every step), instant broadcasts after failure,
+      repeats as independent trials, the ``"anytime"`` reward; kept unchanged.
+    """
+
+    metadata = {
+        "name": "object_search_v1",
+        "render_modes": ["human", "rgb_array"],
+        "is_parallelizable": True,
+        "render_fps": 4,
+    }
+    reward_modes = REWARDS_V1
+
+    def __init__(
+        self,
+        scenario: Any = "office",
+        render_mode: str | None = None,
+        action_encoding: str = "discrete",
+        map_view: str = "3d",
+        reward: str = "expected",
+        fusion_weights: Any = None,
+        render_agent: int | None = None,
+        action_features: bool = False,
+        **overrides: Any,
+    ) -> None:
+        super().__init__(
+            scenario,
+            render_mode,
+            action_encoding,
+            map_view,
+            reward,
+            fusion_weights,
+            render_agent,
+            action_features,
+            **overrides,
+        )
+        self._busy_mask = np.zeros(self.n_actions, np.int8)
+        self._busy_mask[0] = 1
+        self._busy_mask.flags.writeable = False
+        self._obs: list[dict[str, np.ndarray]] = []
+
+    def _make_search(self, fusion_weights: Any) -> EventSearch:
+        return EventSearch(self.model, fusion_weights)
+
+    @property
+    def vector_size(self) -> int:
+        """Length of ``vector``: v0's fields, then ``due``."""
+        return 9 + 2 * (self.model.m - 1)
+
+    @property
+    def deciding(self) -> list[str]:
+        """The agents due to act in the next step (one, or none once the episode is over)."""
+        due = self.search.due
+        return [] if due is None or not self.agents else [self.possible_agents[due]]
+
+    # -- API -------------------------------------------------------------------------------
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self.np_random = np.random.default_rng(seed)
+        options = dict(options or {})
+        target = options.pop("target", None)
+        self.search.reset(self.np_random, target=target)
+        self.agents = list(self.possible_agents)
+        due = self.search.due
+        self._obs = [self._observe(i) if i == due else self._idle(i) for i in range(self.model.m)]
+        observations = dict(zip(self.agents, self._obs, strict=True))
+        infos = {a: self._info(i, None, 0) for i, a in enumerate(self.agents)}
+        return observations, infos
+
+    def step(self, actions: dict):
+        if not self.agents:
+            return {}, {}, {}, {}, {}
+        if not isinstance(actions, dict):
+            raise ValueError(f"actions must be a dict of agent -> action, got {actions!r}")
+        for agent in actions:
+            if agent not in self._index:
+                raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents}")
+        s = self.search
+        i = s.due
+        name = self.possible_agents[i]
+        if name not in actions:
+            raise ValueError(f"missing action for {name}, the agent due to decide")
+        move, look = self._parse_action(name, actions[name])
+        out = s.decide(move, look, self.np_random)
+        if self.reward_mode == "expected":
+            reward = out.expected
+        elif self.reward_mode == "p_detect":
+            reward = out.delta_p
+        elif any(c.detected for c in out.completions):
+            reward = 1.0 - out.found_time / s.budget
+        else:
+            reward = 0.0
+        found = s.found_by is not None
+        agents = self.agents
+        self._obs[i] = self._idle(i, self._obs[i])
+        due = s.due
+        if due is not None:
+            self._obs[due] = self._observe(due)
+        index = self._index
+        observations = {a: self._obs[index[a]] for a in agents}
+        rewards = dict.fromkeys(agents, float(reward))
+        terminations = dict.fromkeys(agents, found)
+        live = s.live
+        truncations = {a: (not found) and not live[index[a]] for a in agents}
+        n_done = len(out.completions)
+        infos = {
+            a: self._info(index[a], out.decision if a == name else None, n_done) for a in agents
+        }
+        self.agents = [a for a in agents if not (terminations[a] or truncations[a])]
+        if self.render_mode == "human":
+            self.render()
+        return observations, rewards, terminations, truncations, infos
+
+    def _idle(self, i: int, obs: dict | None = None) -> dict[str, np.ndarray]:
+        """The observation of an agent that does not decide now: its last one (or a fresh
+        one at reset) with ``due`` = 0 and a mask that allows action 0 only."""
+        obs = dict(self._observe(i) if obs is None else obs)
+        vector = obs["vector"].copy()
+        vector[-1] = 0.0
+        obs["vector"] = vector
+        if "action_mask" in obs:
+            obs["action_mask"] = self._busy_mask
+        return obs
+
+    def _observe(self, i: int) -> dict[str, np.ndarray]:
+        obs = super()._observe(i)
+        known = self.search.known_repeats(i)
+        if known is not None and "action_mask" in obs:
+            mask = obs["action_mask"].reshape(known.shape)
+            mask[known] = 0
+        return obs
+
+    def _vector(self, i: int) -> np.ndarray:
+        s = self.search
+        out = np.empty(self.vector_size, np.float32)
+        self._pose(out, i)
+        out[6] = 1.0 - s.clocks[i] / s.budget
+        out[7] = s.beliefs[i].outside_probability()
+        out[8:-1] = self._vp_xy[s.known_viewpoints[i].take(self._mates[i])].ravel()
+        out[-1] = 1.0
+        return out
+
+    def _info(self, i: int, decision, completed: int) -> dict[str, Any]:
+        s = self.search
+        info: dict[str, Any] = {
+            "time": float(s.clocks[i]),
+            "elapsed": float(s.now - s.last_decision[i]) if s.due == i else 0.0,
+            "due": s.due == i,
+            "p_detect": float(s.detection_probability),
+            "found_by": -1 if s.found_by is None else int(s.found_by),
+            "found_time": -1.0 if s.found_time is None else float(s.found_time),
+            "executed": bool(decision.executed) if decision is not None else False,
+            "invalid_move": bool(decision.invalid_move) if decision is not None else False,
+            "ev_cells": decision.ev_cells if decision is not None else 0,
+            "redundant_cells": decision.redundant_cells if decision is not None else 0,
+            "completed": completed,
+            "messages_sent": s.messages_sent,
+            "messages_delivered": s.messages_delivered,
+            "messages_dropped": s.messages_dropped,
+        }
+        if self.action_encoding == "multidiscrete":
+            moves = self._move_masks[s.states[i].viewpoint].copy()
+            if s.due != i:
+                moves[1:] = 0
+            parts = (moves, *(np.ones(k, np.int8) for k in self.action_nvec[1:]))
+            info["action_mask"] = parts
+            info["action_mask_flat"] = np.concatenate(parts)
+        return info
+
+
+class ObjectSearchV1AEC(AECEnv):
+    """object_search_v1 as a native AEC env: ``agent_selection`` is the agent due to decide.
+
+    Each ``step`` is one decision of the parallel env; the team reward earned until the
+    next decision goes to every agent and accumulates in ``_cumulative_rewards`` until that
+    agent acts again. Finished agents are stepped with None, as PettingZoo requires.
+    """
+
+    metadata = ObjectSearchV1Env.metadata
+
+    def __init__(self, scenario: Any = "office", render_mode: str | None = None, **kwargs) -> None:
+        super().__init__()
+        self.par = ObjectSearchV1Env(scenario, render_mode, **kwargs)
+        self.possible_agents = list(self.par.possible_agents)
+        self.render_mode = render_mode
+        self.observation_spaces = {a: self.par.observation_space(a) for a in self.possible_agents}
+        self.action_spaces = {a: self.par.action_space(a) for a in self.possible_agents}
+        self.state_space = self.par.state_space
+        self.agents = []
+
+    def observation_space(self, agent: str):
+        return self.observation_spaces[agent]
+
+    def action_space(self, agent: str):
+        return self.action_spaces[agent]
+
+    @property
+    def model(self):
+        return self.par.model
+
+    @property
+    def search(self) -> EventSearch:
+        return self.par.search
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> None:
+        obs, infos = self.par.reset(seed=seed, options=options)
+        self.agents = list(self.par.agents)
+        self._observations = dict(obs)
+        self.rewards = dict.fromkeys(self.agents, 0.0)
+        self._cumulative_rewards = dict.fromkeys(self.agents, 0.0)
+        self.terminations = dict.fromkeys(self.agents, False)
+        self.truncations = dict.fromkeys(self.agents, False)
+        self.infos = infos
+        self.agent_selection = self.par.deciding[0]
+
+    def observe(self, agent: str):
+        return self._observations[agent]
+
+    def state(self) -> np.ndarray:
+        return self.par.state()
+
+    def step(self, action) -> None:
+        agent = self.agent_selection
+        if self.terminations[agent] or self.truncations[agent]:
+            self._was_dead_step(action)
+            return
+        self._cumulative_rewards[agent] = 0.0
+        obs, rewards, terms, truncs, infos = self.par.step({agent: action})
+        self._observations.update(obs)
+        self.rewards = {a: rewards.get(a, 0.0) for a in self.agents}
+        self.terminations.update(terms)
+        self.truncations.update(truncs)
+        self.infos.update(infos)
+        self._accumulate_rewards()
+        deciding = self.par.deciding
+        self.agent_selection = deciding[0] if deciding else agent
+        self._deads_step_first()
+        if self.render_mode == "human":
+            self.render()
+
+    def render(self):
+        return self.par.render()
+
+    def close(self) -> None:
+        self.par.close()

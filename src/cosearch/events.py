@@ -1,0 +1,321 @@
+"""The paper's asynchronous team search, event by event: the core of object_search_v1.
+
+Simulated time moves from event to event (the paper's Figure 8). Each agent selects its next
+operation only when its previous one has finished, at its own clock; the next decision
+belongs to the agent with the earliest clock (ties by index). At selection the agent
+broadcasts EV(f) ("as soon as an agent selected an action"); at completion the detection is
+drawn, and on failure the agent updates its own belief and broadcasts the failure with the
+operation's state parameters and EV. A detection ends the search at its completion time:
+nothing that completes later counts (not in P[F], the curve, any map or the reward).
+
+Messages go through the scenario's communication model (delay, range, loss). A receiver adds
+an operation's EV(f) to its examination map from whichever of the operation's two messages
+reaches it first, and takes a teammate's position from the newest message it holds. At a
+decision an agent knows exactly the messages delivered by then. Teammates' start positions
+are common knowledge (the team is deployed together).
+
+Events at one instant run in the order: completions, deliveries, decisions (each by agent
+index), so a decision at t sees every message delivered at t.
+"""
+
+from __future__ import annotations
+
+import heapq
+from typing import NamedTuple
+
+import numpy as np
+
+from cosearch import _kernels
+from cosearch.belief import Belief
+from cosearch.cost import CameraState
+from cosearch.model import SearchModel
+from cosearch.scenario import REPEAT_LOOKS, CommunicationSpec
+from cosearch.search import SearchBase
+from cosearch.team import DeliveredExamination
+
+__all__ = ["Completion", "Decision", "EventSearch", "Outcome"]
+
+# event kinds, in their order at one instant
+_COMPLETE, _DELIVER, _DECIDE = 0, 1, 2
+
+
+class Decision(NamedTuple):
+    """What the deciding agent selected."""
+
+    agent: int
+    viewpoint: int
+    look: int
+    start: float
+    end: float
+    executed: bool  # False: it did not fit in the remaining budget (the agent is out)
+    invalid_move: bool  # the move was not allowed; the agent stays and looks anyway
+    ev_cells: int  # |EV(f)| broadcast
+    redundant_cells: int  # of those, cells a teammate had already selected to examine
+
+
+class Completion(NamedTuple):
+    """An operation that completed (and so counts) while the search ran."""
+
+    agent: int
+    viewpoint: int
+    look: int
+    start: float
+    end: float
+    detected: bool
+    repeat: bool  # an exact repeat of an executed operation: no information
+    q: float  # Pr(it detects | every earlier operation failed), true distribution
+
+
+class Outcome(NamedTuple):
+    """What one decision led to, up to the next decision (or the end of the search)."""
+
+    decision: Decision
+    completions: list[Completion]
+    delta_p: float  # increase of team P[F] (common prior) of those completions
+    expected: float  # sum of q (1 - t / K) over them: the "expected" reward
+    found_by: int | None
+    found_time: float | None
+
+
+class EventSearch(SearchBase):
+    """The asynchronous team search of object_search_v1; see the module docstring.
+
+    ``due`` is the agent to decide next (None when the search is over); ``decide`` takes its
+    operation and runs every event up to the next decision.
+    """
+
+    def __init__(
+        self,
+        model: SearchModel,
+        fusion_weights: np.ndarray | None = None,
+        communication: CommunicationSpec | None = None,
+        repeat_looks: str | None = None,
+    ) -> None:
+        super().__init__(model, fusion_weights)
+        self.communication = communication or model.scenario.communication
+        self.repeat_looks = repeat_looks or model.scenario.repeat_looks or "none"
+        if self.repeat_looks not in REPEAT_LOOKS:
+            raise ValueError(
+                f"repeat_looks must be one of {list(REPEAT_LOOKS)}, got {self.repeat_looks!r}"
+            )
+        m, n = model.m, model.n
+        self.exam = DeliveredExamination(m, n)
+        # the truth of who selected which EV cells, for the redundancy metric
+        self._selected = np.zeros((m, n), dtype=np.int32)
+        self._selected_total = np.zeros(n, dtype=np.int32)
+        det = model.detection
+        self._vp_xy = model.region.viewpoint_xy()
+        n_vp = len(self._vp_xy)
+        # per agent: the operations it knows the team selected (its own and delivered ones)
+        self.known_looks = np.zeros((m, n_vp, det.n_looks), dtype=bool)
+        self._executed = np.zeros((n_vp, det.n_looks), dtype=bool)
+        self._n_looks = det.n_looks
+        self._range2 = None if self.communication.range is None else self.communication.range**2
+        self.due: int | None = None
+
+    # -- episode ---------------------------------------------------------------------------
+
+    def reset(self, rng: np.random.Generator, target: int | None = None) -> None:
+        """Draw priors, starts and the hidden target (``target`` fixes it: n = outside)."""
+        self._reset_episode(rng, target)
+        m = self.model.m
+        self.truth = Belief(self.model.truth, self.model.detection.support_cells)
+        self.exam.reset()
+        self._selected[:] = 0
+        self._selected_total[:] = 0
+        self.known_looks[:] = False
+        self._executed[:] = False
+        starts = np.asarray(self.episode.starts, dtype=np.int64)
+        self.known_viewpoints = np.tile(starts, (m, 1))  # row i: where i believes each agent is
+        # plain lists: a few scalar reads and writes per message
+        self._known_since = [[-np.inf] * m for _ in range(m)]  # send time of the position held
+        self._heard: dict[int, int] = {}  # operation id -> bit mask of receivers holding it
+        self._newest_heard = [-np.inf] * m  # latest send time of a message each agent holds
+        self.last_decision = np.zeros(m)
+        self.busy = np.zeros(m, dtype=bool)
+        self.now = 0.0
+        self.expected_score = 0.0  # sum of q (1 - t / K): its expectation is J
+        self.operations = self.repeats = 0
+        self.messages_sent = self.messages_delivered = self.messages_dropped = 0
+        self.future_decisions = 0  # decisions holding a message sent after them (must stay 0)
+        self._events: list[tuple] = [(0.0, _DECIDE, i, i, None) for i in range(m)]
+        self._seq = m
+        self._completed: list[Completion] = []
+        self._next(rng)
+
+    def known_repeats(self, agent: int) -> np.ndarray | None:
+        if self.repeat_looks == "independent":
+            return None
+        dests = np.array(self._neighbours[self.states[agent].viewpoint])
+        known = self.known_looks[agent][np.maximum(dests, 0)]
+        known[dests < 0] = False
+        return known
+
+    # -- dynamics --------------------------------------------------------------------------
+
+    def decide(self, move: int, look: int, rng: np.random.Generator) -> Outcome:
+        """The due agent selects (move, look); runs the events up to the next decision."""
+        agent = self.due
+        if agent is None:
+            raise ValueError("the search is over; reset it")
+        n_moves = len(self._neighbours[0])
+        if not (0 <= move < n_moves and 0 <= look < self._n_looks):
+            raise ValueError(
+                f"(move, look) must lie in [0, {n_moves}) x [0, {self._n_looks}), "
+                f"got {(move, look)!r}"
+            )
+        det, budget = self.model.detection, self.budget
+        state = self.states[agent]
+        vp = self._neighbours[state.viewpoint][move]
+        invalid = vp < 0
+        if invalid:
+            vp = state.viewpoint
+        start = float(self.clocks[agent])
+        end = start + self.model.cost.action_time(state, vp, look)
+        self.last_decision[agent] = start
+        self._completed = []
+        before = self.team.mass
+        self._gain = 0.0
+        if end > budget:
+            self.live[agent] = False
+            decision = Decision(agent, vp, look, start, start, False, invalid, 0, 0)
+        else:
+            pan, tilt, zoom, _ = det.look_components(look)
+            self.states[agent] = CameraState(vp, pan, tilt, zoom)
+            self.clocks[agent] = end
+            self.busy[agent] = True
+            ev = det.table(vp).ev_cells(look)
+            redundant = _kernels.broadcast(self._selected[agent], self._selected_total, ev)
+            self.known_looks[agent, vp, look] = True
+            op = self._seq
+            self._seq += 1
+            self._send(agent, op, vp, look, ev, start, rng)  # the intention
+            heapq.heappush(self._events, (end, _COMPLETE, agent, op, (vp, look, start, ev)))
+            decision = Decision(agent, vp, look, start, end, True, invalid, ev.size, redundant)
+        self._next(rng)
+        return Outcome(
+            decision,
+            self._completed,
+            before - self.team.mass,
+            self._gain,
+            self.found_by,
+            self.found_time,
+        )
+
+    def _next(self, rng: np.random.Generator) -> None:
+        """Run completions and deliveries until a decision is due or the search ends."""
+        events = self._events
+        self.due = None
+        while events and self.found_by is None:
+            t, kind, agent, op, data = heapq.heappop(events)
+            self.now = t
+            if kind == _COMPLETE:
+                self._complete(agent, op, *data, t, rng)
+            elif kind == _DELIVER:
+                self._deliver(agent, op, *data)
+            else:
+                self.due = agent
+                if self._newest_heard[agent] > t:
+                    self.future_decisions += 1
+                return
+
+    def _complete(self, agent, op, vp, look, start, ev, end, rng) -> None:
+        det, team = self.model.detection, self.team
+        table = det.table(vp)
+        idx, val, miss = table.update_args(look)
+        self.busy[agent] = False
+        self.operations += 1
+        repeat = self.repeat_looks == "none" and bool(self._executed[vp, look])
+        hit, q = False, 0.0
+        if repeat:
+            self.repeats += 1
+        else:
+            self._executed[vp, look] = True
+            q = self.truth.detection_probability(idx, val)
+            target = self.episode.target
+            if target < self.model.n:
+                cells, b = table.row(look)  # the full row: a fixed target may be anywhere
+                k = int(cells.searchsorted(target))
+                if k < cells.size and cells[k] == target:
+                    hit = bool(rng.random() < b[k])
+            gain = q * (1.0 - end / self.budget)
+            self._gain += gain
+            self.expected_score += gain
+            mass = team.mass
+            if hit:
+                # the search ends here: P[F] takes this look without a Bayes update (a
+                # certain detection would leave the belief no mass to renormalise)
+                p_f = team.detection_probability(idx, val)
+                team_mass = mass * (1.0 - p_f)  # the team belief is not read again
+                self.found_by, self.found_time = agent, end
+                self.live[:] = False
+                self.busy[:] = False
+                self._events.clear()
+                self._found_mass = team_mass
+            else:
+                p_f = team.update(idx, val, miss)
+                self.truth.update(idx, val, miss)
+                self.beliefs[agent].update(idx, val, miss)
+            self.area += p_f * mass * (1.0 - end / self.budget)
+            self.curve.append((end, 1.0 - mass * (1.0 - p_f)))
+            self.log.append((end, idx, val))
+        self._completed.append(Completion(agent, vp, look, start, end, hit, repeat, q))
+        if hit:
+            return
+        self._send(agent, op, vp, look, ev, end, rng)  # the failure message
+        heapq.heappush(self._events, (end, _DECIDE, agent, self._seq, None))
+        self._seq += 1
+
+    @property
+    def detection_probability(self) -> float:
+        """Team P[F] of the operations that completed, formula (4)."""
+        if self.found_by is not None:
+            return 1.0 - self._found_mass
+        return 1.0 - self.team.mass
+
+    def _send(self, sender, op, vp, look, ev, t, rng) -> None:
+        """Broadcast an operation (pose, EV) to every teammate through the channel."""
+        comm, m = self.communication, self.model.m
+        receivers = [j for j in range(m) if j != sender]
+        self.messages += 1
+        self.messages_sent += m - 1
+        if self._range2 is not None:
+            xy, states, reach2 = self._vp_xy, self.states, self._range2
+            here = xy[states[sender].viewpoint]
+            receivers = [
+                j for j in receivers if ((xy[states[j].viewpoint] - here) ** 2).sum() <= reach2
+            ]
+        if comm.loss > 0.0 and receivers:
+            keep = (rng.random(len(receivers)) >= comm.loss).tolist()
+            receivers = [j for j, k in zip(receivers, keep, strict=True) if k]
+        self.messages_dropped += m - 1 - len(receivers)
+        if not receivers:
+            return
+        if comm.delay == 0.0:
+            self._deliver(sender, op, receivers, vp, look, ev, t)
+        else:
+            data = (receivers, vp, look, ev, t)
+            heapq.heappush(self._events, (t + comm.delay, _DELIVER, sender, op, data))
+
+    def _deliver(self, sender, op, receivers, vp, look, ev, sent) -> None:
+        heard = self._heard.get(op, 0)
+        new = [j for j in receivers if not heard >> j & 1]
+        if new:  # EV counts once per operation, from whichever message arrives first
+            for j in new:
+                heard |= 1 << j
+            self._heard[op] = heard
+            self.exam.deliver(new, ev)
+            self.known_looks[new, vp, look] = True
+        since, newest = self._known_since, self._newest_heard
+        for j in receivers:
+            if sent >= since[j][sender]:
+                since[j][sender] = sent
+                self.known_viewpoints[j, sender] = vp
+            if sent > newest[j]:
+                newest[j] = sent
+        self.messages_delivered += len(receivers)
+
+    @property
+    def newest_heard(self) -> np.ndarray:
+        """Per agent, the send time of the newest message it holds (-inf: none)."""
+        return np.array(self._newest_heard)
