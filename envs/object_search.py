@@ -398,10 +398,14 @@ class ObjectSearchEnv(ParallelEnv):
             "vector": self._vector(i),
         }
         if self.action_encoding == "discrete":
-            obs["action_mask"] = self._flat_masks[s.states[i].viewpoint].copy()
+            obs["action_mask"] = self._action_mask(i)
         if self.action_features:
             obs["action_features"] = self._action_features(i)
         return obs
+
+    def _action_mask(self, i: int) -> np.ndarray:
+        """The flat int8 mask of valid moves (every look) at the agent's viewpoint."""
+        return self._flat_masks[self.search.states[i].viewpoint].copy()
 
     def _action_features(self, i: int) -> np.ndarray:
         """(N, 8) float32 rows of ACTION_FEATURES, in the order of the Discrete index."""

@@ -176,6 +176,13 @@ class ObjectSearchV1Env(ObjectSearchEnv):
         self._busy_mask[0] = 1
         self._busy_mask.flags.writeable = False
         self._obs: list[dict[str, np.ndarray]] = []
+        self._mate_list = [m.tolist() for m in self._mates]
+        self._no_decision = {
+            "executed": False,
+            "invalid_move": False,
+            "ev_cells": 0,
+            "redundant_cells": 0,
+        }
 
     def _make_search(self, fusion_weights: Any) -> EventSearch:
         return EventSearch(self.model, fusion_weights)
@@ -203,8 +210,7 @@ class ObjectSearchV1Env(ObjectSearchEnv):
         due = self.search.due
         self._obs = [self._observe(i) if i == due else self._idle(i) for i in range(self.model.m)]
         observations = dict(zip(self.agents, self._obs, strict=True))
-        infos = {a: self._info(i, None, 0) for i, a in enumerate(self.agents)}
-        return observations, infos
+        return observations, self._infos(self.agents, -1, None, 0)
 
     def step(self, actions: dict):
         if not self.agents:
@@ -241,10 +247,7 @@ class ObjectSearchV1Env(ObjectSearchEnv):
         terminations = dict.fromkeys(agents, found)
         live = s.live
         truncations = {a: (not found) and not live[index[a]] for a in agents}
-        n_done = len(out.completions)
-        infos = {
-            a: self._info(index[a], out.decision if a == name else None, n_done) for a in agents
-        }
+        infos = self._infos(agents, i, out.decision, len(out.completions))
         self.agents = [a for a in agents if not (terminations[a] or truncations[a])]
         if self.render_mode == "human":
             self.render()
@@ -261,13 +264,9 @@ class ObjectSearchV1Env(ObjectSearchEnv):
             obs["action_mask"] = self._busy_mask
         return obs
 
-    def _observe(self, i: int) -> dict[str, np.ndarray]:
-        obs = super()._observe(i)
-        known = self.search.known_repeats(i)
-        if known is not None and "action_mask" in obs:
-            mask = obs["action_mask"].reshape(known.shape)
-            mask[known] = 0
-        return obs
+    def _action_mask(self, i: int) -> np.ndarray:
+        """Valid moves, less the operations the agent knows the team already selected."""
+        return self.search.allowed_actions(i).ravel()
 
     def _vector(self, i: int) -> np.ndarray:
         s = self.search
@@ -275,36 +274,49 @@ class ObjectSearchV1Env(ObjectSearchEnv):
         self._pose(out, i)
         out[6] = 1.0 - s.clocks[i] / s.budget
         out[7] = s.beliefs[i].outside_probability()
-        out[8:-1] = self._vp_xy[s.known_viewpoints[i].take(self._mates[i])].ravel()
+        known = s.known_viewpoints(i)
+        out[8:-1] = self._vp_xy[[known[j] for j in self._mate_list[i]]].ravel()
         out[-1] = 1.0
         return out
 
-    def _info(self, i: int, decision, completed: int) -> dict[str, Any]:
+    def _infos(self, agents: list[str], decided: int, decision, completed: int) -> dict:
+        """Per-agent infos: the team's figures shared, then each agent's own."""
         s = self.search
-        info: dict[str, Any] = {
-            "time": float(s.clocks[i]),
-            "elapsed": float(s.now - s.last_decision[i]) if s.due == i else 0.0,
-            "due": s.due == i,
+        team = {
             "p_detect": float(s.detection_probability),
             "found_by": -1 if s.found_by is None else int(s.found_by),
             "found_time": -1.0 if s.found_time is None else float(s.found_time),
-            "executed": bool(decision.executed) if decision is not None else False,
-            "invalid_move": bool(decision.invalid_move) if decision is not None else False,
-            "ev_cells": decision.ev_cells if decision is not None else 0,
-            "redundant_cells": decision.redundant_cells if decision is not None else 0,
             "completed": completed,
             "messages_sent": s.messages_sent,
             "messages_delivered": s.messages_delivered,
             "messages_dropped": s.messages_dropped,
         }
-        if self.action_encoding == "multidiscrete":
-            moves = self._move_masks[s.states[i].viewpoint].copy()
-            if s.due != i:
-                moves[1:] = 0
-            parts = (moves, *(np.ones(k, np.int8) for k in self.action_nvec[1:]))
-            info["action_mask"] = parts
-            info["action_mask_flat"] = np.concatenate(parts)
-        return info
+        infos = {}
+        due = s.due
+        for a in agents:
+            i = self._index[a]
+            info = {
+                "time": float(s.clocks[i]),
+                "elapsed": float(s.now - s.last_decision[i]) if due == i else 0.0,
+                "due": due == i,
+                **team,
+            }
+            if i == decided and decision is not None:
+                info["executed"] = bool(decision.executed)
+                info["invalid_move"] = bool(decision.invalid_move)
+                info["ev_cells"] = decision.ev_cells
+                info["redundant_cells"] = decision.redundant_cells
+            else:
+                info.update(self._no_decision)
+            if self.action_encoding == "multidiscrete":
+                moves = self._move_masks[s.states[i].viewpoint].copy()
+                if due != i:
+                    moves[1:] = 0
+                parts = (moves, *(np.ones(k, np.int8) for k in self.action_nvec[1:]))
+                info["action_mask"] = parts
+                info["action_mask_flat"] = np.concatenate(parts)
+            infos[a] = info
+        return infos
 
 
 class ObjectSearchV1AEC(AECEnv):

@@ -46,7 +46,7 @@ class Renderer:
         img[..., 0] = 40 + 215 * heat
         img[..., 1] = 40 + 170 * heat
         img[..., 2] = 60 * (1 - heat)
-        examined = (s.exam.total if agent is None else s.exam.others(agent)) > 0
+        examined = (s.examined_by_team() if agent is None else s.exam.others(agent)) > 0
         examined = examined.reshape(nz, ny, nx).any(axis=0)
         img[examined] = 0.6 * img[examined] + 0.4 * np.array([80, 140, 255])
         img[self.furniture] = [150, 110, 70]

@@ -1,4 +1,4 @@
-"""The two per-operation hot loops, in numba when it is installed, else in numpy.
+"""The per-operation hot loops, in numba when it is installed, else in numpy.
 
 Both paths compute the same thing (tests/test_kernels.py checks they agree); numba fuses
 each into one pass and saves the ~1 us dispatch of every numpy call. Set the environment
@@ -38,11 +38,17 @@ def broadcast_numpy(row: np.ndarray, total: np.ndarray, ev: np.ndarray) -> int:
     return redundant
 
 
+def deliver_numpy(counts: np.ndarray, receivers: np.ndarray, ev: np.ndarray) -> None:
+    """counts[j, ev] += 1 for every receiver j (``ev`` distinct cells)."""
+    for j in receivers:
+        counts[j, ev] += 1
+
+
 def _compile():
     try:
         import numba
     except ImportError:
-        return None, None
+        return None, None, None
 
     @numba.njit(cache=True, nogil=True)
     def update(w, idx, vals, miss, total):  # pragma: no cover - compiled
@@ -68,13 +74,20 @@ def _compile():
             total[c] += 1
         return redundant
 
-    return update, broadcast
+    @numba.njit(cache=True, nogil=True)
+    def deliver(counts, receivers, ev):  # pragma: no cover - compiled
+        for j in receivers:
+            for k in range(ev.size):
+                counts[j, ev[k]] += 1
+
+    return update, broadcast, deliver
 
 
-_NUMBA = (None, None) if os.environ.get("COSEARCH_NUMPY_KERNELS") else _compile()
+_NUMBA = (None, None, None) if os.environ.get("COSEARCH_NUMPY_KERNELS") else _compile()
 HAVE_NUMBA = _NUMBA[0] is not None
 # Index dtype of the detection rows: numba loops read int32 as fast as int64 (half the
 # bytes), numpy's fancy indexing is ~2x slower on int32 (it converts to intp first).
 INDEX = np.int32 if HAVE_NUMBA else np.intp
 update = _NUMBA[0] or update_numpy
 broadcast = _NUMBA[1] or broadcast_numpy
+deliver = _NUMBA[2] or deliver_numpy

@@ -31,7 +31,7 @@ from cosearch.cost import CameraState
 from cosearch.model import SearchModel
 from cosearch.scenario import REPEAT_LOOKS, CommunicationSpec
 from cosearch.search import SearchBase
-from cosearch.team import DeliveredExamination
+from cosearch.team import DeliveredExamination, ExaminationMaps
 
 __all__ = ["Completion", "Decision", "EventSearch", "Outcome"]
 
@@ -90,7 +90,10 @@ class EventSearch(SearchBase):
         fusion_weights: np.ndarray | None = None,
         communication: CommunicationSpec | None = None,
         repeat_looks: str | None = None,
+        shared: bool | None = None,
     ) -> None:
+        """``shared`` (for tests): force (True) or refuse (False) the shared-knowledge
+        representation of a perfect channel; None picks it exactly when the channel is."""
         super().__init__(model, fusion_weights)
         self.communication = communication or model.scenario.communication
         self.repeat_looks = repeat_looks or model.scenario.repeat_looks or "none"
@@ -99,18 +102,38 @@ class EventSearch(SearchBase):
                 f"repeat_looks must be one of {list(REPEAT_LOOKS)}, got {self.repeat_looks!r}"
             )
         m, n = model.m, model.n
-        self.exam = DeliveredExamination(m, n)
-        # the truth of who selected which EV cells, for the redundancy metric
-        self._selected = np.zeros((m, n), dtype=np.int32)
-        self._selected_total = np.zeros(n, dtype=np.int32)
+        comm = self.communication
+        # A perfect channel (the paper's: instant, unlimited, lossless) hands every message
+        # to every teammate at its send time, so all agents know the same: one shared copy
+        # of that knowledge replaces the per-receiver copies (tests check both agree).
+        self._shared = comm == CommunicationSpec() if shared is None else shared
+        if self._shared:
+            self.exam = ExaminationMaps(m, n)  # E_i = total - own row: what i heard
+        else:
+            self.exam = DeliveredExamination(m, n)
+            # the truth of who selected which EV cells, for the redundancy metric
+            self._selected = np.zeros((m, n), dtype=np.int32)
+            self._selected_total = np.zeros(n, dtype=np.int32)
+        self._row = [0] * m if self._shared else list(range(m))  # agent -> knowledge row
         det = model.detection
         self._vp_xy = model.region.viewpoint_xy()
         n_vp = len(self._vp_xy)
-        # per agent: the operations it knows the team selected (its own and delivered ones)
-        self.known_looks = np.zeros((m, n_vp, det.n_looks), dtype=bool)
+        # per knowledge row: the operations the agent knows the team selected (its own and
+        # those it heard of)
+        self.known_looks = np.zeros((1 if self._shared else m, n_vp, det.n_looks), dtype=bool)
         self._executed = np.zeros((n_vp, det.n_looks), dtype=bool)
         self._n_looks = det.n_looks
-        self._range2 = None if self.communication.range is None else self.communication.range**2
+        self._n_moves = len(self._neighbours[0])
+        self._n = n
+        self._det, self._cost = det, model.cost
+        self._no_repeats = self.repeat_looks == "none"
+        nb = model.region.neighbours
+        self._dests = np.maximum(nb, 0)  # (V, moves): destinations, invalid ones clipped
+        self._valid = (nb >= 0)[:, :, None]
+        self._m1 = m - 1
+        self._range2 = None if comm.range is None else comm.range**2
+        self._others = [[j for j in range(m) if j != i] for i in range(m)]
+        self._others_array = [np.array(o, dtype=np.intp) for o in self._others]
         self.due: int | None = None
 
     # -- episode ---------------------------------------------------------------------------
@@ -121,16 +144,19 @@ class EventSearch(SearchBase):
         m = self.model.m
         self.truth = Belief(self.model.truth, self.model.detection.support_cells)
         self.exam.reset()
-        self._selected[:] = 0
-        self._selected_total[:] = 0
+        if not self._shared:
+            self._selected[:] = 0
+            self._selected_total[:] = 0
         self.known_looks[:] = False
         self._executed[:] = False
-        starts = np.asarray(self.episode.starts, dtype=np.int64)
-        self.known_viewpoints = np.tile(starts, (m, 1))  # row i: where i believes each agent is
         # plain lists: a few scalar reads and writes per message
+        starts = [int(v) for v in self.episode.starts]
+        rows = len(self.known_looks)
+        # row r: where the agent(s) of knowledge row r think every agent is
+        self._known_viewpoints = [list(starts) for _ in range(rows)]
         self._known_since = [[-np.inf] * m for _ in range(m)]  # send time of the position held
         self._heard: dict[int, int] = {}  # operation id -> bit mask of receivers holding it
-        self._newest_heard = [-np.inf] * m  # latest send time of a message each agent holds
+        self._newest_heard = [-np.inf] * rows  # latest send time of a message each row holds
         self.last_decision = np.zeros(m)
         self.busy = np.zeros(m, dtype=bool)
         self.now = 0.0
@@ -146,10 +172,20 @@ class EventSearch(SearchBase):
     def known_repeats(self, agent: int) -> np.ndarray | None:
         if self.repeat_looks == "independent":
             return None
-        dests = np.array(self._neighbours[self.states[agent].viewpoint])
-        known = self.known_looks[agent][np.maximum(dests, 0)]
-        known[dests < 0] = False
+        v = self.states[agent].viewpoint
+        known = self.known_looks[self._row[agent]][self._dests[v]]
+        known &= self._valid[v]  # an invalid move is no repeat (it is invalid)
         return known
+
+    def allowed_actions(self, agent: int) -> np.ndarray:
+        """(len(MOVES), n_looks) int8: 1 for a valid move with a look that is not a known
+        repeat (every look of a valid move where repeats are independent trials)."""
+        v = self.states[agent].viewpoint
+        if self.repeat_looks == "independent":
+            return np.repeat(self._valid[v].astype(np.int8), self._n_looks, axis=1)
+        fresh = ~self.known_looks[self._row[agent]][self._dests[v]]
+        fresh &= self._valid[v]
+        return fresh.view(np.int8)
 
     # -- dynamics --------------------------------------------------------------------------
 
@@ -158,48 +194,48 @@ class EventSearch(SearchBase):
         agent = self.due
         if agent is None:
             raise ValueError("the search is over; reset it")
-        n_moves = len(self._neighbours[0])
-        if not (0 <= move < n_moves and 0 <= look < self._n_looks):
+        if not (0 <= move < self._n_moves and 0 <= look < self._n_looks):
             raise ValueError(
-                f"(move, look) must lie in [0, {n_moves}) x [0, {self._n_looks}), "
+                f"(move, look) must lie in [0, {self._n_moves}) x [0, {self._n_looks}), "
                 f"got {(move, look)!r}"
             )
-        det, budget = self.model.detection, self.budget
         state = self.states[agent]
         vp = self._neighbours[state.viewpoint][move]
         invalid = vp < 0
         if invalid:
             vp = state.viewpoint
         start = float(self.clocks[agent])
-        end = start + self.model.cost.action_time(state, vp, look)
+        end = start + self._cost.action_time(state, vp, look)
         self.last_decision[agent] = start
         self._completed = []
-        before = self.team.mass
-        self._gain = 0.0
-        if end > budget:
+        self._gain = self._gain_p = 0.0
+        if end > self.budget:
             self.live[agent] = False
             decision = Decision(agent, vp, look, start, start, False, invalid, 0, 0)
         else:
-            pan, tilt, zoom, _ = det.look_components(look)
+            pan, tilt, zoom, _ = self._det.look_components(look)
             self.states[agent] = CameraState(vp, pan, tilt, zoom)
             self.clocks[agent] = end
             self.busy[agent] = True
-            ev = det.table(vp).ev_cells(look)
-            redundant = _kernels.broadcast(self._selected[agent], self._selected_total, ev)
-            self.known_looks[agent, vp, look] = True
+            table = self._det.table(vp)
+            ev = table.ev_cells(look)
             op = self._seq
             self._seq += 1
-            self._send(agent, op, vp, look, ev, start, rng)  # the intention
-            heapq.heappush(self._events, (end, _COMPLETE, agent, op, (vp, look, start, ev)))
+            if self._shared:  # the intention reaches every teammate now
+                redundant = self.exam.receive(agent, ev)
+                self.known_looks[0, vp, look] = True
+                self._known_viewpoints[0][agent] = vp
+                self._broadcast_all(start)
+            else:
+                redundant = _kernels.broadcast(self._selected[agent], self._selected_total, ev)
+                self.known_looks[agent, vp, look] = True
+                self._send(agent, op, vp, look, ev, start, rng)  # the intention
+            event = (end, _COMPLETE, agent, op, (vp, look, start, ev, table))
+            heapq.heappush(self._events, event)
             decision = Decision(agent, vp, look, start, end, True, invalid, ev.size, redundant)
         self._next(rng)
         return Outcome(
-            decision,
-            self._completed,
-            before - self.team.mass,
-            self._gain,
-            self.found_by,
-            self.found_time,
+            decision, self._completed, self._gain_p, self._gain, self.found_by, self.found_time
         )
 
     def _next(self, rng: np.random.Generator) -> None:
@@ -215,54 +251,62 @@ class EventSearch(SearchBase):
                 self._deliver(agent, op, *data)
             else:
                 self.due = agent
-                if self._newest_heard[agent] > t:
+                if self._newest_heard[self._row[agent]] > t:
                     self.future_decisions += 1
                 return
 
-    def _complete(self, agent, op, vp, look, start, ev, end, rng) -> None:
-        det, team = self.model.detection, self.team
-        table = det.table(vp)
-        idx, val, miss = table.update_args(look)
+    def _complete(self, agent, op, vp, look, start, ev, table, end, rng) -> None:
         self.busy[agent] = False
         self.operations += 1
-        repeat = self.repeat_looks == "none" and bool(self._executed[vp, look])
-        hit, q = False, 0.0
+        hit = False
+        q = 0.0
+        repeat = self._no_repeats and self._executed[vp, look]
         if repeat:
             self.repeats += 1
         else:
             self._executed[vp, look] = True
-            q = self.truth.detection_probability(idx, val)
+            idx, val, miss = table.update_args(look)
+            team = self.team
             target = self.episode.target
-            if target < self.model.n:
+            if target < self._n:
                 cells, b = table.row(look)  # the full row: a fixed target may be anywhere
                 k = int(cells.searchsorted(target))
                 if k < cells.size and cells[k] == target:
                     hit = bool(rng.random() < b[k])
-            gain = q * (1.0 - end / self.budget)
-            self._gain += gain
-            self.expected_score += gain
+            # q: P(f) under the truth given the earlier failures (the update returns it)
+            q = (
+                self.truth.detection_probability(idx, val)
+                if hit
+                else self.truth.update(idx, val, miss)
+            )
+            late = 1.0 - end / self.budget
+            self._gain += q * late
+            self.expected_score += q * late
             mass = team.mass
             if hit:
                 # the search ends here: P[F] takes this look without a Bayes update (a
                 # certain detection would leave the belief no mass to renormalise)
                 p_f = team.detection_probability(idx, val)
-                team_mass = mass * (1.0 - p_f)  # the team belief is not read again
+                self._found_mass = mass * (1.0 - p_f)  # the team belief is not read again
                 self.found_by, self.found_time = agent, end
                 self.live[:] = False
                 self.busy[:] = False
                 self._events.clear()
-                self._found_mass = team_mass
             else:
                 p_f = team.update(idx, val, miss)
-                self.truth.update(idx, val, miss)
                 self.beliefs[agent].update(idx, val, miss)
-            self.area += p_f * mass * (1.0 - end / self.budget)
-            self.curve.append((end, 1.0 - mass * (1.0 - p_f)))
+            removed = p_f * mass
+            self._gain_p += removed
+            self.area += removed * late
+            self.curve.append((end, 1.0 - mass + removed))
             self.log.append((end, idx, val))
-        self._completed.append(Completion(agent, vp, look, start, end, hit, repeat, q))
+        self._completed.append(Completion(agent, vp, look, start, end, hit, bool(repeat), q))
         if hit:
             return
-        self._send(agent, op, vp, look, ev, end, rng)  # the failure message
+        if self._shared:  # the failure message: nothing in it is news to anyone
+            self._broadcast_all(end)
+        else:
+            self._send(agent, op, vp, look, ev, end, rng)
         heapq.heappush(self._events, (end, _DECIDE, agent, self._seq, None))
         self._seq += 1
 
@@ -273,44 +317,59 @@ class EventSearch(SearchBase):
             return 1.0 - self._found_mass
         return 1.0 - self.team.mass
 
+    def _broadcast_all(self, t: float) -> None:
+        """Count one message delivered to every teammate at ``t`` (the shared knowledge is
+        updated by the caller)."""
+        self.messages += 1
+        self.messages_sent += self._m1
+        self.messages_delivered += self._m1
+        self._newest_heard[0] = t
+
     def _send(self, sender, op, vp, look, ev, t, rng) -> None:
         """Broadcast an operation (pose, EV) to every teammate through the channel."""
-        comm, m = self.communication, self.model.m
-        receivers = [j for j in range(m) if j != sender]
+        receivers = self._others[sender]
         self.messages += 1
-        self.messages_sent += m - 1
+        self.messages_sent += self._m1
         if self._range2 is not None:
             xy, states, reach2 = self._vp_xy, self.states, self._range2
             here = xy[states[sender].viewpoint]
             receivers = [
                 j for j in receivers if ((xy[states[j].viewpoint] - here) ** 2).sum() <= reach2
             ]
-        if comm.loss > 0.0 and receivers:
-            keep = (rng.random(len(receivers)) >= comm.loss).tolist()
+        loss = self.communication.loss
+        if loss > 0.0 and receivers:
+            keep = (rng.random(len(receivers)) >= loss).tolist()
             receivers = [j for j, k in zip(receivers, keep, strict=True) if k]
-        self.messages_dropped += m - 1 - len(receivers)
+        self.messages_dropped += self._m1 - len(receivers)
         if not receivers:
             return
-        if comm.delay == 0.0:
+        delay = self.communication.delay
+        if delay == 0.0:
             self._deliver(sender, op, receivers, vp, look, ev, t)
         else:
             data = (receivers, vp, look, ev, t)
-            heapq.heappush(self._events, (t + comm.delay, _DELIVER, sender, op, data))
+            heapq.heappush(self._events, (t + delay, _DELIVER, sender, op, data))
 
     def _deliver(self, sender, op, receivers, vp, look, ev, sent) -> None:
         heard = self._heard.get(op, 0)
-        new = [j for j in receivers if not heard >> j & 1]
+        if not heard:
+            new = receivers
+            full = len(receivers) == self._m1  # its index array is precomputed
+        else:
+            new = [j for j in receivers if not heard >> j & 1]
+            full = False
         if new:  # EV counts once per operation, from whichever message arrives first
+            known = self.known_looks
             for j in new:
                 heard |= 1 << j
+                known[j, vp, look] = True
             self._heard[op] = heard
-            self.exam.deliver(new, ev)
-            self.known_looks[new, vp, look] = True
-        since, newest = self._known_since, self._newest_heard
+            self.exam.deliver(self._others_array[sender] if full else new, ev)
+        since, newest, where = self._known_since, self._newest_heard, self._known_viewpoints
         for j in receivers:
             if sent >= since[j][sender]:
                 since[j][sender] = sent
-                self.known_viewpoints[j, sender] = vp
+                where[j][sender] = vp
             if sent > newest[j]:
                 newest[j] = sent
         self.messages_delivered += len(receivers)
@@ -318,4 +377,12 @@ class EventSearch(SearchBase):
     @property
     def newest_heard(self) -> np.ndarray:
         """Per agent, the send time of the newest message it holds (-inf: none)."""
-        return np.array(self._newest_heard)
+        return np.array([self._newest_heard[r] for r in self._row])
+
+    def known_viewpoints(self, agent: int) -> list[int]:
+        """Where ``agent`` believes every agent is (read its teammates' entries only)."""
+        return self._known_viewpoints[self._row[agent]]
+
+    def examined_by_team(self) -> np.ndarray:
+        """How often each cell was in the EV(f) of a selected operation (all agents)."""
+        return self.exam.total.copy() if self._shared else self._selected_total.copy()

@@ -205,6 +205,10 @@ class TeamSearch(SearchBase):
         # teammates' last broadcast positions; the starts are announced at reset
         self.broadcast_viewpoints = np.array(self.episode.starts, dtype=np.int64)
 
+    def examined_by_team(self) -> np.ndarray:
+        """How often each cell was in a broadcast EV(f) (all agents)."""
+        return self.exam.total.copy()
+
     # -- dynamics --------------------------------------------------------------------------
 
     def step(self, ops: dict[int, tuple[int, int]], rng: np.random.Generator) -> StepResult:

@@ -129,12 +129,12 @@ class DeliveredExamination(_ExaminedView):
         super().__init__(m, n)
         self.counts = np.zeros((m, n), dtype=np.int32)  # row i: what agent i has received
 
-    def deliver(self, receivers: list[int], ev_cells: np.ndarray) -> None:
+    def deliver(self, receivers: list[int] | np.ndarray, ev_cells: np.ndarray) -> None:
         """Each of ``receivers`` records one teammate operation's EV(f) (distinct cells)."""
         if len(receivers) == 1:
             self.counts[receivers[0]][ev_cells] += 1
         else:
-            self.counts[np.array(receivers)[:, None], ev_cells] += 1
+            _kernels.deliver(self.counts, np.asarray(receivers, dtype=np.intp), ev_cells)
         for j in receivers:
             self._changed(j, ev_cells)
 
