@@ -1,4 +1,4 @@
-"""Benchmark policies against each other on paired, seeded episodes of object_search_v0.
+"""Benchmark policies against each other on paired, seeded episodes of object_search_v1.
 
 Example:
     python evaluate.py --scenario office --policies random,sweep,greedy,independent,paper,central \
@@ -16,6 +16,12 @@ from pathlib import Path
 def parse_args(argv: list[str]) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scenario", default="office", help="shipped scenario name or YAML path")
+    p.add_argument(
+        "--env",
+        default="v1",
+        choices=["v1", "v0"],
+        help="object_search_v1 (the paper's asynchronous team) or v0 (lockstep legacy)",
+    )
     p.add_argument(
         "--policies",
         default="random,sweep,greedy,independent,paper,central",
@@ -64,14 +70,13 @@ def progress_bar(done: int, total: int, started: float) -> None:
         print(file=sys.stderr)
 
 
-def ppo_spec(path: str, model, common: dict):
+def ppo_spec(path: str, make_env, common: dict):
     """(factory, env kwargs) of a trained model; checks the file before any episode runs."""
     from cosearch.agents.ppo import PPOPolicy, load_model, run_env_kwargs
-    from cosearch.envs import object_search_v0
 
     load_model(path)  # a missing or corrupt file fails here, with a one-line message
     kwargs = run_env_kwargs(path) | common
-    PPOPolicy(object_search_v0.parallel_env(model, **kwargs), path)  # spaces must match
+    PPOPolicy(make_env(**kwargs), path)  # env version and spaces must match
     return (lambda env: PPOPolicy(env, path)), kwargs
 
 
@@ -85,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
         write_results,
     )
     from cosearch.agents.heuristics import POLICIES
-    from cosearch.envs import object_search_v0
+    from cosearch.envs import env_module
 
     names = [n.strip() for n in args.policies.split(",") if n.strip()]
     unknown = [n for n in names if n not in POLICIES and not n.startswith("ppo:")]
@@ -107,6 +112,11 @@ def main(argv: list[str] | None = None) -> int:
         from cosearch import SearchModel, load_scenario
 
         model = SearchModel(load_scenario(args.scenario))
+        make = env_module(args.env).parallel_env
+
+        def make_env(**kw):
+            return make(model, **kw)
+
         common = {}
         if args.fusion:
             from cosearch.agents.fusion import load_fusion_weights
@@ -115,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
         specs = {}
         for n in names:
             if n.startswith("ppo:"):
-                specs[n] = ppo_spec(n[4:], model, common)
+                specs[n] = ppo_spec(n[4:], make_env, common)
             else:
                 specs[n] = (POLICIES[n], common)
     except ValueError as exc:
@@ -123,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     started = time.perf_counter()
     records, curves = evaluate(
-        lambda **kw: object_search_v0.parallel_env(model, **kw),
+        make_env,
         specs,
         args.episodes,
         args.seed,
@@ -132,7 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     summary = summarize(records)
     diffs = {b: paired_differences(records, b) for b in baselines}
     show(
-        f"{args.scenario}: {args.episodes} paired episodes per policy, seeds "
+        f"{args.scenario} ({args.env}): {args.episodes} paired episodes per policy, seeds "
         f"{args.seed}..{args.seed + args.episodes - 1}, K = {model.scenario.budget} s "
         "(time censored at K); mean [95 % CI]",
         *table_rows(summary),

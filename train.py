@@ -1,4 +1,4 @@
-"""Train PPO with shared parameters on object_search_v0, or learn the fusion weights.
+"""Train PPO with shared parameters on object_search_v1, or learn the fusion weights.
 
 python train.py --config configs/train/office_ppo.yaml [--total_timesteps N ...]
 python train.py fusion --scenario office_mixed --sets 40 --policy paper --out W.json
@@ -63,6 +63,7 @@ def fusion_main(argv: list[str]) -> int:
     p.add_argument("--sets", type=int, default=40, help="training sets Q")
     p.add_argument("--policy", default="paper", help="team policy run in every case")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--env", default="v1", choices=["v1", "v0"], help="env version")
     p.add_argument("--out", default="results/fusion_weights.json")
     p.add_argument(
         "--compare", type=int, default=0,
@@ -72,7 +73,9 @@ def fusion_main(argv: list[str]) -> int:
     from cosearch.agents.fusion import save_fusion_weights, train_fusion_weights
 
     t0 = time.perf_counter()
-    result = train_fusion_weights(args.scenario, args.sets, args.policy, args.seed)
+    result = train_fusion_weights(
+        args.scenario, args.sets, args.policy, args.seed, env_version=args.env
+    )
     save_fusion_weights(result, args.out)
     print(
         f"{result['sets']} sets ({result['draws']} draws) in {time.perf_counter() - t0:.0f} s; "
@@ -82,12 +85,13 @@ def fusion_main(argv: list[str]) -> int:
         from cosearch import SearchModel, load_scenario
         from cosearch.agents.evaluation import evaluate, format_table, paired_differences
         from cosearch.agents.heuristics import POLICIES
-        from cosearch.envs import object_search_v0
+        from cosearch.envs import env_module
 
         model = SearchModel(load_scenario(args.scenario))
         factory = POLICIES[args.policy]
+        make = env_module(args.env).parallel_env
         records, _ = evaluate(
-            lambda **kw: object_search_v0.parallel_env(model, **kw),
+            lambda **kw: make(model, **kw),
             {
                 "uniform": (factory, {}),
                 "learned": (factory, {"fusion_weights": result["weights"]}),

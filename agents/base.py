@@ -59,6 +59,7 @@ class AgentView:
     examined: np.ndarray  # (n,) sum over teammates of E(a_j, c), decoded from E / (1 + E)
     budget_left: float  # seconds
     mates: np.ndarray  # teammates' last broadcast viewpoints (index order of the others)
+    allowed: np.ndarray | None = None  # (moves, looks) bool from the action mask, if given
 
 
 class ModelTools:
@@ -128,9 +129,13 @@ class ModelTools:
         belief /= belief.sum()
         x = obs["examined"].astype(np.float64).ravel()
         examined = np.rint(x / np.maximum(1.0 - x, 1e-12))
-        mates = np.array([self.viewpoint_of(p) for p in vec[8:].reshape(-1, 2)], dtype=np.int64)
+        mates_xy = vec[8 : 8 + 2 * (self.model.m - 1)].reshape(-1, 2)
+        mates = np.array([self.viewpoint_of(p) for p in mates_xy], dtype=np.int64)
         budget_left = float(vec[6]) * self.model.scenario.budget
-        return AgentView(CameraState(v, pan, tilt, zoom), belief, examined, budget_left, mates)
+        mask = obs.get("action_mask")
+        allowed = None if mask is None else mask.reshape(-1, self.n_looks).astype(bool)
+        state = CameraState(v, pan, tilt, zoom)
+        return AgentView(state, belief, examined, budget_left, mates, allowed)
 
     def action(self, move: int, look: int) -> Any:
         """The env action of (move, look) in its encoding."""

@@ -21,6 +21,8 @@ from .base import Policy
 METRICS = (
     "success",
     "time_to_detection",
+    "score",
+    "expected",
     "p_detect",
     "auc",
     "true_auc",
@@ -36,7 +38,10 @@ class EpisodeRecord:
     """One episode of one policy.
 
     ``time_to_detection`` is censored at K: an episode without detection counts K (so its
-    mean is the restricted mean time within the budget). ``p_detect`` is the team P[F] at the
+    mean is the restricted mean time within the budget). ``score`` is 1 - min(T, K) / K and
+    ``expected`` the sum of q_k (1 - t_k / K) over the operations that count (q_k: the
+    chance that operation k detects given the earlier failures, true distribution): both
+    have expectation J = E[1 - min(T, K) / K], ``expected`` with far less variance. ``p_detect`` is the team P[F] at the
     end (formula (4) on the team-consistent belief), ``auc`` the normalised area under
     P[F](t) over [0, K], ``true_auc`` the same area under the scenario's true distribution
     (comparable across different common priors), ``redundant`` the share of broadcast EV
@@ -47,6 +52,8 @@ class EpisodeRecord:
     episode: int
     success: float
     time_to_detection: float
+    score: float
+    expected: float
     p_detect: float
     auc: float
     true_auc: float
@@ -63,8 +70,9 @@ def run_episode(env, policy: Policy, seed: int, episode: int) -> tuple[EpisodeRe
     start, steps, decisions, thinking = True, 0, 0, 0.0
     ev = redundant = 0
     last = infos
+    deciding = (lambda: env.deciding) if hasattr(env, "deciding") else (lambda: env.agents)
     while env.agents:
-        live = {a: obs[a] for a in env.agents}
+        live = {a: obs[a] for a in deciding()}
         t = time.perf_counter()
         actions, _ = policy.predict(live, episode_start=start)
         thinking += time.perf_counter() - t
@@ -85,6 +93,8 @@ def run_episode(env, policy: Policy, seed: int, episode: int) -> tuple[EpisodeRe
         episode=episode,
         success=float(found),
         time_to_detection=float(s.found_time) if found else budget,
+        score=1.0 - float(s.found_time) / budget if found else 0.0,
+        expected=float(s.expected_score()),
         p_detect=float(s.detection_probability),
         auc=float(s.area),
         true_auc=float(s.true_detection()[1]),
@@ -253,6 +263,7 @@ def table_rows(summary: dict, differences: bool = False) -> tuple[list[str], lis
     cols = [
         ("success", "success", "{:.3f}"),
         ("time_to_detection", "time (s)", "{:.1f}"),
+        ("expected", "J", "{:.3f}"),
         ("p_detect", "P[F] at K", "{:.3f}"),
         ("auc", "AUC", "{:.3f}"),
         ("true_auc", "AUC (truth)", "{:.3f}"),

@@ -27,16 +27,18 @@ def train_fusion_weights(
     policy: str = "paper",
     seed: int = 0,
     progress: Callable[[int, int], None] | None = None,
+    env_version: str = "v1",
 ) -> dict:
     if sets <= 0:
         raise ValueError(f"sets must be > 0, got {sets}")
     if policy not in POLICIES:
         raise ValueError(f"unknown policy {policy!r}; known: {sorted(POLICIES)}")
-    from cosearch.envs import object_search_v0
+    from cosearch.envs import env_module
 
+    make = env_module(env_version).parallel_env
     model = SearchModel(load_scenario(scenario))
     m = model.m
-    envs = [object_search_v0.parallel_env(model, fusion_weights=np.eye(m)[k]) for k in range(m)]
+    envs = [make(model, fusion_weights=np.eye(m)[k]) for k in range(m)]
     policies = [POLICIES[policy](env) for env in envs]
     wins = np.zeros(m)
     decided = draws = 0
@@ -62,6 +64,7 @@ def train_fusion_weights(
         "sets": decided,
         "draws": draws,
         "seed": seed,
+        "env_version": env_version,
         "wins": wins.tolist(),
         "weights": (wins / decided).tolist(),
     }

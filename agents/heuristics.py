@@ -67,6 +67,12 @@ def _default_config() -> Path:
     return Path(str(resources.files("cosearch.configs") / "heuristics.yaml"))
 
 
+def found_in(info: dict) -> bool:
+    """Whether an info says the target was found (v0: an agent name; v1: an index, -1 not)."""
+    found_by = info.get("found_by")
+    return found_by is not None and found_by != -1
+
+
 class _ModelPolicy(Policy):
     """A policy that decodes observations with the sensing model."""
 
@@ -90,12 +96,24 @@ class _ModelPolicy(Policy):
         times = cost.look_times(view.state) + cost.travel_time(view.state.viewpoint, viewpoint)
         return times, times <= view.budget_left + 1e-9
 
-    def choose_look(self, view, viewpoint, value, rate=False) -> int | None:
+    def choose_look(self, view, viewpoint, value, rate=False, allowed=None) -> int | None:
+        """The best look at ``viewpoint`` by ``value`` (or value / t(f)) among those that fit
+        the budget and that the mask ``allowed`` (if any) permits."""
         times, ok = self.feasible(view, viewpoint)
+        if allowed is not None:
+            ok = ok & allowed
         if not ok.any():
             return None
         score = value / times if rate else value
         return int(np.argmax(np.where(ok, score, -np.inf)))
+
+    @staticmethod
+    def best_here(view: AgentView, values: np.ndarray) -> float:
+        """The best of ``values`` over the looks the mask allows without moving."""
+        if view.allowed is None:
+            return float(values.max())
+        ok = view.allowed[0]
+        return float(values[ok].max()) if ok.any() else 0.0
 
     def step_towards(self, view: AgentView, goal: int | None) -> int:
         v = view.state.viewpoint
@@ -109,7 +127,8 @@ class _ModelPolicy(Policy):
         region = self.model.region
         for m in (move, 0) if move else (0,):
             dest = int(region.neighbours[view.state.viewpoint, m])
-            look = self.choose_look(view, dest, value_fn(dest), rate)
+            allowed = None if view.allowed is None else view.allowed[m]
+            look = self.choose_look(view, dest, value_fn(dest), rate, allowed)
             if look is not None:
                 return self.tools.action(m, look)
         return self.tools.action(0, 0)  # nothing fits: the env truncates this agent
@@ -224,7 +243,7 @@ class GreedyPolicy(_ModelPolicy):
         actions = {}
         for agent, obs in observation.items():
             view = self.tools.view(obs)
-            here = self.look_value(view, view.state.viewpoint).max()
+            here = self.best_here(view, self.look_value(view, view.state.viewpoint))
             move = self.step_towards(view, self.goal(agent, view, here))
             actions[agent] = self.act(
                 view, move, lambda d, v=view: self.look_value(v, d), self.rate
@@ -278,7 +297,7 @@ class PaperPolicy(GreedyPolicy):
         goal = self._goals.get(agent)
         if goal is not None and goal != v:
             return goal
-        p_here = self.look_scores(v, view.belief).max()
+        p_here = self.best_here(view, self.look_scores(v, view.belief))
         s_prob = self.tools.sensed @ view.belief[:-1]
         s_prob[v] = -np.inf
         if p_here >= self.paper.move_fraction * s_prob.max():
@@ -291,7 +310,7 @@ class PaperPolicy(GreedyPolicy):
         return g
 
     def episode_end(self, observation: Observation, infos: dict[str, dict]) -> None:
-        found = any(i.get("found_by") for i in infos.values())
+        found = any(found_in(i) for i in infos.values())
         if not found or self.model.m < 2:
             return
         for agent, obs in observation.items():
@@ -348,8 +367,10 @@ class CentralPolicy(GreedyPolicy):
         actions = {}
         for agent in sorted(observation):
             view = self.tools.view(observation[agent])
-            view = AgentView(view.state, team, np.zeros(n), view.budget_left, view.mates)
-            here = self.look_scores(view.state.viewpoint, team).max()
+            view = AgentView(
+                view.state, team, np.zeros(n), view.budget_left, view.mates, view.allowed
+            )
+            here = self.best_here(view, self.look_scores(view.state.viewpoint, team))
             move = self.step_towards(view, self.goal(agent, view, here))
             action = self.act(view, move, lambda d, v=view: self.look_scores(d, v.belief))
             actions[agent] = action

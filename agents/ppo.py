@@ -20,28 +20,32 @@ from cosearch.scenario import ScenarioError
 from .base import Policy
 
 ALGOS = ("ppo", "maskable_ppo")
+REWARDS = {"v1": ("expected", "sparse", "p_detect"), "v0": ("anytime", "p_detect", "sparse")}
 
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """PPO training on object_search_v0; every field is also a ``train.py`` flag."""
+    """PPO training on object_search_v1 (or v0); every field is also a ``train.py`` flag."""
 
     scenario: str = "office"
     """shipped scenario name or YAML path"""
+    env_version: str = "v1"
+    """v1 (the paper's asynchronous team, one slot per env copy) or v0 (lockstep legacy,
+    one slot per agent)"""
     algo: str = "maskable_ppo"
     """ppo (SB3) or maskable_ppo (sb3-contrib, uses the action masks)"""
     total_timesteps: int = 200_000
-    """agent-steps to train for (each env step gives m of them)"""
+    """agent-steps (decisions) to train for (a v0 env step gives m of them, a v1 step one)"""
     seed: int = 0
-    """seed of the env copies (copy k gets seed + k * m) and of torch"""
+    """seed of the env copies (copy k gets seed + k, v0: seed + k * m) and of torch"""
     n_copies: int = 4
-    """independent env copies; each contributes m agent slots"""
+    """independent env copies; each contributes one slot (v1) or m agent slots (v0)"""
     map_view: str = "2d"
     """2d (Conv2d over (3, ny, nx)) or 3d (Conv3d over (3, nz, ny, nx))"""
     action_encoding: str = "discrete"
     """discrete or multidiscrete"""
-    reward: str = "anytime"
-    """anytime, p_detect or sparse"""
+    reward: str = "expected"
+    """v1: expected, sparse or p_detect; v0: anytime, p_detect or sparse"""
     fusion: str = ""
     """JSON of learned fusion weights for the common prior (empty: uniform)"""
     n_steps: int = 128
@@ -81,11 +85,12 @@ class TrainConfig:
     def __post_init__(self) -> None:
         checks = {
             "algo": self.algo in ALGOS,
+            "env_version": self.env_version in REWARDS,
             "total_timesteps": self.total_timesteps > 0,
             "n_copies": self.n_copies >= 1,
             "map_view": self.map_view in ("2d", "3d"),
             "action_encoding": self.action_encoding in ("discrete", "multidiscrete"),
-            "reward": self.reward in ("anytime", "p_detect", "sparse"),
+            "reward": self.reward in REWARDS.get(self.env_version, ()),
             "n_steps": self.n_steps >= 2,
             "batch_size": self.batch_size >= 2,
             "n_epochs": self.n_epochs >= 1,
@@ -188,18 +193,18 @@ def train(config: TrainConfig, log=print) -> Path:
     from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
 
     from cosearch import SearchModel, load_scenario
-    from cosearch.envs import object_search_v0
+    from cosearch.envs import env_module
 
     from .networks import ActionScoringFeatures, MapFeatures, scoring_policy
-    from .sb3_env import SharedParameterVecEnv
+    from .sb3_env import DecisionVecEnv, SharedParameterVecEnv
 
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     model_data = SearchModel(load_scenario(config.scenario))
     kwargs = env_kwargs(config)
-    venv = SharedParameterVecEnv(
-        lambda: object_search_v0.parallel_env(model_data, **kwargs), config.n_copies, config.seed
-    )
+    make = env_module(config.env_version).parallel_env
+    Vec = DecisionVecEnv if config.env_version == "v1" else SharedParameterVecEnv
+    venv = Vec(lambda: make(model_data, **kwargs), config.n_copies, config.seed)
     if config.resume:
         resume = Path(config.resume)
         run = resume.parent.parent if resume.parent.name == "checkpoints" else resume.parent
@@ -251,8 +256,9 @@ def train(config: TrainConfig, log=print) -> Path:
         def _on_step(self) -> bool:
             for info, done in zip(self.locals["infos"], self.locals["dones"], strict=True):
                 if done and "episode" in info:
-                    found = info.get("found_time")
-                    self.times.append(found if found is not None else model_data.scenario.budget)
+                    found = info.get("found_time")  # v0: None, v1: -1 until found
+                    missed = found is None or found < 0
+                    self.times.append(model_data.scenario.budget if missed else found)
             if len(self.times) >= 20:
                 self.logger.record("rollout/time_to_detection", float(np.mean(self.times)))
                 self.times = []
@@ -279,10 +285,11 @@ def train(config: TrainConfig, log=print) -> Path:
     print(file=sys.stderr)
     model.save(run / "model.zip")
     steps = model.num_timesteps - start
+    per_step = 1 if config.env_version == "v1" else model_data.m
     log(
         f"trained {steps} agent-steps in {wall:.0f} s: {steps / wall:.0f} agent-steps/s, "
-        f"{steps / wall / model_data.m:.0f} env-steps/s ({model_data.m} agents, "
-        f"{config.n_copies} env copies); run directory {run}"
+        f"{steps / wall / per_step:.0f} env-steps/s ({model_data.m} agents, "
+        f"{config.n_copies} env copies, {config.env_version}); run directory {run}"
     )
     venv.close()
     return run
@@ -317,14 +324,29 @@ def _run_algo(path: Path) -> str:
     return "maskable_ppo"
 
 
-def run_env_kwargs(path: str | Path) -> dict[str, Any]:
-    """The env options a saved model was trained with (from its run's config.yaml)."""
+def run_config(path: str | Path) -> TrainConfig | None:
+    """The TrainConfig of a saved model's run (its config.yaml), or None if it has none.
+
+    Runs saved before ``env_version`` existed were trained on object_search_v0."""
     path = Path(path)
     for cfg in (path.parent / "config.yaml", path.parent.parent / "config.yaml"):
         if cfg.is_file():
             data = yaml.safe_load(cfg.read_text()) or {}
-            return env_kwargs(TrainConfig.from_mapping(data, str(cfg)))
-    return {}
+            data.setdefault("env_version", "v0")
+            return TrainConfig.from_mapping(data, str(cfg))
+    return None
+
+
+def run_env_kwargs(path: str | Path) -> dict[str, Any]:
+    """The env options a saved model was trained with (from its run's config.yaml)."""
+    config = run_config(path)
+    return {} if config is None else env_kwargs(config)
+
+
+def run_env_version(path: str | Path) -> str | None:
+    """The env version a saved model was trained on (None: the run has no config.yaml)."""
+    config = run_config(path)
+    return None if config is None else config.env_version
 
 
 class PPOPolicy(Policy):
@@ -338,6 +360,12 @@ class PPOPolicy(Policy):
         import torch
 
         torch.set_num_threads(1)
+        version = run_env_version(path)
+        if version is not None and env.metadata["name"] != f"object_search_{version}":
+            raise ValueError(
+                f"model {path} was trained on object_search_{version}; the env is "
+                f"{env.metadata['name']} (evaluate.py --env {version})"
+            )
         self.model = load_model(path)
         self.masked = type(self.model).__name__ == "MaskablePPO"
         expected = env.observation_space(env.possible_agents[0])

@@ -1,4 +1,6 @@
-"""A Stable-Baselines3 VecEnv over object_search_v0 with one slot per agent (shared parameters).
+"""Stable-Baselines3 VecEnvs with parameters shared across agents: `DecisionVecEnv` over
+object_search_v1 (one slot per env copy) and `SharedParameterVecEnv` over object_search_v0
+(one slot per agent).
 
 ``SharedParameterVecEnv(make_env, n_copies)`` runs ``n_copies`` independent ParallelEnvs of
 m agents each; slot ``k * m + j`` is agent j of copy k. It replaces SuperSuit's
@@ -187,3 +189,136 @@ class SharedParameterVecEnv(VecEnv):
 
     def get_images(self) -> Sequence[np.ndarray | None]:
         return [env.render() for env in self.envs]
+
+
+class DecisionVecEnv(VecEnv):
+    """An SB3 VecEnv over object_search_v1 with one slot per env copy (shared parameters).
+
+    object_search_v1 steps one decision at a time, so each copy needs one slot: its
+    observation is that of the agent due to decide, its action that agent's, its reward the
+    team reward until the next decision. A slot's trajectory is the team's sequence of
+    decisions; its return is the episode's team return (with ``reward="expected"`` an
+    unbiased estimate of J). Busy agents never produce transitions, so nothing is trained
+    on actions the env ignores. An episode ends for the slot when the team's ends: by
+    detection or when every agent's budget is spent; both are terminal (the remaining budget
+    is in the observation, nothing can be earned after it), so ``TimeLimit.truncated`` is
+    False. Every copy is its own env seeded ``seed + k``; ``action_masks`` serves
+    sb3-contrib's MaskablePPO; ``info["episode"]`` and ``is_success`` come once per episode.
+    """
+
+    def __init__(self, make_env: Callable[[], Any], n_copies: int, seed: int | None = None):
+        if n_copies < 1:
+            raise ValueError(f"n_copies must be >= 1, got {n_copies}")
+        self.envs = [make_env() for _ in range(n_copies)]
+        first = self.envs[0]
+        if not hasattr(first, "deciding"):
+            raise ValueError(
+                f"DecisionVecEnv needs an env that steps one decision at a time "
+                f"(object_search_v1), got {first.metadata.get('name')!r}"
+            )
+        self.agent_names = list(first.possible_agents)
+        full = first.observation_space(self.agent_names[0])
+        obs_space = spaces.Dict({k: v for k, v in full.spaces.items() if k != MASK_KEY})
+        act_space = first.action_space(self.agent_names[0])
+        super().__init__(n_copies, obs_space, act_space)
+        self._keys = list(obs_space.spaces)
+        self._obs: list[dict] = [{} for _ in range(n_copies)]
+        self._masks: list[np.ndarray] = [np.zeros(0, bool) for _ in range(n_copies)]
+        self._returns = np.zeros(n_copies)
+        self._lengths = np.zeros(n_copies, dtype=np.int64)
+        self._actions: np.ndarray | None = None
+        if seed is not None:
+            self.seed(seed)
+
+    def _take(self, k: int, obs: dict, infos: dict) -> None:
+        """Hold the observation and mask of copy k's agent due to decide."""
+        agent = self.envs[k].deciding[0]
+        o = obs[agent]
+        self._obs[k] = {key: o[key] for key in self._keys}
+        if MASK_KEY in o:
+            self._masks[k] = o[MASK_KEY].astype(bool)
+        else:
+            self._masks[k] = infos[agent]["action_mask_flat"].astype(bool)
+
+    def _reset_copy(self, k: int, seed: int | None = None, options=None) -> dict:
+        obs, infos = self.envs[k].reset(seed=seed, options=options)
+        self._returns[k] = 0.0
+        self._lengths[k] = 0
+        self._take(k, obs, infos)
+        agent = self.envs[k].deciding[0]
+        return {key: v for key, v in infos[agent].items() if not key.startswith(MASK_KEY)}
+
+    def _stack(self) -> dict[str, np.ndarray]:
+        return {key: np.stack([o[key] for o in self._obs]) for key in self._keys}
+
+    def reset(self):
+        self.reset_infos = []
+        for k in range(self.num_envs):
+            seed = self._seeds[k] if self._seeds else None
+            options = self._options[k] if self._options else None
+            self.reset_infos.append(self._reset_copy(k, seed, options or None))
+        self._reset_seeds()
+        self._reset_options()
+        return self._stack()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions)
+
+    def step_wait(self):
+        rewards = np.zeros(self.num_envs, dtype=np.float32)
+        dones = np.zeros(self.num_envs, dtype=bool)
+        infos: list[dict] = []
+        for k, env in enumerate(self.envs):
+            agent = env.deciding[0]
+            act = self._actions[k]
+            act = int(act) if np.ndim(act) == 0 else np.asarray(act, dtype=np.int64)
+            obs, rew, _, _, inf = env.step({agent: act})
+            r = float(rew[agent])
+            rewards[k] = r
+            self._returns[k] += r
+            self._lengths[k] += 1
+            info = {key: v for key, v in inf[agent].items() if not key.startswith(MASK_KEY)}
+            if not env.agents:
+                dones[k] = True
+                last = self._obs[k] if agent not in obs else obs[agent]
+                info["terminal_observation"] = {key: last[key] for key in self._keys}
+                info["TimeLimit.truncated"] = False
+                info["is_success"] = info["found_by"] >= 0
+                info["episode"] = {"r": float(self._returns[k]), "l": int(self._lengths[k])}
+                self._reset_copy(k)
+            else:
+                self._take(k, obs, inf)
+            infos.append(info)
+        return self._stack(), rewards, dones, infos
+
+    def action_masks(self) -> np.ndarray:
+        return np.stack(self._masks)
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+
+    def has_attr(self, attr_name: str) -> bool:
+        return attr_name == "action_masks" or hasattr(self.envs[0], attr_name)
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        return [getattr(self.envs[i], attr_name) for i in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        for i in self._get_indices(indices):
+            setattr(self.envs[i], attr_name, value)
+
+    def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list[Any]:
+        if method_name == "action_masks":
+            return [self._masks[i] for i in self._get_indices(indices)]
+        return [
+            getattr(self.envs[i], method_name)(*args, **kwargs)
+            for i in self._get_indices(indices)
+        ]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        return [env.render() for env in self.envs]
+

@@ -66,7 +66,8 @@ def test_model_file_errors_are_one_line(tmp_path):
 def test_ppo_learns_on_tiny_and_beats_random(tmp_path):
     config = TrainConfig(
         scenario="tiny", total_timesteps=40_000, n_steps=128, batch_size=256,
-        map_view="3d", checkpoint_every=20_000, run_dir=str(tmp_path),
+        map_view="3d", checkpoint_every=20_000, run_dir=str(tmp_path), env_version="v0",
+        reward="anytime",
     )  # fmt: skip
     run = train(config, log=lambda *_: None)
     for name in ("config.yaml", "model.zip"):
@@ -101,7 +102,7 @@ def test_ppo_learns_on_tiny_and_beats_random(tmp_path):
 def test_action_scoring_ppo_learns_fast_on_tiny(tmp_path):
     config = TrainConfig(
         scenario="tiny", total_timesteps=8_000, n_steps=128, batch_size=256, map_view="2d",
-        action_features=True, run_dir=str(tmp_path),
+        action_features=True, run_dir=str(tmp_path), env_version="v0", reward="anytime",
     )  # fmt: skip
     run = train(config, log=lambda *_: None)
     path = run / "model.zip"
@@ -131,7 +132,7 @@ def test_action_scoring_ppo_learns_fast_on_tiny(tmp_path):
 def test_policy_refuses_a_model_of_other_spaces(tmp_path):
     config = TrainConfig(
         scenario="tiny", total_timesteps=256, n_steps=32, batch_size=64, map_view="2d",
-        run_dir=str(tmp_path),
+        run_dir=str(tmp_path), env_version="v0", reward="anytime",
     )  # fmt: skip
     run = train(config, log=lambda *_: None)
     with pytest.raises(ValueError, match="expects observation 'belief'"):

@@ -2,15 +2,16 @@
 # Action scoring: the policy scores every action from its action_features row (the env
 # option) with weights set by a CNN over the maps. 1,602 s here (313 agent-steps/s).
 scenario: office
+env_version: v1
 algo: maskable_ppo
 total_timesteps: 500000
 seed: 0
 n_copies: 8
 map_view: 2d
 action_encoding: discrete
-reward: anytime
+reward: expected
 action_features: true
-n_steps: 64
+n_steps: 256
 batch_size: 512
 n_epochs: 4
 learning_rate: 0.0005

@@ -160,7 +160,7 @@ class EventSearch(SearchBase):
         self.last_decision = np.zeros(m)
         self.busy = np.zeros(m, dtype=bool)
         self.now = 0.0
-        self.expected_score = 0.0  # sum of q (1 - t / K): its expectation is J
+        self.expected_return = 0.0  # sum of q (1 - t / K): its expectation is J
         self.operations = self.repeats = 0
         self.messages_sent = self.messages_delivered = self.messages_dropped = 0
         self.future_decisions = 0  # decisions holding a message sent after them (must stay 0)
@@ -281,7 +281,7 @@ class EventSearch(SearchBase):
             )
             late = 1.0 - end / self.budget
             self._gain += q * late
-            self.expected_score += q * late
+            self.expected_return += q * late
             mass = team.mass
             if hit:
                 # the search ends here: P[F] takes this look without a Bayes update (a

@@ -169,6 +169,22 @@ class SearchBase:
         closer = np.where((dests >= 0) & np.isfinite(closer), closer, 0.0)
         return ActionValues(p[..., 0], p[..., 1], time, fits, sensible, closer)
 
+    def expected_score(self) -> float:
+        """sum_k q_k (1 - t_k / K) over the operations that count (completed by the
+        detection, in completion order), q_k = Pr(f_k detects | f_1 ... f_(k-1) failed)
+        under the scenario's true distribution. Its expectation over episodes is the
+        search objective J = E[1 - min(T, K) / K] (T the detection time)."""
+        belief = Belief(self.model.truth, self.model.detection.support_cells)
+        stop = np.inf if self.found_time is None else self.found_time
+        total = 0.0
+        for end, idx, val in sorted(self.log, key=lambda op: op[0]):
+            if end > stop:
+                break
+            total += belief.detection_probability(idx, val) * (1.0 - end / self.budget)
+            if end < stop:
+                belief.update(idx, val)
+        return total
+
     def true_detection(self) -> tuple[float, float]:
         """(P[F], normalised area under P[F](t)) of the executed operations under the
         scenario's true distribution rather than the team's prior: the measure that compares
