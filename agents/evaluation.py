@@ -41,11 +41,11 @@ class EpisodeRecord:
     mean is the restricted mean time within the budget). ``score`` is 1 - min(T, K) / K and
     ``expected`` the sum of q_k (1 - t_k / K) over the operations that count (q_k: the
     chance that operation k detects given the earlier failures, true distribution): both
-    have expectation J = E[1 - min(T, K) / K], ``expected`` with far less variance. ``p_detect`` is the team P[F] at the
-    end (formula (4) on the team-consistent belief), ``auc`` the normalised area under
-    P[F](t) over [0, K], ``true_auc`` the same area under the scenario's true distribution
-    (comparable across different common priors), ``redundant`` the share of broadcast EV
-    cells a teammate had already examined.
+    have expectation J = E[1 - min(T, K) / K], ``expected`` with far less variance.
+    ``p_detect`` is the team P[F] at the end (formula (4) on the team-consistent belief),
+    ``auc`` the normalised area under P[F](t) over [0, K], ``true_auc`` the same area
+    under the scenario's true distribution (comparable across different common priors),
+    ``redundant`` the share of broadcast EV cells a teammate had already examined.
     """
 
     policy: str

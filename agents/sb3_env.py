@@ -312,8 +312,7 @@ class DecisionVecEnv(VecEnv):
         if method_name == "action_masks":
             return [self._masks[i] for i in self._get_indices(indices)]
         return [
-            getattr(self.envs[i], method_name)(*args, **kwargs)
-            for i in self._get_indices(indices)
+            getattr(self.envs[i], method_name)(*args, **kwargs) for i in self._get_indices(indices)
         ]
 
     def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
@@ -321,4 +320,3 @@ class DecisionVecEnv(VecEnv):
 
     def get_images(self) -> Sequence[np.ndarray | None]:
         return [env.render() for env in self.envs]
-
