@@ -354,7 +354,9 @@ class PaperPolicy(GreedyPolicy):
 class CentralPolicy(GreedyPolicy):
     """The perfect-communication reference: one shared team-consistent belief (read from
     ``env.state()``, the paper's global view), joint actions by sequential greedy over the
-    agents, each choosing on the belief updated by the looks chosen before it."""
+    agents, each choosing on the belief updated by the looks chosen before it. On
+    object_search_v1 the belief also takes the operations selected and still running (the
+    paper's global view updates at selection)."""
 
     name = "central"
 
@@ -363,6 +365,10 @@ class CentralPolicy(GreedyPolicy):
             self._goals = {}
         n = self.model.n
         team = self.env.state()[: n + 1].astype(np.float64)
+        pending = getattr(self.env.search, "pending_operations", list)
+        for vp, look in pending():
+            idx, val = self.model.detection.table(vp).row(look)
+            team[idx] *= 1.0 - val
         team /= team.sum()
         actions = {}
         for agent in sorted(observation):

@@ -163,6 +163,7 @@ class EventSearch(SearchBase):
         self.expected_return = 0.0  # sum of q (1 - t / K): its expectation is J
         self.operations = self.repeats = 0
         self.messages_sent = self.messages_delivered = self.messages_dropped = 0
+        self.messages_unsent = 0  # in transit when a detection ended the search
         self.future_decisions = 0  # decisions holding a message sent after them (must stay 0)
         self._events: list[tuple] = [(0.0, _DECIDE, i, i, None) for i in range(m)]
         self._seq = m
@@ -291,6 +292,8 @@ class EventSearch(SearchBase):
                 self.found_by, self.found_time = agent, end
                 self.live[:] = False
                 self.busy[:] = False
+                # messages still on their way are never delivered
+                self.messages_unsent = sum(len(e[4][0]) for e in self._events if e[1] == _DELIVER)
                 self._events.clear()
             else:
                 p_f = team.update(idx, val, miss)
@@ -382,6 +385,10 @@ class EventSearch(SearchBase):
     def known_viewpoints(self, agent: int) -> list[int]:
         """Where ``agent`` believes every agent is (read its teammates' entries only)."""
         return self._known_viewpoints[self._row[agent]]
+
+    def pending_operations(self) -> list[tuple[int, int]]:
+        """(viewpoint, look) of the operations selected and not yet completed."""
+        return [event[4][:2] for event in self._events if event[1] == _COMPLETE]
 
     def examined_by_team(self) -> np.ndarray:
         """How often each cell was in the EV(f) of a selected operation (all agents)."""

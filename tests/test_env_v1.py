@@ -1,0 +1,444 @@
+"""object_search_v1: event order, messages, repeats, the expected reward, PettingZoo's tests."""
+
+import inspect
+import itertools
+import math
+import re
+import warnings
+
+import numpy as np
+import pettingzoo
+import pytest
+from pettingzoo import test as pzt
+
+from cosearch import ScenarioError, SearchModel, load_scenario
+from cosearch.agents.evaluation import evaluate, paired_differences
+from cosearch.agents.heuristics import POLICIES, GreedyPolicy
+from cosearch.envs import ENV_IDS, object_search_v0, object_search_v1
+from cosearch.events import EventSearch
+from cosearch.scenario import CommunicationSpec
+
+LOSSY = {"delay": 1.5, "range": 2.5, "loss": 0.3}
+
+
+@pytest.fixture(scope="module")
+def office_model():
+    return SearchModel(load_scenario("office"))
+
+
+def random_actions(env, obs, infos, rng):
+    """A valid random action for every live agent (busy agents' are ignored by the env)."""
+    out = {}
+    for a in env.agents:
+        mask = obs[a].get("action_mask", infos[a].get("action_mask"))
+        space = env.action_space(a)
+        space.seed(int(rng.integers(2**31)))
+        out[a] = space.sample(mask=mask)
+    return out
+
+
+def run(env, seed, rng_seed=0):
+    """Play one episode with seeded random actions; returns the list of step outputs."""
+    rng = np.random.default_rng(rng_seed)
+    obs, infos = env.reset(seed=seed)
+    trace = [(obs, infos)]
+    while env.agents:
+        out = env.step(random_actions(env, obs, infos, rng))
+        obs, infos = out[0], out[4]
+        trace.append(out)
+    return trace
+
+
+# -- PettingZoo's own tests -----------------------------------------------------------------
+
+TINY_GRID = [
+    {"action_encoding": e, "map_view": v, "reward": r}
+    for e, v, r in itertools.product(
+        ("discrete", "multidiscrete"), ("3d", "2d"), ("expected", "sparse", "p_detect")
+    )
+]
+
+
+def grid_cases():
+    for opts in TINY_GRID:
+        yield pytest.param("tiny", opts, id="tiny-" + "-".join(opts.values()))
+    yield pytest.param("tiny", {"communication": LOSSY}, id="tiny-lossy")
+    yield pytest.param("tiny", {"repeat_looks": "independent"}, id="tiny-independent")
+    yield pytest.param("tiny", {"action_features": True, "map_view": "2d"}, id="tiny-features")
+    yield pytest.param("office", {}, id="office-default")
+    yield pytest.param(
+        "office",
+        {"action_encoding": "multidiscrete", "map_view": "2d", "communication": LOSSY},
+        id="office-multidiscrete-lossy",
+    )
+
+
+@pytest.mark.parametrize(("name", "opts"), list(grid_cases()))
+def test_pettingzoo_suite(office_model, name, opts):
+    opts = dict(opts)
+    if name == "office":
+        overrides = {k: opts.pop(k) for k in ("communication",) if k in opts}
+        scenario = SearchModel(load_scenario("office", **overrides)) if overrides else office_model
+    else:
+        scenario = name
+    cycles = 100 if name == "office" else 300
+
+    def par():
+        return object_search_v1.parallel_env(scenario, **opts)
+
+    def aec():
+        return object_search_v1.env(scenario, **opts)
+
+    with warnings.catch_warnings():
+        # api_test recommends Box/Discrete spaces; Dict observations are deliberate here
+        warnings.filterwarnings("ignore", message=".*probably should be.*")
+        pzt.parallel_api_test(par(), num_cycles=cycles)
+        pzt.parallel_seed_test(par, num_cycles=cycles)
+        pzt.api_test(aec(), num_cycles=cycles)
+        pzt.seed_test(aec, num_cycles=cycles)
+        pzt.state_test(aec(), par(), num_cycles=10)
+
+
+def test_multi_step_determinism_under_a_seed():
+    """PettingZoo's parallel_seed_test compares one step only: compare whole episodes."""
+    for opts in ({}, {"communication": LOSSY}):
+        a = run(object_search_v1.parallel_env("tiny", **opts), seed=7)
+        b = run(object_search_v1.parallel_env("tiny", **opts), seed=7)
+        assert len(a) == len(b) > 5
+        for x, y in zip(a, b, strict=True):
+            assert _equal(x, y)
+        c = run(object_search_v1.parallel_env("tiny", **opts), seed=8)
+        assert not all(_equal(x, y) for x, y in zip(a, c, strict=False))
+
+
+def _equal(x, y) -> bool:
+    if isinstance(x, dict):
+        return x.keys() == y.keys() and all(_equal(x[k], y[k]) for k in x)
+    if isinstance(x, tuple | list):
+        return len(x) == len(y) and all(_equal(u, v) for u, v in zip(x, y, strict=True))
+    if isinstance(x, np.ndarray):
+        return np.array_equal(x, y)
+    return x == y
+
+
+def test_registered_and_documented():
+    env = pettingzoo.make("parallel", ENV_IDS["v1"], scenario="tiny")
+    assert env.metadata["name"] == "object_search_v1"
+    aec = pettingzoo.make("aec", ENV_IDS["v1"], scenario="tiny")
+    aec.reset(seed=0)
+    assert aec.agent_selection == "searcher_0"
+    cls = object_search_v1.ObjectSearchV1Env
+    section = cls.__doc__.split("## Arguments")[1].split("##")[0]
+    documented = re.findall(r"^\s*- ``(\*\*)?(\w+)``", section, flags=re.M)
+    documented = [("**" if stars else "") + name for stars, name in documented]
+    params = inspect.signature(cls.__init__).parameters.values()
+    accepted = [("**" if p.kind is p.VAR_KEYWORD else "") + p.name for p in params][1:]
+    assert documented == accepted
+    assert "v1:" in cls.__doc__.split("## Version history")[1]
+
+
+# -- event order and knowledge --------------------------------------------------------------
+
+
+def drive_search(search, rng, steps=10_000, policy=None):
+    """Random valid decisions; after each, check the event-order invariants."""
+    nb = search.model.region.neighbours
+    L = search.model.detection.n_looks
+    decisions = []
+    for _ in range(steps):
+        i = search.due
+        if i is None:
+            break
+        t = float(search.clocks[i])
+        idle = [j for j in range(search.model.m) if search.live[j] and not search.busy[j]]
+        # the decider has the earliest clock of the idle live agents (ties: lowest index)
+        assert i == min(idle, key=lambda j: (search.clocks[j], j))
+        busy_ends = [search.clocks[j] for j in range(search.model.m) if search.busy[j]]
+        assert all(t <= e for e in busy_ends)
+        assert not decisions or t >= decisions[-1][1] - 1e-12
+        moves = np.flatnonzero(nb[search.states[i].viewpoint] >= 0)
+        move, look = (int(rng.choice(moves)), int(rng.integers(L))) if policy is None else policy()
+        out = search.decide(move, look, rng)
+        decisions.append((i, t, out))
+    return decisions
+
+
+@pytest.mark.parametrize("comm", [CommunicationSpec(), CommunicationSpec(**LOSSY)])
+def test_no_future_information_and_nothing_counts_after_detection(office_model, comm):
+    search = EventSearch(office_model, communication=comm)
+    rng = np.random.default_rng(0)
+    found = 0
+    for _ in range(40):
+        search.reset(rng)
+        drive_search(search, rng)
+        assert search.future_decisions == 0
+        ends = [end for end, _, _ in search.log]
+        assert ends == sorted(ends)
+        if search.found_by is not None:
+            found += 1
+            assert max(ends) == search.found_time  # the detecting look is the last to count
+            assert search.curve[-1][0] == search.found_time
+        assert search.messages_sent == (
+            search.messages_delivered + search.messages_dropped + search.messages_unsent
+        )
+    assert 5 < found < 40
+
+
+def test_knowledge_is_exactly_the_delivered_messages(office_model):
+    """With a delay, an agent deciding at t knows EV(f) of exactly the teammates' operations
+    whose intention (or failure) message was sent by t - delay, and nothing else."""
+    delay = 2.0
+    search = EventSearch(office_model, communication=CommunicationSpec(delay=delay))
+    rng = np.random.default_rng(1)
+    checked = 0
+    for _ in range(10):
+        search.reset(rng)
+        ops = []  # (agent, vp, look, start, end)
+        nb = office_model.region.neighbours
+        while search.due is not None:
+            i, t = search.due, float(search.clocks[search.due])
+            expected = np.zeros(office_model.n, dtype=np.int64)
+            for j, vp, look, start, _ in ops:
+                if j != i and start + delay <= t:
+                    expected[office_model.detection.table(vp).ev_cells(look)] += 1
+            np.testing.assert_array_equal(search.exam.others(i), expected)
+            checked += 1
+            moves = np.flatnonzero(nb[search.states[i].viewpoint] >= 0)
+            out = search.decide(int(rng.choice(moves)), int(rng.integers(144)), rng)
+            d = out.decision
+            if d.executed:
+                ops.append((i, d.viewpoint, d.look, d.start, d.end))
+    assert checked > 200
+
+
+def test_total_loss_delivers_nothing_and_shared_knowledge_agrees(office_model):
+    rng = np.random.default_rng(2)
+    search = EventSearch(office_model, communication=CommunicationSpec(loss=1.0))
+    search.reset(rng)
+    drive_search(search, rng)
+    assert search.messages_delivered == 0 and search.messages_dropped == search.messages_sent > 0
+    for i in range(office_model.m):
+        assert not search.exam.others(i).any()
+        np.testing.assert_array_equal(search.known_viewpoints(i), search.episode.starts)
+    # the shared representation of a perfect channel gives the same episodes as per-receiver
+    # copies: same decisions, same knowledge at each decision
+    a = EventSearch(office_model)
+    b = EventSearch(office_model, shared=False)
+    for seed in range(5):
+        ra, rb = np.random.default_rng(seed), np.random.default_rng(seed)
+        a.reset(ra)
+        b.reset(rb)
+        while a.due is not None:
+            assert a.due == b.due
+            i = a.due
+            np.testing.assert_array_equal(a.exam.others(i), b.exam.others(i))
+            np.testing.assert_array_equal(a.allowed_actions(i), b.allowed_actions(i))
+            mates = [j for j in range(office_model.m) if j != i]
+            assert [a.known_viewpoints(i)[j] for j in mates] == [
+                b.known_viewpoints(i)[j] for j in mates
+            ]
+            move, look = 0, int(ra.integers(144))
+            rb.integers(144)
+            oa, ob = a.decide(move, look, ra), b.decide(move, look, rb)
+            assert oa.decision == ob.decision and oa.completions == ob.completions
+        assert b.due is None and a.messages_delivered == b.messages_delivered
+
+
+def test_range_limits_delivery(office_model):
+    rng = np.random.default_rng(3)
+    far = EventSearch(office_model, communication=CommunicationSpec(range=0.0))
+    far.reset(rng)
+    drive_search(far, rng)
+    # only agents standing on the very same viewpoint hear each other
+    assert far.messages_delivered < far.messages_sent
+
+
+def test_communication_config_is_validated():
+    scenario = load_scenario("tiny", communication={"delay": 0.5, "range": None, "loss": 0.25})
+    assert scenario.communication == CommunicationSpec(0.5, None, 0.25)
+    for bad, key in (
+        ({"loss": 1.5}, "communication.loss"),
+        ({"delay": -1}, "communication.delay"),
+        ({"range": "far"}, "communication.range"),
+        ({"lag": 1}, "communication.lag"),
+    ):
+        with pytest.raises(ScenarioError, match=re.escape(key)):
+            load_scenario("tiny", communication=bad)
+    with pytest.raises(ScenarioError, match="repeat_looks"):
+        load_scenario("tiny", repeat_looks="sometimes")
+    with pytest.raises(ValueError, match="need object_search_v1"):
+        object_search_v0.parallel_env("tiny", communication={"loss": 0.5})
+
+
+# -- repeats --------------------------------------------------------------------------------
+
+
+def _until_done(search, agent, rng, out):
+    """Let the others decide (look 1) until ``agent``'s running operation completes; returns
+    its Completion, or None if a teammate ends the search first."""
+    while True:
+        mine = [c for c in out.completions if c.agent == agent]
+        if mine:
+            return mine[0]
+        if search.due is None:
+            return None
+        out = search.decide(0, 1, rng)
+
+
+def _repeat_trials(search, target, rng_seeds):
+    """Agent 0 takes look 0 twice in a row (the second an exact repeat); yields the second
+    completion and agent 0's belief before it, for every episode the first look missed."""
+    for seed in rng_seeds:
+        rng = np.random.default_rng(seed)
+        search.reset(rng, target=target)
+        first = _until_done(search, 0, rng, search.decide(0, 0, rng))
+        if first is None or first.detected or search.due != 0:
+            continue
+        known = search.allowed_actions(0)[0, 0] == 0
+        belief = search.beliefs[0].probabilities()
+        second = _until_done(search, 0, rng, search.decide(0, 0, rng))
+        if second is not None:
+            yield second, known, belief, search.beliefs[0].probabilities()
+
+
+def test_an_exact_repeat_carries_no_information():
+    model = SearchModel(load_scenario("tiny"))
+    search = EventSearch(model)
+    search.reset(np.random.default_rng(0))
+    idx, val = model.detection.table(search.states[0].viewpoint).row(0)
+    target = int(idx[np.argmax(val)])  # the cell look 0 sees best (b = 0.8 here)
+    trials = list(_repeat_trials(search, target, range(300)))
+    assert len(trials) > 20
+    for second, known, before, after in trials:
+        assert known  # masked in the action mask: the agent knows its own look
+        assert second.repeat and second.q == 0.0 and not second.detected
+        np.testing.assert_array_equal(after, before)  # no Bayes update
+    # as independent trials the same repeats find the target about b = 0.8 of the time
+    independent = EventSearch(model, repeat_looks="independent")
+    found = [t[0].detected for t in _repeat_trials(independent, target, range(300))]
+    assert len(found) > 20 and np.mean(found) > 0.5
+
+
+# -- rewards and the objective --------------------------------------------------------------
+
+
+class OpenLoop:
+    """A fixed plan per agent (no observation read): every episode follows the same plan
+    until the detection, so the area under the plan's true P[F](t) on its failure path,
+    (1 / K) int_0^K P[F](t) dt = sum_k dP_k (1 - t_k / K), is its exact J."""
+
+    def __init__(self, env, seed=0):
+        rng = np.random.default_rng(seed)
+        self.plans = {a: rng.permutation(env.model.detection.n_looks) for a in env.possible_agents}
+        self.turn = dict.fromkeys(env.possible_agents, 0)
+
+    def act(self, agent):
+        look = int(self.plans[agent][self.turn[agent] % len(self.plans[agent])])
+        self.turn[agent] += 1
+        return look  # move 0: stay, so the Discrete index is the look
+
+
+def test_expected_reward_has_expectation_j():
+    """Monte Carlo: the mean sampled objective 1 - min(T, K) / K of an open-loop plan and the
+    mean return of the expected reward both match the plan's exact J."""
+    env = object_search_v1.parallel_env("tiny", reward="expected")
+    sparse = object_search_v1.parallel_env("tiny", reward="sparse")
+
+    def episode(e, seed, options=None):
+        policy = OpenLoop(e)
+        e.reset(seed=seed, options=options)
+        total = 0.0
+        while e.agents:
+            a = e.deciding[0]
+            _, rew, _, _, _ = e.step({a: policy.act(a)})
+            total += rew[a]
+        return total
+
+    # the failure path (target outside): tiny's starts are fixed, so it is every episode's
+    full = episode(env, 0, {"target": env.model.n})
+    assert env.search.expected_score() == pytest.approx(full, abs=1e-12)
+    exact = env.search.true_detection()[1]
+    episode(env, 1, {"target": env.model.n})
+    assert env.search.true_detection()[1] == exact
+    seeds = range(2000)
+    scores = np.array([episode(sparse, s) for s in seeds])
+    expected_returns = np.array([episode(env, s) for s in seeds])
+    se = scores.std(ddof=1) / math.sqrt(scores.size)
+    # stated tolerance: 3 standard errors of the Monte Carlo mean (se ~ 0.008 here)
+    assert abs(scores.mean() - exact) < 3 * se, (scores.mean(), exact, se)
+    # the expected reward's return has the same mean with a far smaller spread
+    se_expected = expected_returns.std(ddof=1) / math.sqrt(expected_returns.size)
+    assert abs(expected_returns.mean() - exact) < 3 * se_expected
+    assert expected_returns.std() < 0.5 * scores.std()
+    assert 0.05 < exact < 0.9  # a plan that finds the target sometimes, not always
+
+
+def test_expected_reward_matches_the_score_for_a_closed_loop_policy():
+    """For greedy (its plan depends on what it sees) J is not one number, but the expected
+    return and the sampled score are both unbiased for it: paired, they agree."""
+    env = object_search_v1.parallel_env("tiny")
+    records, _ = evaluate(lambda **kw: env, {"greedy": POLICIES["greedy"]}, 600, seed=50)
+    rows = records["greedy"]
+    diff = np.array([r.expected - r.score for r in rows])
+    se = diff.std(ddof=1) / math.sqrt(diff.size)
+    assert abs(diff.mean()) < 3 * se + 1e-3, (diff.mean(), se)
+    # and the env's per-step rewards add up to the episode's expected score
+    obs, _ = env.reset(seed=1)
+    policy = GreedyPolicy(env)
+    total = 0.0
+    start = True
+    while env.agents:
+        acts, _ = policy.predict({a: obs[a] for a in env.deciding}, episode_start=start)
+        start = False
+        obs, rew, _, _, _ = env.step(acts)
+        total += next(iter(rew.values()))
+    assert total == pytest.approx(env.search.expected_score(), abs=1e-12)
+    assert total == pytest.approx(env.search.expected_return, abs=1e-12)
+
+
+def test_aec_accumulates_rewards_between_turns_and_reports_elapsed():
+    env = object_search_v1.env("tiny")
+    env.reset(seed=3)
+    raw = env.unwrapped
+    seen = {a: 0.0 for a in raw.possible_agents}
+    for agent in env.agent_iter(max_iter=400):
+        obs, cum, term, trunc, info = env.last()
+        if term or trunc:
+            env.step(None)
+            continue
+        assert info["due"] and obs["vector"][-1] == 1.0
+        assert raw.search.due == raw.possible_agents.index(agent)
+        if seen[agent]:
+            assert info["elapsed"] > 0.0
+        seen[agent] += 1
+        env.step(int(np.flatnonzero(obs["action_mask"])[0]))
+    assert all(v > 0 for v in seen.values())
+
+
+def test_busy_agents_are_marked_and_their_actions_ignored():
+    env = object_search_v1.parallel_env("tiny")
+    obs, infos = env.reset(seed=0)
+    assert env.deciding == ["searcher_0"]
+    assert obs["searcher_1"]["vector"][-1] == 0.0 and obs["searcher_0"]["vector"][-1] == 1.0
+    assert obs["searcher_1"]["action_mask"].sum() == 1 and obs["searcher_1"]["action_mask"][0]
+    # a busy agent's action, even an invalid one, is ignored; the due agent's is required
+    a = int(np.flatnonzero(obs["searcher_0"]["action_mask"])[0])
+    out = env.step({"searcher_0": a, "searcher_1": 10**9})
+    assert out[4]["searcher_0"]["executed"]
+    with pytest.raises(ValueError, match="missing action for searcher_1"):
+        env.step({"searcher_0": 0})
+    with pytest.raises(ValueError, match="must lie in"):
+        env.step({"searcher_1": -1})
+
+
+def test_paper_without_messages_is_independent_within_ci():
+    """With every message lost, the paper's team has no ES, E_s and only the start
+    positions for D: it must do as well as agents that ignore their teammates."""
+    make = lambda **kw: object_search_v1.parallel_env(  # noqa: E731
+        "tiny", communication={"loss": 1.0}, **kw
+    )
+    records, _ = evaluate(
+        make, {"paper": POLICIES["paper"], "independent": POLICIES["independent"]}, 300, seed=9
+    )
+    mean, lo, hi = paired_differences(records, "independent")["paper"]["expected"]
+    assert lo <= 0.0 <= hi, (mean, lo, hi)
