@@ -33,6 +33,7 @@ class MapFeatures(BaseFeaturesExtractor):
         features_dim: int = 128,
         channels: tuple[int, ...] = (16, 32),
         vector_hidden: int = 64,
+        teammates: int | None = None,
     ) -> None:
         super().__init__(observation_space, features_dim)
         shape = observation_space["belief"].shape
@@ -53,6 +54,9 @@ class MapFeatures(BaseFeaturesExtractor):
         with torch.no_grad():
             n_cnn = self.cnn(torch.zeros(1, len(MAPS) + 2, *shape)).shape[1]
         n_vec = observation_space["vector"].shape[0]
+        # ``vector``: own pose, budget, c_out (8 values), then x, y of each teammate (and in
+        # object_search_v1 the ``due`` flag); None: v0's layout, teammates fill the rest
+        self._mates = slice(8, 8 + 2 * teammates) if teammates is not None else slice(8, None)
         self.vector = nn.Sequential(nn.Linear(n_vec, vector_hidden), nn.ReLU())
         self.head = nn.Sequential(nn.Linear(n_cnn + vector_hidden, features_dim), nn.ReLU())
         self._map_dims = tuple(range(1, len(shape) + 1))
@@ -73,7 +77,7 @@ class MapFeatures(BaseFeaturesExtractor):
         belief, vec = obs["belief"], obs["vector"]
         peak = belief.amax(dim=self._map_dims, keepdim=True).clamp_min(1e-12)
         own = self._positions(vec[:, None, 0:2], belief)
-        mates = self._positions(vec[:, 8:].reshape(vec.shape[0], -1, 2), belief)
+        mates = self._positions(vec[:, self._mates].reshape(vec.shape[0], -1, 2), belief)
         maps = torch.stack([belief / peak, obs["examined"], obs["occupancy"], own, mates], dim=1)
         return self.head(torch.cat([self.cnn(maps), self.vector(vec)], dim=1))
 

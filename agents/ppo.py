@@ -238,6 +238,7 @@ def train(config: TrainConfig, log=print) -> Path:
                 "features_extractor_kwargs": {
                     "features_dim": config.features_dim,
                     "channels": tuple(config.cnn_channels),
+                    "teammates": model_data.m - 1,
                 },
                 "normalize_images": False,
             },

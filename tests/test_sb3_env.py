@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from cosearch import SearchModel, load_scenario
-from cosearch.agents.sb3_env import SharedParameterVecEnv
-from cosearch.envs import object_search_v0
+from cosearch.agents.sb3_env import DecisionVecEnv, SharedParameterVecEnv
+from cosearch.envs import object_search_v0, object_search_v1
 
 
 def make(name="tiny", **kw):
@@ -132,3 +132,67 @@ def test_maskable_ppo_and_ppo_run_on_the_adapter():
                      policy_kwargs=kwargs, seed=0)  # fmt: skip
         model.learn(128)
         assert model.num_timesteps >= 128
+
+
+# -- object_search_v1: one slot per copy ----------------------------------------------------
+
+
+def make_v1(name="tiny", **kw):
+    return lambda: object_search_v1.parallel_env(name, **kw)
+
+
+def test_decision_slots_follow_the_due_agent_and_end_with_the_team():
+    venv = DecisionVecEnv(make_v1(), n_copies=2, seed=4)
+    direct = object_search_v1.parallel_env("tiny")
+    obs = venv.reset()
+    d_obs, _ = direct.reset(seed=4)
+    assert venv.num_envs == 2
+    rng = np.random.default_rng(0)
+    returns, episodes = 0.0, 0
+    for _ in range(400):
+        agent = direct.deciding[0]
+        np.testing.assert_array_equal(obs["vector"][0], d_obs[agent]["vector"])
+        assert obs["vector"][0][-1] == 1.0  # always the due agent's observation
+        mask = venv.action_masks()[0]
+        np.testing.assert_array_equal(mask, d_obs[agent]["action_mask"].astype(bool))
+        a = int(rng.choice(np.flatnonzero(mask)))
+        actions = np.array([a, int(np.flatnonzero(venv.action_masks()[1])[0])])
+        d_obs, rew, _, _, _ = direct.step({agent: a})
+        obs, rewards, dones, infos = venv.step(actions)
+        assert rewards[0] == pytest.approx(rew[agent])
+        returns += rew[agent]
+        if dones[0]:
+            assert not direct.agents
+            assert infos[0]["episode"]["r"] == pytest.approx(returns)
+            assert infos[0]["is_success"] == (direct.search.found_by is not None)
+            assert not infos[0]["TimeLimit.truncated"] and "terminal_observation" in infos[0]
+            episodes += 1
+            returns = 0.0
+            break
+        assert "episode" not in infos[0]
+    assert episodes == 1
+
+
+def test_decision_vec_env_refuses_v0_and_runs_maskable_ppo():
+    from sb3_contrib import MaskablePPO
+
+    from cosearch.agents.networks import MapFeatures
+
+    with pytest.raises(ValueError, match="object_search_v1"):
+        DecisionVecEnv(make(), n_copies=1)
+    venv = DecisionVecEnv(make_v1(), n_copies=2, seed=0)
+    kwargs = {
+        "features_extractor_class": MapFeatures,
+        "features_extractor_kwargs": {"teammates": 1},
+        "normalize_images": False,
+    }
+    model = MaskablePPO("MultiInputPolicy", venv, n_steps=32, batch_size=32, n_epochs=1,
+                        policy_kwargs=kwargs, seed=0)  # fmt: skip
+    model.learn(128)
+    assert model.num_timesteps == 128  # 2 slots x 64 decisions: one per step and slot
+    model = SearchModel(load_scenario("office"))
+    office = lambda: object_search_v1.parallel_env(model)  # noqa: E731
+    first = DecisionVecEnv(office, n_copies=2, seed=0).reset()
+    again = DecisionVecEnv(office, n_copies=2, seed=0).reset()
+    np.testing.assert_array_equal(again["belief"], first["belief"])
+    assert not np.array_equal(first["belief"][0], first["belief"][1])  # seeds 0 and 1

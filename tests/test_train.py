@@ -166,3 +166,33 @@ def test_fusion_weights_rank_reliable_above_unreliable(tmp_path):
         load_fusion_weights(out)
     with pytest.raises(ValueError, match="does not exist"):
         load_fusion_weights(tmp_path / "missing.json")
+
+
+@pytest.mark.slow
+def test_action_scoring_ppo_learns_on_v1(tmp_path):
+    """The default env version: one SB3 slot per copy (DecisionVecEnv), reward "expected"."""
+    from cosearch.envs import object_search_v1
+
+    config = TrainConfig(
+        scenario="tiny", total_timesteps=8_000, n_steps=128, batch_size=256, map_view="2d",
+        action_features=True, run_dir=str(tmp_path),
+    )  # fmt: skip
+    assert config.env_version == "v1" and config.reward == "expected"
+    run = train(config, log=lambda *_: None)
+    path = run / "model.zip"
+    with pytest.raises(ValueError, match="trained on object_search_v1"):
+        PPOPolicy(object_search_v0.parallel_env("tiny", map_view="2d"), path)
+    records, _ = evaluate(
+        lambda **kw: object_search_v1.parallel_env("tiny", **kw),
+        {
+            "random": POLICIES["random"],
+            "ppo": ((lambda env: PPOPolicy(env, path)), run_env_kwargs(path)),
+        },
+        100,
+        seed=100,
+    )
+    mean, lo, _ = paired_differences(records, "random")["ppo"]["expected"]
+    # stated margin: 8k decisions gain >= 0.3 J over random (measured +0.55; greedy +0.52)
+    assert mean >= 0.3 and lo > 0, (mean, lo)
+    with pytest.raises(ScenarioError, match="reward"):
+        TrainConfig(reward="anytime")  # a v0 reward on v1
