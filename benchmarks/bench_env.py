@@ -1,4 +1,5 @@
-"""object_search_v0 env-steps/s beside PettingZoo references measured in the same run.
+"""object_search_v1 and v0 decisions/s and env-steps/s beside PettingZoo references, measured
+in the same run.
 
 Prints figures (not a timed test). Every env is driven the same way: actions are sampled
 outside the clock (with the action mask where the env gives one) and only ``reset`` and
@@ -15,12 +16,18 @@ import time
 import numpy as np
 
 from cosearch import SearchModel, load_scenario
-from cosearch.envs import object_search_v0
+from cosearch.envs import object_search_v0, object_search_v1
 
 
-def drive(env, steps: int, seed: int = 0) -> float:
-    """Env-steps per second over ``steps`` steps, resets included, sampling excluded."""
+def drive(env, steps: int, seed: int = 0, counts: list | None = None) -> float:
+    """Env-steps per second over ``steps`` steps, resets included, sampling excluded.
+
+    Only agents that act get an action: ``env.deciding`` where the env has it (v1, the
+    others are busy), else every live agent. ``counts`` (a list) receives the number of
+    decisions taken."""
     rng = np.random.default_rng(seed)
+    acting = (lambda: env.deciding) if hasattr(env, "deciding") else (lambda: env.agents)
+    decisions = 0
     t = time.perf_counter()
     obs, infos = env.reset(seed=seed)
     clock = time.perf_counter() - t
@@ -30,7 +37,8 @@ def drive(env, steps: int, seed: int = 0) -> float:
             obs, infos = env.reset()
             clock += time.perf_counter() - t
         actions = {}
-        for a in env.agents:
+        decisions += len(acting())
+        for a in acting():
             space = env.action_space(a)
             space.seed(int(rng.integers(2**31)))
             o, info = obs[a], infos[a]
@@ -40,7 +48,33 @@ def drive(env, steps: int, seed: int = 0) -> float:
         t = time.perf_counter()
         obs, _, _, _, infos = env.step(actions)
         clock += time.perf_counter() - t
+    if counts is not None:
+        counts.append(decisions)
     return steps / clock
+
+
+def versions(model, steps: int, refs: dict[str, float]) -> None:
+    """v1 beside v0 on one scenario: decisions/s (v0: env-steps/s x agents deciding per
+    step), best of 3 runs each, interleaved so machine noise hits both alike."""
+    v0, v1 = object_search_v0.parallel_env(model), object_search_v1.parallel_env(model)
+    drive(v0, steps // 4)
+    drive(v1, steps // 4)
+    best = {"v0": (0.0, 0.0), "v1": (0.0, 0.0)}
+    for _ in range(3):
+        for name, env, n in (("v0", v0, steps), ("v1", v1, steps * model.m)):
+            counts: list[int] = []
+            rate = drive(env, n, counts=counts)
+            per_step = counts[0] / n
+            if rate * per_step > best[name][0] * best[name][1]:
+                best[name] = (rate, per_step)
+    for name, (rate, per_step) in best.items():
+        ratios = "  ".join(f"{rate / r:5.2f}x {k}" for k, r in refs.items())
+        print(
+            f"  {name}: {rate:8.0f} env-steps/s x {per_step:.2f} decisions/step = "
+            f"{rate * per_step:8.0f} decisions/s   (env-steps/s {ratios})"
+        )
+    d0, d1 = (best[k][0] * best[k][1] for k in ("v0", "v1"))
+    print(f"  v1 / v0 decisions/s: {d1 / d0:.2f} (goal >= 0.9)")
 
 
 class Split:
@@ -167,6 +201,11 @@ def main() -> None:
     refs = references(args.steps)
     for k, v in refs.items():
         print(f"  {k:<18} {v:8.0f} env-steps/s")
+    office = SearchModel(load_scenario("office"))
+    for v in range(len(office.region.viewpoints)):
+        office.detection.table(v)
+    print("\noffice, random valid actions, v1 (asynchronous) beside v0 (lockstep):")
+    versions(office, args.steps, refs)
     cases = [
         ("tiny", {}),
         ("office", {}),

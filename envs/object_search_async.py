@@ -245,10 +245,15 @@ class ObjectSearchV1Env(ObjectSearchEnv):
         observations = {a: self._obs[index[a]] for a in agents}
         rewards = dict.fromkeys(agents, float(reward))
         terminations = dict.fromkeys(agents, found)
-        live = s.live
-        truncations = {a: (not found) and not live[index[a]] for a in agents}
+        truncations = dict.fromkeys(agents, False)
+        # only the decider can run out of budget: at its decision
+        truncated = not found and not out.decision.executed
+        truncations[name] = truncated
         infos = self._infos(agents, i, out.decision, len(out.completions))
-        self.agents = [a for a in agents if not (terminations[a] or truncations[a])]
+        if found:
+            self.agents = []
+        elif truncated:
+            self.agents = [a for a in agents if a != name]
         if self.render_mode == "human":
             self.render()
         return observations, rewards, terminations, truncations, infos
@@ -293,14 +298,13 @@ class ObjectSearchV1Env(ObjectSearchEnv):
         }
         infos = {}
         due = s.due
+        clocks = s.clocks.tolist()
         for a in agents:
             i = self._index[a]
-            info = {
-                "time": float(s.clocks[i]),
-                "elapsed": float(s.now - s.last_decision[i]) if due == i else 0.0,
-                "due": due == i,
-                **team,
-            }
+            info = dict(team, time=clocks[i], elapsed=0.0, due=False)
+            if due == i:
+                info["elapsed"] = float(s.now - s.last_decision[i])
+                info["due"] = True
             if i == decided and decision is not None:
                 info["executed"] = bool(decision.executed)
                 info["invalid_move"] = bool(decision.invalid_move)

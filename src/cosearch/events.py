@@ -118,9 +118,11 @@ class EventSearch(SearchBase):
         det = model.detection
         self._vp_xy = model.region.viewpoint_xy()
         n_vp = len(self._vp_xy)
-        # per knowledge row: the operations the agent knows the team selected (its own and
-        # those it heard of)
-        self.known_looks = np.zeros((1 if self._shared else m, n_vp, det.n_looks), dtype=bool)
+        # per knowledge row: 0 for the operations the agent knows the team selected (its own
+        # and those it heard of), 1 for the others; an extra all-zero viewpoint row stands
+        # for the invalid moves, so one gather gives an action mask
+        rows = 1 if self._shared else m
+        self._fresh = np.ones((rows, n_vp + 1, det.n_looks), dtype=np.int8)
         self._executed = np.zeros((n_vp, det.n_looks), dtype=bool)
         self._n_looks = det.n_looks
         self._n_moves = len(self._neighbours[0])
@@ -128,7 +130,7 @@ class EventSearch(SearchBase):
         self._det, self._cost = det, model.cost
         self._no_repeats = self.repeat_looks == "none"
         nb = model.region.neighbours
-        self._dests = np.maximum(nb, 0)  # (V, moves): destinations, invalid ones clipped
+        self._dests = np.where(nb >= 0, nb, n_vp)  # (V, moves): invalid -> the zero row
         self._valid = (nb >= 0)[:, :, None]
         self._m1 = m - 1
         self._range2 = None if comm.range is None else comm.range**2
@@ -147,11 +149,12 @@ class EventSearch(SearchBase):
         if not self._shared:
             self._selected[:] = 0
             self._selected_total[:] = 0
-        self.known_looks[:] = False
+        self._fresh[:] = 1
+        self._fresh[:, -1] = 0
         self._executed[:] = False
         # plain lists: a few scalar reads and writes per message
         starts = [int(v) for v in self.episode.starts]
-        rows = len(self.known_looks)
+        rows = len(self._fresh)
         # row r: where the agent(s) of knowledge row r think every agent is
         self._known_viewpoints = [list(starts) for _ in range(rows)]
         self._known_since = [[-np.inf] * m for _ in range(m)]  # send time of the position held
@@ -174,7 +177,7 @@ class EventSearch(SearchBase):
         if self.repeat_looks == "independent":
             return None
         v = self.states[agent].viewpoint
-        known = self.known_looks[self._row[agent]][self._dests[v]]
+        known = self._fresh[self._row[agent]][self._dests[v]] == 0
         known &= self._valid[v]  # an invalid move is no repeat (it is invalid)
         return known
 
@@ -184,9 +187,7 @@ class EventSearch(SearchBase):
         v = self.states[agent].viewpoint
         if self.repeat_looks == "independent":
             return np.repeat(self._valid[v].astype(np.int8), self._n_looks, axis=1)
-        fresh = ~self.known_looks[self._row[agent]][self._dests[v]]
-        fresh &= self._valid[v]
-        return fresh.view(np.int8)
+        return self._fresh[self._row[agent]][self._dests[v]]
 
     # -- dynamics --------------------------------------------------------------------------
 
@@ -224,12 +225,12 @@ class EventSearch(SearchBase):
             self._seq += 1
             if self._shared:  # the intention reaches every teammate now
                 redundant = self.exam.receive(agent, ev)
-                self.known_looks[0, vp, look] = True
+                self._fresh[0, vp, look] = 0
                 self._known_viewpoints[0][agent] = vp
                 self._broadcast_all(start)
             else:
                 redundant = _kernels.broadcast(self._selected[agent], self._selected_total, ev)
-                self.known_looks[agent, vp, look] = True
+                self._fresh[agent, vp, look] = 0
                 self._send(agent, op, vp, look, ev, start, rng)  # the intention
             event = (end, _COMPLETE, agent, op, (vp, look, start, ev, table))
             heapq.heappush(self._events, event)
@@ -362,10 +363,10 @@ class EventSearch(SearchBase):
             new = [j for j in receivers if not heard >> j & 1]
             full = False
         if new:  # EV counts once per operation, from whichever message arrives first
-            known = self.known_looks
+            fresh = self._fresh
             for j in new:
                 heard |= 1 << j
-                known[j, vp, look] = True
+                fresh[j, vp, look] = 0
             self._heard[op] = heard
             self.exam.deliver(self._others_array[sender] if full else new, ev)
         since, newest, where = self._known_since, self._newest_heard, self._known_viewpoints
