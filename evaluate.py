@@ -12,6 +12,8 @@ import sys
 import time
 from pathlib import Path
 
+import yaml
+
 
 def parse_args(argv: list[str]) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -35,6 +37,11 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     )
     p.add_argument(
         "--fusion", default=None, help="JSON of learned fusion weights (train.py fusion)"
+    )
+    p.add_argument(
+        "--override",
+        default=None,
+        help="scenario keys as a YAML mapping, e.g. '{communication: {loss: 0.5}}'",
     )
     return p.parse_args(argv)
 
@@ -111,7 +118,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         from cosearch import SearchModel, load_scenario
 
-        model = SearchModel(load_scenario(args.scenario))
+        override = yaml.safe_load(args.override) if args.override else {}
+        if not isinstance(override, dict):
+            raise ValueError(f"--override must be a YAML mapping, got {args.override!r}")
+        model = SearchModel(load_scenario(args.scenario, **override))
         make = env_module(args.env).parallel_env
 
         def make_env(**kw):
@@ -128,8 +138,8 @@ def main(argv: list[str] | None = None) -> int:
                 specs[n] = ppo_spec(n[4:], make_env, common)
             else:
                 specs[n] = (POLICIES[n], common)
-    except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+    except (ValueError, yaml.YAMLError) as exc:
+        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     started = time.perf_counter()
     records, curves = evaluate(

@@ -7,7 +7,7 @@ matrix (looks x cells) with the belief.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -196,7 +196,8 @@ class GreedyPolicy(_ModelPolicy):
     Ye & Tsotsos' single-agent strategy). It moves when the best look here is worth less than
     ``move_fraction`` x the best sensible probability S_prob elsewhere, to that position along
     a shortest free path. With ``use_broadcasts`` the sensible probability leaves out cells a
-    teammate has examined; without (``independent``), teammates' broadcasts are ignored."""
+    teammate has examined; without (``independent``), teammates' broadcasts are ignored, the
+    action mask's record of their operations included."""
 
     name = "greedy"
 
@@ -243,6 +244,9 @@ class GreedyPolicy(_ModelPolicy):
         actions = {}
         for agent, obs in observation.items():
             view = self.tools.view(obs)
+            if not self.use_broadcasts:
+                # the mask also leaves out teammates' operations it heard of: ignore it
+                view = replace(view, allowed=None)
             here = self.best_here(view, self.look_value(view, view.state.viewpoint))
             move = self.step_towards(view, self.goal(agent, view, here))
             actions[agent] = self.act(

@@ -442,3 +442,16 @@ def test_paper_without_messages_is_independent_within_ci():
     )
     mean, lo, hi = paired_differences(records, "independent")["paper"]["expected"]
     assert lo <= 0.0 <= hi, (mean, lo, hi)
+
+
+def test_channel_draws_do_not_shift_the_episode():
+    """Losses draw from their own stream: a team that ignores messages plays exactly the
+    same episodes whatever the loss, so comparisons across channels are paired."""
+    rows = {}
+    for loss in (0.0, 0.5):
+        env = lambda loss=loss, **kw: object_search_v1.parallel_env(  # noqa: E731
+            "office", communication={"loss": loss}, **kw
+        )
+        records, _ = evaluate(env, {"independent": POLICIES["independent"]}, 3, seed=0)
+        rows[loss] = [(r.success, r.time_to_detection, r.expected) for r in records["independent"]]
+    assert rows[0.0] == rows[0.5]

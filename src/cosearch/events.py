@@ -143,6 +143,9 @@ class EventSearch(SearchBase):
     def reset(self, rng: np.random.Generator, target: int | None = None) -> None:
         """Draw priors, starts and the hidden target (``target`` fixes it: n = outside)."""
         self._reset_episode(rng, target)
+        # message losses draw from their own stream (spawned, so ``rng`` does not advance):
+        # the channel never shifts the detection draws, and episodes pair across channels
+        self._channel_rng = rng.spawn(1)[0]
         m = self.model.m
         self.truth = Belief(self.model.truth, self.model.detection.support_cells)
         self.exam.reset()
@@ -231,7 +234,7 @@ class EventSearch(SearchBase):
             else:
                 redundant = _kernels.broadcast(self._selected[agent], self._selected_total, ev)
                 self._fresh[agent, vp, look] = 0
-                self._send(agent, op, vp, look, ev, start, rng)  # the intention
+                self._send(agent, op, vp, look, ev, start)  # the intention
             event = (end, _COMPLETE, agent, op, (vp, look, start, ev, table))
             heapq.heappush(self._events, event)
             decision = Decision(agent, vp, look, start, end, True, invalid, ev.size, redundant)
@@ -310,7 +313,7 @@ class EventSearch(SearchBase):
         if self._shared:  # the failure message: nothing in it is news to anyone
             self._broadcast_all(end)
         else:
-            self._send(agent, op, vp, look, ev, end, rng)
+            self._send(agent, op, vp, look, ev, end)
         heapq.heappush(self._events, (end, _DECIDE, agent, self._seq, None))
         self._seq += 1
 
@@ -329,7 +332,7 @@ class EventSearch(SearchBase):
         self.messages_delivered += self._m1
         self._newest_heard[0] = t
 
-    def _send(self, sender, op, vp, look, ev, t, rng) -> None:
+    def _send(self, sender, op, vp, look, ev, t) -> None:
         """Broadcast an operation (pose, EV) to every teammate through the channel."""
         receivers = self._others[sender]
         self.messages += 1
@@ -342,7 +345,7 @@ class EventSearch(SearchBase):
             ]
         loss = self.communication.loss
         if loss > 0.0 and receivers:
-            keep = (rng.random(len(receivers)) >= loss).tolist()
+            keep = (self._channel_rng.random(len(receivers)) >= loss).tolist()
             receivers = [j for j, k in zip(receivers, keep, strict=True) if k]
         self.messages_dropped += self._m1 - len(receivers)
         if not receivers:
