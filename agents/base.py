@@ -137,6 +137,15 @@ class ModelTools:
         state = CameraState(v, pan, tilt, zoom)
         return AgentView(state, belief, examined, budget_left, mates, allowed)
 
+    def operation(self, view: AgentView, action: Any) -> tuple[int, int]:
+        """(destination viewpoint, look) of an env action taken from ``view``'s state."""
+        if self.env.action_encoding == "discrete":
+            move, look = divmod(int(action), self.n_looks)
+        else:
+            move, look = int(action[0]), self.model.detection.look_index(*map(int, action[1:]))
+        dest = int(self.model.region.neighbours[view.state.viewpoint, move])
+        return (view.state.viewpoint if dest < 0 else dest), look
+
     def action(self, move: int, look: int) -> Any:
         """The env action of (move, look) in its encoding."""
         if self.env.action_encoding == "discrete":

@@ -213,6 +213,7 @@ class GreedyPolicy(_ModelPolicy):
         self.use_broadcasts = use_broadcasts
         self.params = params or load_params("greedy", GreedyParams)
         self._goals: dict[str, int] = {}
+        self._own: dict[str, set[tuple[int, int]]] = {}  # independent: its own operations
 
     def destination_scores(self, view: AgentView, agent: str) -> np.ndarray:
         """Score of every viewpoint as the next position (here: S_prob)."""
@@ -241,18 +242,37 @@ class GreedyPolicy(_ModelPolicy):
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         if episode_start:
             self._goals = {}
+            self._own = {}
         actions = {}
         for agent, obs in observation.items():
             view = self.tools.view(obs)
             if not self.use_broadcasts:
-                # the mask also leaves out teammates' operations it heard of: ignore it
-                view = replace(view, allowed=None)
+                # the mask also leaves out teammates' operations it heard of: use only what
+                # the agent did itself (where repeats are worth nothing)
+                view = replace(view, allowed=self._own_mask(agent, view))
             here = self.best_here(view, self.look_value(view, view.state.viewpoint))
             move = self.step_towards(view, self.goal(agent, view, here))
             actions[agent] = self.act(
                 view, move, lambda d, v=view: self.look_value(v, d), self.rate
             )
+            if not self.use_broadcasts and self._no_repeats:
+                self._own.setdefault(agent, set()).add(self.tools.operation(view, actions[agent]))
         return actions, state
+
+    @property
+    def _no_repeats(self) -> bool:
+        return getattr(self.env, "repeat_looks", "independent") == "none"
+
+    def _own_mask(self, agent: str, view: AgentView) -> np.ndarray | None:
+        """(moves, looks): False where the action repeats one of the agent's own operations
+        (None where repeats are independent trials)."""
+        if not self._no_repeats:
+            return None
+        allowed = np.ones((len(self.model.region.neighbours[0]), self.tools.n_looks), bool)
+        dests = self.model.region.neighbours[view.state.viewpoint]
+        for vp, look in self._own.get(agent, ()):
+            allowed[dests == vp, look] = False
+        return allowed
 
 
 class PaperPolicy(GreedyPolicy):

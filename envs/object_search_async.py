@@ -193,6 +193,12 @@ class ObjectSearchV1Env(ObjectSearchEnv):
         return 9 + 2 * (self.model.m - 1)
 
     @property
+    def repeat_looks(self) -> str:
+        """ "none": a repeat of an operation the team executed carries no information;
+        "independent": every operation is a fresh trial (as in v0)."""
+        return self.search.repeat_looks
+
+    @property
     def deciding(self) -> list[str]:
         """The agents due to act in the next step (one, or none once the episode is over)."""
         due = self.search.due

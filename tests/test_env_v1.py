@@ -437,11 +437,13 @@ def test_paper_without_messages_is_independent_within_ci():
     make = lambda **kw: object_search_v1.parallel_env(  # noqa: E731
         "tiny", communication={"loss": 1.0}, **kw
     )
-    records, _ = evaluate(
-        make, {"paper": POLICIES["paper"], "independent": POLICIES["independent"]}, 300, seed=9
-    )
+    policies = {name: POLICIES[name] for name in ("paper", "greedy", "independent")}
+    records, _ = evaluate(make, policies, 300, seed=9)
     mean, lo, hi = paired_differences(records, "independent")["paper"]["expected"]
     assert lo <= 0.0 <= hi, (mean, lo, hi)
+    # greedy hears nothing either: it plays exactly independent's episodes
+    same = [(r.success, r.expected) for r in records["greedy"]]
+    assert same == [(r.success, r.expected) for r in records["independent"]]
 
 
 def test_channel_draws_do_not_shift_the_episode():
