@@ -127,6 +127,7 @@ def main(argv: list[str] | None = None) -> int:
         def make_env(**kw):
             return make(model, **kw)
 
+        make_env().close()  # the scenario must suit the env version (v0: no channel)
         common = {}
         if args.fusion:
             from cosearch.agents.fusion import load_fusion_weights

@@ -23,6 +23,10 @@ def run(*args):
         (["--episodes", "0"], "error: --episodes must be > 0, got 0"),
         (["--scenario", "nowhere"], "error: unknown scenario 'nowhere'"),
         (["--policies", "greedy", "--baseline", "paper"], "error: --baseline 'paper' is not in"),
+        (["--override", "[1, 2]"], "error: --override must be a YAML mapping"),
+        (["--override", "{communication: {loss: 2}}"], "error: communication.loss must be <= 1"),
+        (["--override", "{a: [}"], "error: "),
+        (["--env", "v0", "--override", "{communication: {loss: 0.5}}"], "error: object_search_v0"),
     ],
 )
 def test_bad_arguments_exit_with_one_line(args, message):

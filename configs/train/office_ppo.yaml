@@ -1,6 +1,7 @@
 # Default PPO run on office (fields of cosearch.agents.ppo.TrainConfig; flags override).
 # Action scoring: the policy scores every action from its action_features row (the env
-# option) with weights set by a CNN over the maps. 1,602 s here (313 agent-steps/s).
+# option) with weights set by a CNN over the maps. object_search_v1: one SB3 slot per env
+# copy holds the agent due to decide (make run's 40,960 steps: 226 s here, 181 steps/s).
 scenario: office
 env_version: v1
 algo: maskable_ppo
