@@ -281,14 +281,21 @@ class ObjectSearchV1Env(ObjectSearchEnv):
 
     def _vector(self, i: int) -> np.ndarray:
         s = self.search
-        out = np.empty(self.vector_size, np.float32)
-        self._pose(out, i)
-        out[6] = 1.0 - s.clocks[i] / s.budget
-        out[7] = s.beliefs[i].outside_probability()
+        xy = self._vp_xy_list
+        v, pan, tilt, zoom = s.states[i]
+        values = [
+            *xy[v],
+            *self._pan_cs_list[pan],
+            self._tilt_list[tilt],
+            self._zoom_list[zoom],
+            1.0 - s.clocks[i] / s.budget,
+            s.beliefs[i].outside_probability(),
+        ]
         known = s.known_viewpoints(i)
-        out[8:-1] = self._vp_xy[[known[j] for j in self._mate_list[i]]].ravel()
-        out[-1] = 1.0
-        return out
+        for j in self._mate_list[i]:
+            values += xy[known[j]]
+        values.append(1.0)  # due
+        return np.array(values, np.float32)
 
     def _infos(self, agents: list[str], decided: int, decision, completed: int) -> dict:
         """Per-agent infos: the team's figures shared, then each agent's own."""
