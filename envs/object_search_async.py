@@ -248,7 +248,10 @@ class ObjectSearchV1Env(ObjectSearchEnv):
         if due is not None:
             self._obs[due] = self._observe(due)
         index = self._index
-        observations = {a: self._obs[index[a]] for a in agents}
+        if len(agents) == len(self._obs):
+            observations = dict(zip(agents, self._obs, strict=True))
+        else:
+            observations = {a: self._obs[index[a]] for a in agents}
         rewards = dict.fromkeys(agents, float(reward))
         terminations = dict.fromkeys(agents, found)
         truncations = dict.fromkeys(agents, False)
@@ -309,12 +312,16 @@ class ObjectSearchV1Env(ObjectSearchEnv):
             "messages_delivered": s.messages_delivered,
             "messages_dropped": s.messages_dropped,
         }
+        team.update(self._no_decision)
+        team["elapsed"] = 0.0
+        team["due"] = False
         infos = {}
         due = s.due
         clocks = s.clocks.tolist()
         for a in agents:
             i = self._index[a]
-            info = dict(team, time=clocks[i], elapsed=0.0, due=False)
+            info = team.copy()
+            info["time"] = clocks[i]
             if due == i:
                 info["elapsed"] = float(s.now - s.last_decision[i])
                 info["due"] = True
@@ -323,8 +330,6 @@ class ObjectSearchV1Env(ObjectSearchEnv):
                 info["invalid_move"] = bool(decision.invalid_move)
                 info["ev_cells"] = decision.ev_cells
                 info["redundant_cells"] = decision.redundant_cells
-            else:
-                info.update(self._no_decision)
             if self.action_encoding == "multidiscrete":
                 moves = self._move_masks[s.states[i].viewpoint].copy()
                 if due != i:

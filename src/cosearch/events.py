@@ -136,6 +136,7 @@ class EventSearch(SearchBase):
         self._range2 = None if comm.range is None else comm.range**2
         self._others = [[j for j in range(m) if j != i] for i in range(m)]
         self._others_array = [np.array(o, dtype=np.intp) for o in self._others]
+        self._truth0 = Belief(model.truth, det.support_cells)  # checked once, copied per reset
         self.due: int | None = None
 
     # -- episode ---------------------------------------------------------------------------
@@ -145,9 +146,9 @@ class EventSearch(SearchBase):
         self._reset_episode(rng, target)
         # message losses draw from their own stream (spawned, so ``rng`` does not advance):
         # the channel never shifts the detection draws, and episodes pair across channels
-        self._channel_rng = rng.spawn(1)[0]
+        self._channel_rng = rng.spawn(1)[0] if self.communication.loss > 0.0 else None
         m = self.model.m
-        self.truth = Belief(self.model.truth, self.model.detection.support_cells)
+        self.truth = self._truth0.copy()
         self.exam.reset()
         if not self._shared:
             self._selected[:] = 0
@@ -230,7 +231,7 @@ class EventSearch(SearchBase):
                 redundant = self.exam.receive(agent, ev)
                 self._fresh[0, vp, look] = 0
                 self._known_viewpoints[0][agent] = vp
-                self._broadcast_all(start)
+                self._broadcast_all(start)  # counted as delivered to all
             else:
                 redundant = _kernels.broadcast(self._selected[agent], self._selected_total, ev)
                 self._fresh[agent, vp, look] = 0
