@@ -39,6 +39,12 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
         "--fusion", default=None, help="JSON of learned fusion weights (train.py fusion)"
     )
     p.add_argument(
+        "--no-exact",
+        dest="exact",
+        action="store_false",
+        help="skip each episode's failure path (no exact J; half the time)",
+    )
+    p.add_argument(
         "--override",
         default=None,
         help="scenario keys as a YAML mapping, e.g. '{communication: {loss: 0.5}}'",
@@ -149,13 +155,14 @@ def main(argv: list[str] | None = None) -> int:
         args.episodes,
         args.seed,
         progress=lambda d, t: progress_bar(d, t, started),
+        exact=args.exact,
     )
     summary = summarize(records)
     diffs = {b: paired_differences(records, b) for b in baselines}
     show(
         f"{args.scenario} ({args.env}): {args.episodes} paired episodes per policy, seeds "
         f"{args.seed}..{args.seed + args.episodes - 1}, K = {model.scenario.budget} s "
-        "(time censored at K); mean [95 % CI]",
+        "(time censored at K); J (exact) from each episode's failure path; mean [95 % CI]",
         *table_rows(summary),
     )
     for b, d in diffs.items():

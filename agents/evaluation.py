@@ -19,6 +19,7 @@ import numpy as np
 from .base import Policy
 
 METRICS = (
+    "j",
     "success",
     "time_to_detection",
     "score",
@@ -37,6 +38,12 @@ GRID_POINTS = 101
 class EpisodeRecord:
     """One episode of one policy.
 
+    ``j`` is the episode's exact J: the normalised area under the true-distribution P[F](t)
+    of the plan the policy follows when every look fails (the same seed with the target
+    placed outside, run first). For a deterministic policy every observation before the
+    detection is a failure, so that plan is the one it follows until it finds the target,
+    and the mean of ``j`` over episodes estimates J = E[1 - min(T, K) / K] with no outcome
+    noise (NaN when not computed; a stochastic policy's plan can differ between the runs).
     ``time_to_detection`` is censored at K: an episode without detection counts K (so its
     mean is the restricted mean time within the budget). ``score`` is 1 - min(T, K) / K and
     ``expected`` the sum of q_k (1 - t_k / K) over the operations that count (q_k: the
@@ -50,6 +57,7 @@ class EpisodeRecord:
 
     policy: str
     episode: int
+    j: float
     success: float
     time_to_detection: float
     score: float
@@ -63,8 +71,28 @@ class EpisodeRecord:
     steps: int
 
 
-def run_episode(env, policy: Policy, seed: int, episode: int) -> tuple[EpisodeRecord, np.ndarray]:
-    """Play one episode; returns its record and P[F](t) on a grid of GRID_POINTS over [0, K]."""
+def failure_path_j(env, policy: Policy, seed: int) -> float:
+    """The exact J of episode ``seed`` for a deterministic policy: the normalised area under
+    the true P[F](t) of its plan with the target placed outside (every look fails)."""
+    obs, _ = env.reset(seed=seed, options={"target": env.model.n})
+    policy.seed(seed)
+    deciding = (lambda: env.deciding) if hasattr(env, "deciding") else (lambda: env.agents)
+    start = True
+    while env.agents:
+        actions, _ = policy.predict({a: obs[a] for a in deciding()}, episode_start=start)
+        start = False
+        obs, *_ = env.step(actions)
+    return float(env.search.true_detection()[1])
+
+
+def run_episode(
+    env, policy: Policy, seed: int, episode: int, exact: bool = True
+) -> tuple[EpisodeRecord, np.ndarray]:
+    """Play one episode; returns its record and P[F](t) on a grid of GRID_POINTS over [0, K].
+
+    With ``exact`` the failure path runs first (so a policy that learns across episodes
+    plans it with what it knew before the episode) and gives the record's ``j``."""
+    j = failure_path_j(env, policy, seed) if exact else float("nan")
     obs, infos = env.reset(seed=seed)
     policy.seed(seed)
     start, steps, decisions, thinking = True, 0, 0, 0.0
@@ -91,6 +119,7 @@ def run_episode(env, policy: Policy, seed: int, episode: int) -> tuple[EpisodeRe
     record = EpisodeRecord(
         policy=policy.name,
         episode=episode,
+        j=j,
         success=float(found),
         time_to_detection=float(s.found_time) if found else budget,
         score=1.0 - float(s.found_time) / budget if found else 0.0,
@@ -117,6 +146,7 @@ def evaluate(
     episodes: int,
     seed: int = 0,
     progress: Callable[[int, int], None] | None = None,
+    exact: bool = True,
 ) -> tuple[dict[str, list[EpisodeRecord]], dict[str, np.ndarray]]:
     """Run every policy on the same ``episodes`` seeded episodes.
 
@@ -136,7 +166,7 @@ def evaluate(
         policy.name = name
         rows, cs = [], []
         for i in range(episodes):
-            rec, curve = run_episode(env, policy, seed + i, i)
+            rec, curve = run_episode(env, policy, seed + i, i, exact)
             rows.append(rec)
             cs.append(curve)
             done += 1
@@ -261,9 +291,10 @@ def format_table(summary: dict, differences: bool = False) -> str:
 def table_rows(summary: dict, differences: bool = False) -> tuple[list[str], list[list[str]]]:
     """(header, rows) of the results table: 'mean [95 % CI]' per metric."""
     cols = [
+        ("j", "J (exact)", "{:.3f}"),
         ("success", "success", "{:.3f}"),
         ("time_to_detection", "time (s)", "{:.1f}"),
-        ("expected", "J", "{:.3f}"),
+        ("expected", "J (sampled)", "{:.3f}"),
         ("p_detect", "P[F] at K", "{:.3f}"),
         ("auc", "AUC", "{:.3f}"),
         ("true_auc", "AUC (truth)", "{:.3f}"),

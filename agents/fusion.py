@@ -45,7 +45,7 @@ def train_fusion_weights(
     while decided < sets and draws < 10 * sets:
         times = []
         for k in range(m):
-            record, _ = run_episode(envs[k], policies[k], seed + draws, draws)
+            record, _ = run_episode(envs[k], policies[k], seed + draws, draws, exact=False)
             times.append(record.time_to_detection if record.success else np.inf)
         draws += 1
         best = min(times)

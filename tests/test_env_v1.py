@@ -457,3 +457,26 @@ def test_channel_draws_do_not_shift_the_episode():
         records, _ = evaluate(env, {"independent": POLICIES["independent"]}, 3, seed=0)
         rows[loss] = [(r.success, r.time_to_detection, r.expected) for r in records["independent"]]
     assert rows[0.0] == rows[0.5]
+
+
+def test_exact_j_agrees_with_the_monte_carlo_score():
+    """evaluate's J (exact): the failure path's area under the true P[F](t), per episode.
+    Its mean must match the sampled 1 - min(T, K) / K of the same episodes (stated
+    tolerance: 3 standard errors of the paired difference) with a much narrower CI."""
+    env = object_search_v1.parallel_env("tiny")
+    records, _ = evaluate(lambda **kw: env, {"greedy": POLICIES["greedy"]}, 600, seed=70)
+    rows = records["greedy"]
+    j = np.array([r.j for r in rows])
+    score = np.array([r.score for r in rows])
+    diff = j - score
+    se = diff.std(ddof=1) / math.sqrt(diff.size)
+    assert abs(diff.mean()) < 3 * se, (j.mean(), score.mean(), se)
+    assert j.std() < 0.5 * score.std()
+    # off tiny's fixed starts and true priors the plan varies: office's J differs by episode
+    office = evaluate(
+        lambda **kw: object_search_v1.parallel_env("office", **kw),
+        {"greedy": POLICIES["greedy"]},
+        3,
+        seed=0,
+    )[0]["greedy"]
+    assert len({round(r.j, 9) for r in office}) == 3 and all(0 < r.j < 1 for r in office)
