@@ -289,15 +289,13 @@ def format_table(summary: dict, differences: bool = False) -> str:
 
 
 def table_rows(summary: dict, differences: bool = False) -> tuple[list[str], list[list[str]]]:
-    """(header, rows) of the results table: 'mean [95 % CI]' per metric."""
+    """(header, rows) of the results table: 'mean [95 % CI]' per metric. P[F] at K and the
+    AUCs (frozen at the detection, so not the objective) stay in the CSV and JSON only."""
     cols = [
         ("j", "J (exact)", "{:.3f}"),
         ("success", "success", "{:.3f}"),
         ("time_to_detection", "time (s)", "{:.1f}"),
         ("expected", "J (sampled)", "{:.3f}"),
-        ("p_detect", "P[F] at K", "{:.3f}"),
-        ("auc", "AUC", "{:.3f}"),
-        ("true_auc", "AUC (truth)", "{:.3f}"),
         ("redundant", "redundant", "{:.3f}"),
         ("messages", "messages", "{:.1f}"),
         ("decisions_per_s", "decisions/s", "{:.0f}"),
