@@ -3,6 +3,8 @@
 Example:
     python evaluate.py --scenario office --policies random,sweep,greedy,independent,paper,central \
         --episodes 200 --seed 0 --out results/office --baseline paper
+    python evaluate.py sweep --param loss --values 0,0.25,0.5,0.75,1 \
+        --policies greedy,paper,independent,central --episodes 100 --out results/sweep_loss
 """
 
 from __future__ import annotations
@@ -14,9 +16,22 @@ from pathlib import Path
 
 import yaml
 
+# a sweep parameter -> the scenario override of one value (a team of another size starts
+# at random viewpoints: a scenario's fixed starts are for its own team)
+SWEEPS = {
+    "agents": lambda v: {"agents": {"count": int(v), "starts": "random"}},
+    "budget": lambda v: {"budget": v},
+    "loss": lambda v: {"communication": {"loss": v}},
+    "delay": lambda v: {"communication": {"delay": v}},
+    "range": lambda v: {"communication": {"range": v}},
+}
 
-def parse_args(argv: list[str]) -> argparse.Namespace:
+
+def parse_args(argv: list[str], sweep: bool = False) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    if sweep:
+        p.add_argument("--param", required=True, choices=sorted(SWEEPS), help="what to vary")
+        p.add_argument("--values", required=True, help="comma-separated values of --param")
     p.add_argument("--scenario", default="office", help="shipped scenario name or YAML path")
     p.add_argument(
         "--env",
@@ -93,8 +108,58 @@ def ppo_spec(path: str, make_env, common: dict):
     return (lambda env: PPOPolicy(env, path)), kwargs
 
 
+def build(args: argparse.Namespace, names: list[str], extra: dict | None = None):
+    """(model, make_env, policy specs) of the command line, with the scenario override
+    ``extra`` merged over ``--override``; every mistake is a one-line ValueError."""
+    from cosearch import SearchModel, load_scenario
+    from cosearch.agents.heuristics import POLICIES
+    from cosearch.envs import env_module
+    from cosearch.scenario import merge_mappings
+
+    override = yaml.safe_load(args.override) if args.override else {}
+    if not isinstance(override, dict):
+        raise ValueError(f"--override must be a YAML mapping, got {args.override!r}")
+    model = SearchModel(load_scenario(args.scenario, **merge_mappings(override, extra or {})))
+    make = env_module(args.env).parallel_env
+
+    def make_env(**kw):
+        return make(model, **kw)
+
+    make_env().close()  # the scenario must suit the env version (v0: no channel)
+    common = {}
+    if args.fusion:
+        from cosearch.agents.fusion import load_fusion_weights
+
+        common["fusion_weights"] = load_fusion_weights(args.fusion)
+    specs = {}
+    for n in names:
+        if n.startswith("ppo:"):
+            specs[n] = ppo_spec(n[4:], make_env, common)
+        else:
+            specs[n] = (POLICIES[n], common)
+    return model, make_env, specs
+
+
+def check_common(args: argparse.Namespace) -> list[str]:
+    """The policy names; a ValueError for unknown policies or a bad episode count."""
+    from cosearch.agents.heuristics import POLICIES
+
+    names = [n.strip() for n in args.policies.split(",") if n.strip()]
+    unknown = [n for n in names if n not in POLICIES and not n.startswith("ppo:")]
+    if unknown or not names:
+        raise ValueError(
+            f"unknown policy {(unknown or [''])[0]!r}; known: {sorted(POLICIES)} or ppo:PATH"
+        )
+    if args.episodes <= 0:
+        raise ValueError(f"--episodes must be > 0, got {args.episodes}")
+    return names
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = parse_args(sys.argv[1:] if argv is None else argv)
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] == "sweep":
+        return sweep_main(argv[1:])
+    args = parse_args(argv)
     from cosearch.agents.evaluation import (
         evaluate,
         paired_differences,
@@ -102,49 +167,14 @@ def main(argv: list[str] | None = None) -> int:
         table_rows,
         write_results,
     )
-    from cosearch.agents.heuristics import POLICIES
-    from cosearch.envs import env_module
 
-    names = [n.strip() for n in args.policies.split(",") if n.strip()]
-    unknown = [n for n in names if n not in POLICIES and not n.startswith("ppo:")]
-    if unknown:
-        print(
-            f"error: unknown policy {unknown[0]!r}; known: {sorted(POLICIES)} or ppo:PATH",
-            file=sys.stderr,
-        )
-        return 2
-    if args.episodes <= 0:
-        print(f"error: --episodes must be > 0, got {args.episodes}", file=sys.stderr)
-        return 2
-    baselines = [b.strip() for b in (args.baseline or "").split(",") if b.strip()]
-    for b in baselines:
-        if b not in names:
-            print(f"error: --baseline {b!r} is not in --policies {names}", file=sys.stderr)
-            return 2
     try:
-        from cosearch import SearchModel, load_scenario
-
-        override = yaml.safe_load(args.override) if args.override else {}
-        if not isinstance(override, dict):
-            raise ValueError(f"--override must be a YAML mapping, got {args.override!r}")
-        model = SearchModel(load_scenario(args.scenario, **override))
-        make = env_module(args.env).parallel_env
-
-        def make_env(**kw):
-            return make(model, **kw)
-
-        make_env().close()  # the scenario must suit the env version (v0: no channel)
-        common = {}
-        if args.fusion:
-            from cosearch.agents.fusion import load_fusion_weights
-
-            common["fusion_weights"] = load_fusion_weights(args.fusion)
-        specs = {}
-        for n in names:
-            if n.startswith("ppo:"):
-                specs[n] = ppo_spec(n[4:], make_env, common)
-            else:
-                specs[n] = (POLICIES[n], common)
+        names = check_common(args)
+        baselines = [b.strip() for b in (args.baseline or "").split(",") if b.strip()]
+        for b in baselines:
+            if b not in names:
+                raise ValueError(f"--baseline {b!r} is not in --policies {names}")
+        model, make_env, specs = build(args, names)
     except (ValueError, yaml.YAMLError) as exc:
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
@@ -171,6 +201,47 @@ def main(argv: list[str] | None = None) -> int:
         meta = vars(args) | {"budget": model.scenario.budget}
         write_results(Path(args.out), records, curves, summary, diffs, model.scenario.budget, meta)
         print(f"\nwrote {args.out}/results.csv, results.json, detection_curves.png")
+    return 0
+
+
+def sweep_main(argv: list[str]) -> int:
+    """One evaluation per value of --param (same seeds for every value and policy); writes
+    sweep.csv (mean and 95 % CI of J, success and time per value and policy) and sweep.png."""
+    args = parse_args(argv, sweep=True)
+    from cosearch.agents.evaluation import evaluate, plot_sweep, summarize, write_sweep
+
+    try:
+        names = check_common(args)
+        values = [yaml.safe_load(v) for v in args.values.split(",")]
+        if not values or any(
+            isinstance(v, bool) or not isinstance(v, int | float) or v < 0 for v in values
+        ):
+            raise ValueError(f"--values must be non-negative numbers, got {args.values!r}")
+        if not args.out:
+            raise ValueError("sweep needs --out, the directory for sweep.csv and sweep.png")
+        runs = [build(args, names, SWEEPS[args.param](v)) for v in values]  # all checked first
+    except (ValueError, yaml.YAMLError) as exc:
+        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
+    rows = []
+    started = time.perf_counter()
+    total = len(values) * len(names) * args.episodes
+    for k, (value, (_, make_env, specs)) in enumerate(zip(values, runs, strict=True)):
+        done = k * len(names) * args.episodes
+        records, _ = evaluate(
+            make_env,
+            specs,
+            args.episodes,
+            args.seed,
+            progress=lambda d, t, done=done: progress_bar(done + d, total, started),
+            exact=args.exact,
+        )
+        for policy, stats in summarize(records).items():
+            rows.append({"value": value, "policy": policy, **stats})
+    out = Path(args.out)
+    write_sweep(out / "sweep.csv", args.param, rows)
+    plot_sweep(out / "sweep.png", args.param, rows, f"{args.scenario} ({args.env})")
+    print(f"wrote {out}/sweep.csv and sweep.png ({args.episodes} paired episodes per point)")
     return 0
 
 

@@ -317,3 +317,45 @@ def _grid(header: list[str], rows: list[list[str]]) -> str:
     line = "+".join("-" * (w + 2) for w in widths)
     fmt = lambda r: "|".join(f" {str(x):<{w}} " for x, w in zip(r, widths, strict=True))  # noqa: E731
     return "\n".join([fmt(header), line, *(fmt(r) for r in rows)])
+
+
+SWEEP_METRICS = ("j", "success", "time_to_detection", "expected")
+
+
+def write_sweep(path: Path, param: str, rows: list[dict]) -> None:
+    """One CSV row per (value, policy, metric): mean and its 95 % CI."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as f:
+        writer = csv.writer(f)
+        writer.writerow([param, "policy", "metric", "mean", "ci_low", "ci_high"])
+        for row in rows:
+            for metric in SWEEP_METRICS:
+                writer.writerow([row["value"], row["policy"], metric, *row[metric]])
+
+
+def plot_sweep(path: Path, param: str, rows: list[dict], title: str) -> None:
+    """J (exact) and success against the swept parameter, one line per policy, 95 % CIs."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), dpi=110)
+    policies = list(dict.fromkeys(r["policy"] for r in rows))
+    for ax, metric, label in zip(axes, ("j", "success"), ("J (exact)", "success"), strict=True):
+        for p in policies:
+            pts = [r for r in rows if r["policy"] == p]
+            x = [r["value"] for r in pts]
+            mean = np.array([r[metric][0] for r in pts])
+            lo, hi = (np.array([r[metric][k] for r in pts]) for k in (1, 2))
+            err = np.stack([mean - lo, hi - mean])
+            label_p = f"ppo:{Path(p[4:]).parent.name}" if p.startswith("ppo:") else p
+            ax.errorbar(x, mean, yerr=err, marker="o", capsize=3, label=label_p)
+        ax.set_xlabel(param)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize="small")
+    fig.suptitle(f"{title}: mean and 95 % CI")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

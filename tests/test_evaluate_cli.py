@@ -49,3 +49,29 @@ def test_writes_csv_json_png(tmp_path):
     rows = (tmp_path / "results.csv").read_text().strip().splitlines()
     assert len(rows) == 1 + 8
     assert (tmp_path / "detection_curves.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_sweep_writes_csv_and_png_and_refuses_bad_values(tmp_path):
+    out = run(
+        "sweep", "--param", "loss", "--values", "0,1", "--scenario", "tiny",
+        "--policies", "greedy,independent", "--episodes", "3", "--out", str(tmp_path),
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    rows = (tmp_path / "sweep.csv").read_text().strip().splitlines()
+    assert rows[0] == "loss,policy,metric,mean,ci_low,ci_high"
+    assert len(rows) == 1 + 2 * 2 * 4  # values x policies x (j, success, time, expected)
+    by = {tuple(r.split(",")[:3]): float(r.split(",")[3]) for r in rows[1:]}
+    # with every message lost greedy is independent, with none it is not
+    assert by[("1", "greedy", "j")] == by[("1", "independent", "j")]
+    assert (tmp_path / "sweep.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    for args, message in (
+        (["--values", "0,x"], "error: --values must be non-negative numbers"),
+        (["--values", "0,2"], "error: communication.loss must be <= 1"),
+    ):
+        bad = run("sweep", "--param", "loss", "--scenario", "tiny", "--out", str(tmp_path), *args)
+        assert bad.returncode == 2 and bad.stderr.strip().startswith(message), bad.stderr
+    agents = run(
+        "sweep", "--param", "agents", "--values", "1,3", "--scenario", "tiny",
+        "--policies", "paper", "--episodes", "2", "--out", str(tmp_path / "m"),
+    )  # fmt: skip
+    assert agents.returncode == 0, agents.stderr

@@ -32,6 +32,7 @@ __all__ = [
     "TargetSpec",
     "WallSpec",
     "load_scenario",
+    "merge_mappings",
     "scenario_names",
 ]
 
@@ -520,11 +521,12 @@ def scenario_names() -> list[str]:
     return sorted(p.stem for p in _configs_dir().glob("*.yaml"))
 
 
-def _merge(base: dict, overrides: Mapping, path: str = "") -> dict:
-    out = copy.deepcopy(base)
+def merge_mappings(base: Mapping, overrides: Mapping) -> dict:
+    """``base`` with ``overrides`` merged in: nested mappings merge key by key (a copy)."""
+    out = copy.deepcopy(dict(base))
     for key, value in overrides.items():
         if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
-            out[key] = _merge(out[key], value, f"{path}{key}.")
+            out[key] = merge_mappings(out[key], value)
         else:
             out[key] = copy.deepcopy(value)
     return out
@@ -544,5 +546,5 @@ def load_scenario(scenario: str | Path = "office", **overrides: Any) -> Scenario
                 f"unknown scenario {str(scenario)!r}: not a shipped name {scenario_names()} "
                 "and not a .yaml path"
             )
-    data = _merge(_read_yaml(path), overrides)
+    data = merge_mappings(_read_yaml(path), overrides)
     return Scenario.from_dict(data, base_dir=path.parent)
