@@ -19,7 +19,7 @@ import yaml
 # a sweep parameter -> the scenario override of one value (a team of another size starts
 # at random viewpoints: a scenario's fixed starts are for its own team)
 SWEEPS = {
-    "agents": lambda v: {"agents": {"count": int(v), "starts": "random"}},
+    "agents": lambda v: {"agents": {"count": v, "starts": "random"}},
     "budget": lambda v: {"budget": v},
     "loss": lambda v: {"communication": {"loss": v}},
     "delay": lambda v: {"communication": {"delay": v}},
@@ -217,6 +217,8 @@ def sweep_main(argv: list[str]) -> int:
             isinstance(v, bool) or not isinstance(v, int | float) or v < 0 for v in values
         ):
             raise ValueError(f"--values must be non-negative numbers, got {args.values!r}")
+        if args.param == "agents" and not all(isinstance(v, int) and v >= 1 for v in values):
+            raise ValueError(f"--values of agents must be integers >= 1, got {args.values!r}")
         if not args.out:
             raise ValueError("sweep needs --out, the directory for sweep.csv and sweep.png")
         runs = [build(args, names, SWEEPS[args.param](v)) for v in values]  # all checked first

@@ -67,8 +67,9 @@ def test_sweep_writes_csv_and_png_and_refuses_bad_values(tmp_path):
     for args, message in (
         (["--values", "0,x"], "error: --values must be non-negative numbers"),
         (["--values", "0,2"], "error: communication.loss must be <= 1"),
+        (["--values", "1.5", "--param", "agents"], "error: --values of agents must be integers"),
     ):
-        bad = run("sweep", "--param", "loss", "--scenario", "tiny", "--out", str(tmp_path), *args)
+        bad = run("sweep", "--scenario", "tiny", "--out", str(tmp_path), "--param", "loss", *args)
         assert bad.returncode == 2 and bad.stderr.strip().startswith(message), bad.stderr
     agents = run(
         "sweep", "--param", "agents", "--values", "1,3", "--scenario", "tiny",
