@@ -34,7 +34,53 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 MASK_KEY = "action_mask"
 
 
-class SharedParameterVecEnv(VecEnv):
+class _CopiesVecEnv(VecEnv):
+    """What both adapters share: env copies behind slots, SB3's attribute and method
+    plumbing, and the masks sb3-contrib's MaskablePPO asks for. ``slot_copy(i)`` is the env
+    copy of slot i."""
+
+    envs: list
+    _masks: list[np.ndarray]
+
+    def slot_copy(self, slot: int) -> int:
+        raise NotImplementedError
+
+    def action_masks(self) -> np.ndarray:
+        return np.stack(self._masks)
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+
+    def _slots(self, indices) -> list[int]:
+        return list(self._get_indices(indices))
+
+    def has_attr(self, attr_name: str) -> bool:
+        return attr_name == "action_masks" or hasattr(self.envs[0], attr_name)
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        return [getattr(self.envs[self.slot_copy(i)], attr_name) for i in self._slots(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        for k in sorted({self.slot_copy(i) for i in self._slots(indices)}):
+            setattr(self.envs[k], attr_name, value)
+
+    def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list[Any]:
+        if method_name == "action_masks":
+            return [self._masks[i] for i in self._slots(indices)]
+        return [
+            getattr(self.envs[self.slot_copy(i)], method_name)(*args, **kwargs)
+            for i in self._slots(indices)
+        ]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False for _ in self._slots(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        return [env.render() for env in self.envs]
+
+
+class SharedParameterVecEnv(_CopiesVecEnv):
     def __init__(self, make_env: Callable[[], Any], n_copies: int, seed: int | None = None):
         if n_copies < 1:
             raise ValueError(f"n_copies must be >= 1, got {n_copies}")
@@ -156,42 +202,11 @@ class SharedParameterVecEnv(VecEnv):
                 self._reset_copy(k)
         return self._stack(), rewards, dones, infos
 
-    def action_masks(self) -> np.ndarray:
-        return np.stack(self._masks)
-
-    def close(self) -> None:
-        for env in self.envs:
-            env.close()
-
-    def _slots(self, indices) -> list[int]:
-        return list(self._get_indices(indices))
-
-    def has_attr(self, attr_name: str) -> bool:
-        return attr_name == "action_masks" or hasattr(self.envs[0], attr_name)
-
-    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
-        return [getattr(self.envs[i // self.m], attr_name) for i in self._slots(indices)]
-
-    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
-        for k in sorted({i // self.m for i in self._slots(indices)}):
-            setattr(self.envs[k], attr_name, value)
-
-    def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list[Any]:
-        if method_name == "action_masks":
-            return [self._masks[i] for i in self._slots(indices)]
-        return [
-            getattr(self.envs[i // self.m], method_name)(*args, **kwargs)
-            for i in self._slots(indices)
-        ]
-
-    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
-        return [False for _ in self._slots(indices)]
-
-    def get_images(self) -> Sequence[np.ndarray | None]:
-        return [env.render() for env in self.envs]
+    def slot_copy(self, slot: int) -> int:
+        return slot // self.m
 
 
-class DecisionVecEnv(VecEnv):
+class DecisionVecEnv(_CopiesVecEnv):
     """An SB3 VecEnv over object_search_v1 with one slot per env copy (shared parameters).
 
     object_search_v1 steps one decision at a time, so each copy needs one slot: its
@@ -291,32 +306,5 @@ class DecisionVecEnv(VecEnv):
             infos.append(info)
         return self._stack(), rewards, dones, infos
 
-    def action_masks(self) -> np.ndarray:
-        return np.stack(self._masks)
-
-    def close(self) -> None:
-        for env in self.envs:
-            env.close()
-
-    def has_attr(self, attr_name: str) -> bool:
-        return attr_name == "action_masks" or hasattr(self.envs[0], attr_name)
-
-    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
-        return [getattr(self.envs[i], attr_name) for i in self._get_indices(indices)]
-
-    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
-        for i in self._get_indices(indices):
-            setattr(self.envs[i], attr_name, value)
-
-    def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list[Any]:
-        if method_name == "action_masks":
-            return [self._masks[i] for i in self._get_indices(indices)]
-        return [
-            getattr(self.envs[i], method_name)(*args, **kwargs) for i in self._get_indices(indices)
-        ]
-
-    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
-        return [False for _ in self._get_indices(indices)]
-
-    def get_images(self) -> Sequence[np.ndarray | None]:
-        return [env.render() for env in self.envs]
+    def slot_copy(self, slot: int) -> int:
+        return slot

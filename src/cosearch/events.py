@@ -127,7 +127,7 @@ class EventSearch(SearchBase):
         self._n_looks = det.n_looks
         self._n_moves = len(self._neighbours[0])
         self._n = n
-        self._det, self._cost = det, model.cost
+        self._det = det
         self._no_repeats = self.repeat_looks == "none"
         nb = model.region.neighbours
         self._dests = np.where(nb >= 0, nb, n_vp)  # (V, moves): invalid -> the zero row
@@ -205,13 +205,7 @@ class EventSearch(SearchBase):
                 f"(move, look) must lie in [0, {self._n_moves}) x [0, {self._n_looks}), "
                 f"got {(move, look)!r}"
             )
-        state = self.states[agent]
-        vp = self._neighbours[state.viewpoint][move]
-        invalid = vp < 0
-        if invalid:
-            vp = state.viewpoint
-        start = float(self.clocks[agent])
-        end = start + self._cost.action_time(state, vp, look)
+        vp, invalid, start, end = self._timed_operation(agent, move, look)
         self.last_decision[agent] = start
         self._completed = []
         self._gain = self._gain_p = 0.0

@@ -132,6 +132,17 @@ class SearchBase:
         """Which of the len(MOVES) moves are allowed from the agent's viewpoint (0 always)."""
         return self.model.region.neighbours[self.states[agent].viewpoint] >= 0
 
+    def _timed_operation(self, agent: int, move: int, look: int) -> tuple[int, bool, float, float]:
+        """(destination viewpoint, invalid move, start, end) of ``agent`` taking (move, look)
+        from its state: an invalid move stays where it is and still looks."""
+        state = self.states[agent]
+        vp = self._neighbours[state.viewpoint][move]
+        invalid = vp < 0
+        if invalid:
+            vp = state.viewpoint
+        start = float(self.clocks[agent])
+        return vp, invalid, start, start + self.model.cost.action_time(state, vp, look)
+
     def known_repeats(self, agent: int) -> np.ndarray | None:
         """(len(MOVES), n_looks) bool: actions the agent knows repeat an operation of the
         team, or None where repeats are independent trials."""
@@ -229,7 +240,7 @@ class TeamSearch(SearchBase):
 
     def step(self, ops: dict[int, tuple[int, int]], rng: np.random.Generator) -> StepResult:
         """Execute ``{agent: (move, look)}`` for live agents; see the module docstring."""
-        det, cost, exam, team = self.model.detection, self.model.cost, self.exam, self.team
+        det, exam, team = self.model.detection, self.exam, self.team
         target, n, budget = self.episode.target, self.model.n, self.budget
         before = team.mass
         done: list[Operation] = []
@@ -239,13 +250,7 @@ class TeamSearch(SearchBase):
             move, look = ops[i]
             if not self.live[i]:
                 raise ValueError(f"agent {i} is no longer searching")
-            state = self.states[i]
-            vp = self._neighbours[state.viewpoint][move]
-            invalid = vp < 0
-            if invalid:
-                vp = state.viewpoint
-            start = float(self.clocks[i])
-            end = start + cost.action_time(state, vp, look)
+            vp, invalid, start, end = self._timed_operation(i, move, look)
             if end > budget:
                 self.live[i] = False
                 out_of_time.append(i)
