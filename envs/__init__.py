@@ -2,16 +2,21 @@
 
 Importing this package registers ``cosearch/ObjectSearch-v1`` (the asynchronous team, the
 default) and ``cosearch/ObjectSearch-v0`` (lockstep legacy) with PettingZoo's registry:
-``pettingzoo.make("parallel", "cosearch/ObjectSearch-v1", scenario="tiny")``.
+``pettingzoo.make("parallel", "cosearch/ObjectSearch-v1", scenario="tiny")``. The registry
+came with pettingzoo 1.27; on older releases (1.24 to 1.26) the envs work the same and are
+simply not registered.
 """
 
-from pettingzoo import aec_registry, parallel_registry, register
+try:
+    from pettingzoo import aec_registry, parallel_registry, register
+except ImportError:  # pettingzoo < 1.27 has no registry
+    aec_registry = parallel_registry = register = None
 
 ENV_ID = "cosearch/ObjectSearch-v1"
 ENV_IDS = {"v0": "cosearch/ObjectSearch-v0", "v1": ENV_ID}
 ENV_VERSIONS = ("v1", "v0")
 
-for _version, _id in ENV_IDS.items():
+for _version, _id in ENV_IDS.items() if register is not None else ():
     _module = f"cosearch.envs.object_search_{_version}"
     if _id not in parallel_registry:
         register("parallel", _id, entry_point=f"{_module}:parallel_env")

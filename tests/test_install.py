@@ -11,9 +11,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.mark.slow
-def test_wheel_installs_and_imports_outside_repo(tmp_path):
-    dist = tmp_path / "dist"
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory):
+    dist = tmp_path_factory.mktemp("dist")
     subprocess.run(
         [
             sys.executable,
@@ -29,11 +29,19 @@ def test_wheel_installs_and_imports_outside_repo(tmp_path):
         ],
         check=True,
     )
-    wheel = next(dist.glob("cosearch-*.whl"))
-    env_dir = tmp_path / "venv"
-    venv.create(env_dir, with_pip=True)
-    py = env_dir / "bin" / "python"
-    subprocess.run([str(py), "-m", "pip", "install", "-q", str(wheel)], check=True)
+    return next(dist.glob("cosearch-*.whl"))
+
+
+def fresh_venv(path: Path, *requirements: str) -> Path:
+    venv.create(path, with_pip=True)
+    py = path / "bin" / "python"
+    subprocess.run([str(py), "-m", "pip", "install", "-q", *requirements], check=True)
+    return py
+
+
+@pytest.mark.slow
+def test_wheel_installs_and_imports_outside_repo(tmp_path, wheel):
+    py = fresh_venv(tmp_path / "venv", str(wheel))
     code = (
         "import cosearch, cosearch.envs, cosearch.agents, pathlib;"
         "s = cosearch.load_scenario('office');"
@@ -45,3 +53,28 @@ def test_wheel_installs_and_imports_outside_repo(tmp_path):
         [str(py), "-c", code], cwd=tmp_path, env=env, check=True, capture_output=True, text=True
     )
     assert out.stdout.split() == ["office", "72"]
+
+
+@pytest.mark.slow
+def test_the_pettingzoo_floor_runs_pettingzoos_tests(tmp_path, wheel):
+    """pyproject allows pettingzoo>=1.24: its oldest release (no registry yet) must import
+    cosearch.envs and pass PettingZoo's own tests. (1.24's AEC api_test reads
+    ``observation_space["observation"]`` of any Dict space with an action mask, the
+    classic-games layout, so it is left out here; 1.27's runs in test_env_v1.py.)"""
+    py = fresh_venv(tmp_path / "venv", str(wheel), "pettingzoo==1.24.3")
+    code = (
+        "import warnings; warnings.simplefilter('ignore');"
+        "import pettingzoo; from pettingzoo import test as t;"
+        "from cosearch.envs import object_search_v0 as v0, object_search_v1 as v1;"
+        "t.parallel_api_test(v1.parallel_env('tiny'), num_cycles=100);"
+        "t.parallel_api_test(v0.parallel_env('tiny'), num_cycles=100);"
+        "t.parallel_seed_test(lambda: v1.parallel_env('tiny'), num_cycles=100);"
+        "t.seed_test(lambda: v1.env('tiny'), num_cycles=100);"
+        "print(pettingzoo.__version__)"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    out = subprocess.run(
+        [str(py), "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split()[-1] == "1.24.3"
