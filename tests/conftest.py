@@ -50,3 +50,18 @@ BASE = {
 @pytest.fixture
 def box_dict():
     return copy.deepcopy(BASE)
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _table_cache(tmp_path_factory):
+    """Look tables go to a cache of this test session (subprocesses inherit it), not the
+    user's: every run starts cold, as CI does."""
+    import os
+
+    old = os.environ.get("COSEARCH_CACHE")
+    os.environ["COSEARCH_CACHE"] = str(tmp_path_factory.mktemp("table_cache"))
+    yield
+    if old is None:
+        os.environ.pop("COSEARCH_CACHE", None)
+    else:
+        os.environ["COSEARCH_CACHE"] = old

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import sparse
 
-from cosearch import _kernels
+from cosearch import _kernels, table_cache
 from cosearch.region import Region
 from cosearch.sensing import StandardDetection, camera_basis, zoom_transform_tan
 
@@ -263,6 +263,35 @@ class DetectionModel:
         sensed = np.unique(b_mat.indices)
         return LookTable(b_mat, ev_mat, sensed, self.support)
 
+    @functools.cached_property
+    def cache_key(self) -> str:
+        """The disk-cache key of this model's look tables: everything they depend on."""
+        region = self.region
+        cameras = np.array([region.camera_position(v) for v in range(len(region.viewpoints))])
+        parts = [
+            region.solid,
+            region.cell_size,
+            cameras,
+            self.pans,
+            self.tilts,
+            self.zooms,
+            self.reference_zoom,
+            [(r.b0.fingerprint, r.ev_threshold) for r in self.recognizers],
+            self.max_distance,
+            np.zeros(0, bool) if self.support is None else self.support,
+        ]
+        return table_cache.model_key(parts)
+
+    def _load_or_build(self, viewpoint: int) -> LookTable:
+        """The table from the disk cache, or built (and then written there)."""
+        key = self.cache_key
+        cached = table_cache.load_table(key, viewpoint, self.n_looks, self.region.n)
+        if cached is not None:
+            return LookTable(*cached, self.support)
+        tab = self._build(viewpoint)
+        table_cache.save_table(key, viewpoint, tab.b, tab.ev, tab.sensed)
+        return tab
+
     def table(self, viewpoint: int) -> LookTable:
         """All looks at ``viewpoint`` (built on first use, then cached)."""
         if not 0 <= viewpoint < len(self.region.viewpoints):
@@ -273,7 +302,7 @@ class DetectionModel:
         if tab is not None:
             self._tables.move_to_end(viewpoint)
             return tab
-        tab = self._build(viewpoint)
+        tab = self._load_or_build(viewpoint)
         self._tables[viewpoint] = tab
         self._bytes += tab.nbytes
         while self._bytes > self.cache_bytes and len(self._tables) > 1:

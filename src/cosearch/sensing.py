@@ -6,6 +6,7 @@ axis; the paper's relative position is theta = arctan(x / z), delta = arctan(y /
 
 from __future__ import annotations
 
+import hashlib
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -113,6 +114,11 @@ class AnalyticDetection:
     def max_range(self) -> float:
         return self.far
 
+    @property
+    def fingerprint(self) -> str:
+        """Everything b0 depends on, for the look-table cache key."""
+        return repr(self)
+
     def __call__(self, theta0: np.ndarray, delta0: np.ndarray, l0: np.ndarray) -> np.ndarray:
         u = (np.asarray(l0) - self.near) / (self.far - self.near)
         radial = np.where((u >= 0.0) & (u <= 1.0), np.sin(np.pi * np.clip(u, 0.0, 1.0)), 0.0)
@@ -146,6 +152,11 @@ class TableDetection:
         self._interp = RegularGridInterpolator(axes, b0, bounds_error=False, fill_value=0.0)
         self.peak = float(b0.max())
         self.max_range = float(axes[2][-1])
+        digest = hashlib.sha256()
+        for arr in (*axes, b0):
+            digest.update(np.ascontiguousarray(arr, dtype=np.float64).tobytes())
+        # everything b0 depends on, for the look-table cache key
+        self.fingerprint = f"TableDetection({b0.shape}, {digest.hexdigest()})"
 
     @classmethod
     def load(cls, path: str | Path) -> TableDetection:

@@ -1,0 +1,129 @@
+"""Look tables on disk: b(., f) of every look at a viewpoint, built once and read back.
+
+A table depends on the region (solid cells, cell size, camera positions), the camera (pans,
+tilts, zooms, reference zoom), the recognizers (their b0 and EV threshold) and the support;
+the cache key is a SHA-256 of all of them and of ``FORMAT``, so a change to any gives a new
+key and the old files are never read. A file that is unreadable, truncated, of another key
+or of inconsistent shape is rebuilt (and rewritten), never trusted. Files are written to a
+temporary name and renamed, so a reader never sees half a file.
+
+The directory is ``$COSEARCH_CACHE`` if set (``off`` disables the disk cache), else
+``$XDG_CACHE_HOME/cosearch`` or ``~/.cache/cosearch``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+
+import numpy as np
+from scipy import sparse
+
+FORMAT = 1  # bump whenever DetectionModel._build computes something else
+
+__all__ = ["FORMAT", "cache_dir", "load_table", "model_key", "save_table"]
+
+
+def cache_dir() -> Path | None:
+    """Where tables are kept, or None when the disk cache is off."""
+    env = os.environ.get("COSEARCH_CACHE")
+    if env is not None:
+        return None if env.strip().lower() == "off" else Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "cosearch"
+
+
+def model_key(parts: list) -> str:
+    """SHA-256 of everything a table depends on (arrays by dtype, shape and bytes)."""
+    h = hashlib.sha256(f"cosearch look tables, format {FORMAT}".encode())
+    for part in parts:
+        if isinstance(part, np.ndarray):
+            arr = np.ascontiguousarray(part)
+            h.update(f"{arr.dtype.str}{arr.shape}".encode())
+            h.update(arr.tobytes())
+        else:
+            h.update(repr(part).encode())
+        h.update(b"|")
+    return h.hexdigest()
+
+
+def _path(key: str, viewpoint: int) -> Path | None:
+    root = cache_dir()
+    return None if root is None else root / key[:32] / f"viewpoint_{viewpoint}.npz"
+
+
+def load_table(
+    key: str, viewpoint: int, n_looks: int, n: int
+) -> tuple[sparse.csr_matrix, sparse.csr_matrix, np.ndarray] | None:
+    """(b, EV pattern, sensed cells) of a cached table, or None if absent, stale or corrupt."""
+    path = _path(key, viewpoint)
+    if path is None or not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            if str(f["key"]) != key or int(f["viewpoint"]) != viewpoint:
+                return None
+            b = _csr(f["b_data"], f["b_indices"], f["b_indptr"], n_looks, n)
+            ev_indices, ev_indptr = f["ev_indices"], f["ev_indptr"]
+            ev = _csr(np.ones(ev_indices.size), ev_indices, ev_indptr, n_looks, n)
+            sensed = f["sensed"]
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):  # unreadable, truncated
+        return None
+    if (
+        b is None
+        or ev is None
+        or sensed.ndim != 1
+        or not np.array_equal(sensed, np.unique(b.indices))
+    ):
+        return None
+    if b.data.size and not (np.all(b.data > 0.0) and np.all(b.data <= 1.0)):
+        return None
+    return b, ev, sensed
+
+
+def _csr(data, indices, indptr, rows: int, n: int) -> sparse.csr_matrix | None:
+    """The CSR matrix of these arrays if they are consistent, else None."""
+    if data.ndim != 1 or indices.ndim != 1 or indptr.shape != (rows + 1,):
+        return None
+    if data.size != indices.size or indptr[0] != 0 or indptr[-1] != indices.size:
+        return None
+    if np.any(np.diff(indptr) < 0) or (
+        indices.size and not 0 <= indices.min() <= indices.max() < n
+    ):
+        return None
+    if not np.all(np.isfinite(data)):
+        return None
+    return sparse.csr_matrix((data, indices, indptr), shape=(rows, n))
+
+
+def save_table(key: str, viewpoint: int, b: sparse.csr_matrix, ev: sparse.csr_matrix,
+               sensed: np.ndarray) -> None:  # fmt: skip
+    """Write a table atomically (temporary file, then rename); a failure to write only
+    costs the next process a rebuild."""
+    path = _path(key, viewpoint)
+    if path is None:
+        return
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        with os.fdopen(fd, "wb") as f:
+            np.savez(
+                f,
+                key=np.array(key),
+                viewpoint=np.array(viewpoint),
+                b_data=b.data,
+                b_indices=b.indices,
+                b_indptr=b.indptr,
+                ev_indices=ev.indices,
+                ev_indptr=ev.indptr,
+                sensed=sensed,
+            )
+        os.replace(tmp, path)
+    except OSError:
+        try:
+            os.unlink(tmp)
+        except (OSError, UnboundLocalError):
+            pass

@@ -1,0 +1,80 @@
+"""The disk cache of look tables: same tables, rebuilt when corrupt or stale, keyed by all
+they depend on."""
+
+import numpy as np
+import pytest
+
+from cosearch import SearchModel, load_scenario, table_cache
+
+
+def tables_equal(a, b) -> bool:
+    return (
+        all(
+            np.array_equal(getattr(x, k), getattr(y, k))
+            for x, y in ((a.b, b.b), (a.ev, b.ev))
+            for k in ("data", "indices", "indptr")
+        )
+        and np.array_equal(a.sensed, b.sensed)
+        and np.array_equal(a.upd_cells, b.upd_cells)
+    )
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("COSEARCH_CACHE", str(tmp_path / "cache"))
+    return tmp_path / "cache"
+
+
+def test_cached_tables_equal_built_ones_and_bad_files_are_rebuilt(cache):
+    det = SearchModel(load_scenario("tiny")).detection
+    built = det._build(0)
+    first = det.table(0)  # built, then written
+    files = list(cache.rglob("viewpoint_0.npz"))
+    assert len(files) == 1 and tables_equal(first, built)
+    fresh = SearchModel(load_scenario("tiny")).detection
+    assert fresh.cache_key == det.cache_key
+    assert tables_equal(fresh.table(0), built)  # read back
+    path = files[0]
+    good = path.read_bytes()
+    for bad in (b"", good[: len(good) // 2], b"PK\x03\x04 garbage", good[:-30] + b"\0" * 30):
+        path.write_bytes(bad)
+        again = SearchModel(load_scenario("tiny")).detection
+        assert table_cache.load_table(again.cache_key, 0, again.n_looks, again.region.n) is None
+        assert tables_equal(again.table(0), built)  # rebuilt ...
+        assert table_cache.load_table(
+            again.cache_key, 0, again.n_looks, again.region.n
+        )  # ... and rewritten
+    # a file of another model (stale key) in its place is not trusted
+    other = SearchModel(load_scenario("tiny", camera={"pans_deg": 3})).detection
+    assert other.cache_key != det.cache_key
+    table_cache.save_table(other.cache_key, 0, built.b, built.ev, built.sensed)
+    stale = cache / other.cache_key[:32] / "viewpoint_0.npz"
+    path.write_bytes(stale.read_bytes())
+    assert table_cache.load_table(det.cache_key, 0, det.n_looks, det.region.n) is None
+
+
+def test_the_key_covers_what_the_tables_depend_on(cache):
+    base = SearchModel(load_scenario("tiny")).detection.cache_key
+    for override in (
+        {"camera": {"tilts_deg": [-30, 10]}},
+        {"camera": {"zooms_deg": [[60, 45], [30, 20]]}},
+        {
+            "recognizers": [
+                {"name": "fast", "time": 0.5, "detection": {"peak": 0.7, "near": 0.2, "far": 2.5}}
+            ]
+        },
+        {"robot": {"camera_height": 0.8}},
+        {"region": {"furniture": []}},
+        {"target": {"surface_weights": {"floor": 1.0, "table": 0.0}}},  # the support
+    ):
+        assert SearchModel(load_scenario("tiny", **override)).detection.cache_key != base, override
+    # what tables do not depend on leaves the key alone
+    assert SearchModel(load_scenario("tiny", budget=5.0)).detection.cache_key == base
+
+
+def test_off_writes_nothing(tmp_path, monkeypatch):
+    monkeypatch.setenv("COSEARCH_CACHE", "off")
+    assert table_cache.cache_dir() is None
+    monkeypatch.chdir(tmp_path)
+    SearchModel(load_scenario("tiny")).detection.table(0)
+    assert not list(tmp_path.rglob("*.npz"))
