@@ -42,8 +42,28 @@ class _CopiesVecEnv(VecEnv):
     envs: list
     _masks: list[np.ndarray]
 
+    slots_per_copy = 1
+
     def slot_copy(self, slot: int) -> int:
+        return slot // self.slots_per_copy
+
+    def _reset_copy(self, k: int, seed: int | None = None, options=None) -> list[dict]:
+        """Reset copy k; returns the reset infos of its slots."""
         raise NotImplementedError
+
+    def reset(self):
+        self.reset_infos = []
+        for k in range(len(self.envs)):
+            first = k * self.slots_per_copy
+            seed = self._seeds[first] if self._seeds else None
+            options = self._options[first] if self._options else None
+            self.reset_infos.extend(self._reset_copy(k, seed, options or None))
+        self._reset_seeds()
+        self._reset_options()
+        return self._stack()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions)
 
     def action_masks(self) -> np.ndarray:
         return np.stack(self._masks)
@@ -87,7 +107,7 @@ class SharedParameterVecEnv(_CopiesVecEnv):
         self.envs = [make_env() for _ in range(n_copies)]
         first = self.envs[0]
         self.agent_names = list(first.possible_agents)
-        self.m = len(self.agent_names)
+        self.m = self.slots_per_copy = len(self.agent_names)
         full = first.observation_space(self.agent_names[0])
         obs_space = spaces.Dict({k: v for k, v in full.spaces.items() if k != MASK_KEY})
         act_space = first.action_space(self.agent_names[0])
@@ -135,19 +155,6 @@ class SharedParameterVecEnv(_CopiesVecEnv):
         return out
 
     # -- VecEnv API ------------------------------------------------------------------------
-
-    def reset(self):
-        self.reset_infos = []
-        for k in range(len(self.envs)):
-            seed = self._seeds[k * self.m] if self._seeds else None
-            options = self._options[k * self.m] if self._options else None
-            self.reset_infos.extend(self._reset_copy(k, seed, options or None))
-        self._reset_seeds()
-        self._reset_options()
-        return self._stack()
-
-    def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions)
 
     def step_wait(self):
         rewards = np.zeros(self.num_envs, dtype=np.float32)
@@ -202,9 +209,6 @@ class SharedParameterVecEnv(_CopiesVecEnv):
                 self._reset_copy(k)
         return self._stack(), rewards, dones, infos
 
-    def slot_copy(self, slot: int) -> int:
-        return slot // self.m
-
 
 class DecisionVecEnv(_CopiesVecEnv):
     """An SB3 VecEnv over object_search_v1 with one slot per env copy (shared parameters).
@@ -255,29 +259,16 @@ class DecisionVecEnv(_CopiesVecEnv):
         else:
             self._masks[k] = infos[agent]["action_mask_flat"].astype(bool)
 
-    def _reset_copy(self, k: int, seed: int | None = None, options=None) -> dict:
+    def _reset_copy(self, k: int, seed: int | None = None, options=None) -> list[dict]:
         obs, infos = self.envs[k].reset(seed=seed, options=options)
         self._returns[k] = 0.0
         self._lengths[k] = 0
         self._take(k, obs, infos)
         agent = self.envs[k].deciding[0]
-        return {key: v for key, v in infos[agent].items() if not key.startswith(MASK_KEY)}
+        return [{key: v for key, v in infos[agent].items() if not key.startswith(MASK_KEY)}]
 
     def _stack(self) -> dict[str, np.ndarray]:
         return {key: np.stack([o[key] for o in self._obs]) for key in self._keys}
-
-    def reset(self):
-        self.reset_infos = []
-        for k in range(self.num_envs):
-            seed = self._seeds[k] if self._seeds else None
-            options = self._options[k] if self._options else None
-            self.reset_infos.append(self._reset_copy(k, seed, options or None))
-        self._reset_seeds()
-        self._reset_options()
-        return self._stack()
-
-    def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions)
 
     def step_wait(self):
         rewards = np.zeros(self.num_envs, dtype=np.float32)
@@ -305,6 +296,3 @@ class DecisionVecEnv(_CopiesVecEnv):
                 self._take(k, obs, inf)
             infos.append(info)
         return self._stack(), rewards, dones, infos
-
-    def slot_copy(self, slot: int) -> int:
-        return slot
