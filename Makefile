@@ -36,6 +36,8 @@ bench: setup
 	$(PY) benchmarks/bench_core.py
 	$(PY) -m pip install -q mpe2 "pettingzoo[sisl]"
 	$(PY) benchmarks/bench_env.py
+	$(PY) benchmarks/cold_start.py
+	$(PY) benchmarks/v1_invariants.py
 
 clean:
 	rm -rf $(VENV) build dist *.egg-info
