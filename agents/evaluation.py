@@ -71,17 +71,27 @@ class EpisodeRecord:
     steps: int
 
 
+def acting(env) -> list[str]:
+    """The agents that act in the env's next step: the one due (object_search_v1), or every
+    live agent (v0's lockstep)."""
+    return env.deciding if hasattr(env, "deciding") else env.agents
+
+
+def play_episode(env, policy: Policy, seed: int, options: dict | None = None) -> None:
+    """Play one episode to its end (the outcome is in ``env.search``), no bookkeeping."""
+    obs, _ = env.reset(seed=seed, options=options)
+    policy.seed(seed)
+    start = True
+    while env.agents:
+        actions, _ = policy.predict({a: obs[a] for a in acting(env)}, episode_start=start)
+        start = False
+        obs, *_ = env.step(actions)
+
+
 def failure_path_j(env, policy: Policy, seed: int) -> float:
     """The exact J of episode ``seed`` for a deterministic policy: the normalised area under
     the true P[F](t) of its plan with the target placed outside (every look fails)."""
-    obs, _ = env.reset(seed=seed, options={"target": env.model.n})
-    policy.seed(seed)
-    deciding = (lambda: env.deciding) if hasattr(env, "deciding") else (lambda: env.agents)
-    start = True
-    while env.agents:
-        actions, _ = policy.predict({a: obs[a] for a in deciding()}, episode_start=start)
-        start = False
-        obs, *_ = env.step(actions)
+    play_episode(env, policy, seed, {"target": env.model.n})
     return float(env.search.true_detection()[1])
 
 
@@ -98,9 +108,8 @@ def run_episode(
     start, steps, decisions, thinking = True, 0, 0, 0.0
     ev = redundant = 0
     last = infos
-    deciding = (lambda: env.deciding) if hasattr(env, "deciding") else (lambda: env.agents)
     while env.agents:
-        live = {a: obs[a] for a in deciding()}
+        live = {a: obs[a] for a in acting(env)}
         t = time.perf_counter()
         actions, _ = policy.predict(live, episode_start=start)
         thinking += time.perf_counter() - t

@@ -16,6 +16,7 @@ import time
 import numpy as np
 
 from cosearch import SearchModel, load_scenario
+from cosearch.agents.evaluation import acting
 from cosearch.envs import object_search_v0, object_search_v1
 
 
@@ -26,7 +27,6 @@ def drive(env, steps: int, seed: int = 0, counts: list | None = None) -> float:
     others are busy), else every live agent. ``counts`` (a list) receives the number of
     decisions taken."""
     rng = np.random.default_rng(seed)
-    acting = (lambda: env.deciding) if hasattr(env, "deciding") else (lambda: env.agents)
     decisions = 0
     t = time.perf_counter()
     obs, infos = env.reset(seed=seed)
@@ -37,8 +37,8 @@ def drive(env, steps: int, seed: int = 0, counts: list | None = None) -> float:
             obs, infos = env.reset()
             clock += time.perf_counter() - t
         actions = {}
-        decisions += len(acting())
-        for a in acting():
+        decisions += len(acting(env))
+        for a in acting(env):
             space = env.action_space(a)
             space.seed(int(rng.integers(2**31)))
             o, info = obs[a], infos[a]

@@ -16,12 +16,13 @@ ENV_ID = "cosearch/ObjectSearch-v1"
 ENV_IDS = {"v0": "cosearch/ObjectSearch-v0", "v1": ENV_ID}
 ENV_VERSIONS = ("v1", "v0")
 
-for _version, _id in ENV_IDS.items() if register is not None else ():
-    _module = f"cosearch.envs.object_search_{_version}"
-    if _id not in parallel_registry:
-        register("parallel", _id, entry_point=f"{_module}:parallel_env")
-    if _id not in aec_registry:
-        register("aec", _id, entry_point=f"{_module}:env")
+if register is not None:
+    for _version, _id in ENV_IDS.items():
+        _module = f"cosearch.envs.object_search_{_version}"
+        if _id not in parallel_registry:
+            register("parallel", _id, entry_point=f"{_module}:parallel_env")
+        if _id not in aec_registry:
+            register("aec", _id, entry_point=f"{_module}:env")
 
 
 def env_module(version: str):

@@ -180,10 +180,8 @@ class EventSearch(SearchBase):
     def known_repeats(self, agent: int) -> np.ndarray | None:
         if self.repeat_looks == "independent":
             return None
-        v = self.states[agent].viewpoint
-        known = self._fresh[self._row[agent]][self._dests[v]] == 0
-        known &= self._valid[v]  # an invalid move is no repeat (it is invalid)
-        return known
+        # not allowed although the move is valid: a repeat the agent knows of
+        return (self.allowed_actions(agent) == 0) & self._valid[self.states[agent].viewpoint]
 
     def allowed_actions(self, agent: int) -> np.ndarray:
         """(len(MOVES), n_looks) int8: 1 for a valid move with a look that is not a known
