@@ -177,12 +177,6 @@ class ObjectSearchV1Env(ObjectSearchEnv):
         self._busy_mask.flags.writeable = False
         self._obs: list[dict[str, np.ndarray]] = []
         self._mate_list = [m.tolist() for m in self._mates]
-        self._no_decision = {
-            "executed": False,
-            "invalid_move": False,
-            "ev_cells": 0,
-            "redundant_cells": 0,
-        }
 
     def _make_search(self, fusion_weights: Any) -> EventSearch:
         return EventSearch(self.model, fusion_weights)
@@ -214,7 +208,10 @@ class ObjectSearchV1Env(ObjectSearchEnv):
         self.search.reset(self.np_random, target=target)
         self.agents = list(self.possible_agents)
         due = self.search.due
-        self._obs = [self._observe(i) if i == due else self._idle(i) for i in range(self.model.m)]
+        first = self._observe(due)
+        self._obs = [
+            first if i == due else self._idle_at_reset(i, first) for i in range(self.model.m)
+        ]
         observations = dict(zip(self.agents, self._obs, strict=True))
         return observations, self._infos(self.agents, -1, None, 0)
 
@@ -243,15 +240,16 @@ class ObjectSearchV1Env(ObjectSearchEnv):
             reward = 0.0
         found = s.found_by is not None
         agents = self.agents
-        self._obs[i] = self._idle(i, self._obs[i])
+        obs = self._obs
+        obs[i] = self._idle(obs[i])
         due = s.due
         if due is not None:
-            self._obs[due] = self._observe(due)
-        index = self._index
-        if len(agents) == len(self._obs):
-            observations = dict(zip(agents, self._obs, strict=True))
+            obs[due] = self._observe(due)
+        if len(agents) == len(obs):
+            observations = dict(zip(agents, obs, strict=True))
         else:
-            observations = {a: self._obs[index[a]] for a in agents}
+            index = self._index
+            observations = {a: obs[index[a]] for a in agents}
         rewards = dict.fromkeys(agents, float(reward))
         terminations = dict.fromkeys(agents, found)
         truncations = dict.fromkeys(agents, False)
@@ -267,15 +265,25 @@ class ObjectSearchV1Env(ObjectSearchEnv):
             self.render()
         return observations, rewards, terminations, truncations, infos
 
-    def _idle(self, i: int, obs: dict | None = None) -> dict[str, np.ndarray]:
-        """The observation of an agent that does not decide now: its last one (or a fresh
-        one at reset) with ``due`` = 0 and a mask that allows action 0 only."""
-        obs = dict(self._observe(i) if obs is None else obs)
-        vector = obs["vector"].copy()
+    def _idle(self, last: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """The observation of an agent that does not decide now: its ``last`` one with
+        ``due`` = 0 and a mask that allows action 0 only."""
+        obs = last.copy()
+        vector = obs["vector"] = obs["vector"].copy()
         vector[-1] = 0.0
-        obs["vector"] = vector
         if "action_mask" in obs:
             obs["action_mask"] = self._busy_mask
+        return obs
+
+    def _idle_at_reset(self, i: int, first: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """:meth:`_idle` of a fresh observation of agent i, given the due agent's: at reset
+        every agent holds the common prior and has heard nothing, so the maps are copies."""
+        obs = self._idle(first)
+        obs["belief"] = first["belief"].copy()
+        obs["examined"] = first["examined"].copy()
+        obs["vector"][:-1] = self._vector(i)[:-1]
+        if "action_features" in obs:
+            obs["action_features"] = self._action_features(i)
         return obs
 
     def _action_mask(self, i: int) -> np.ndarray:
@@ -301,43 +309,53 @@ class ObjectSearchV1Env(ObjectSearchEnv):
         return np.array(values, np.float32)
 
     def _infos(self, agents: list[str], decided: int, decision, completed: int) -> dict:
-        """Per-agent infos: the team's figures shared, then each agent's own."""
+        """Per-agent infos: one dict of the team's figures copied per agent, then the
+        clock of each, the due agent's and the decider's own entries."""
         s = self.search
+        found_by, found_time = s.found_by, s.found_time
         team = {
-            "p_detect": float(s.detection_probability),
-            "found_by": -1 if s.found_by is None else int(s.found_by),
-            "found_time": -1.0 if s.found_time is None else float(s.found_time),
+            "time": 0.0,
+            "elapsed": 0.0,
+            "due": False,
+            "p_detect": s.detection_probability,
+            "found_by": -1 if found_by is None else found_by,
+            "found_time": -1.0 if found_time is None else found_time,
             "completed": completed,
             "messages_sent": s.messages_sent,
             "messages_delivered": s.messages_delivered,
             "messages_dropped": s.messages_dropped,
+            "executed": False,
+            "invalid_move": False,
+            "ev_cells": 0,
+            "redundant_cells": 0,
         }
-        team.update(self._no_decision)
-        team["elapsed"] = 0.0
-        team["due"] = False
-        infos = {}
-        due = s.due
         clocks = s.clocks.tolist()
+        index = self._index
+        infos = {}
         for a in agents:
-            i = self._index[a]
-            info = team.copy()
-            info["time"] = clocks[i]
-            if due == i:
-                info["elapsed"] = float(s.now - s.last_decision[i])
-                info["due"] = True
-            if i == decided and decision is not None:
-                info["executed"] = bool(decision.executed)
-                info["invalid_move"] = bool(decision.invalid_move)
-                info["ev_cells"] = decision.ev_cells
-                info["redundant_cells"] = decision.redundant_cells
-            if self.action_encoding == "multidiscrete":
+            info = infos[a] = team.copy()
+            info["time"] = clocks[index[a]]
+        names = self.possible_agents
+        due = s.due
+        if due is not None and names[due] in infos:
+            info = infos[names[due]]
+            info["elapsed"] = float(s.now - s.last_decision[due])
+            info["due"] = True
+        if decision is not None and names[decided] in infos:
+            info = infos[names[decided]]
+            info["executed"] = decision.executed
+            info["invalid_move"] = decision.invalid_move
+            info["ev_cells"] = decision.ev_cells
+            info["redundant_cells"] = decision.redundant_cells
+        if self.action_encoding == "multidiscrete":
+            for a in agents:
+                i = index[a]
                 moves = self._move_masks[s.states[i].viewpoint].copy()
                 if due != i:
                     moves[1:] = 0
                 parts = (moves, *(np.ones(k, np.int8) for k in self.action_nvec[1:]))
-                info["action_mask"] = parts
-                info["action_mask_flat"] = np.concatenate(parts)
-            infos[a] = info
+                infos[a]["action_mask"] = parts
+                infos[a]["action_mask_flat"] = np.concatenate(parts)
         return infos
 
 

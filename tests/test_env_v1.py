@@ -431,6 +431,26 @@ def test_busy_agents_are_marked_and_their_actions_ignored():
         env.step({"searcher_1": -1})
 
 
+@pytest.mark.parametrize("kwargs", [{}, {"map_view": "2d", "action_features": True}])
+def test_reset_observations_of_waiting_agents_are_their_own(kwargs):
+    """At reset the waiting agents' observations are built from the due agent's maps (every
+    agent holds the common prior): they must equal a fresh build of each agent's own."""
+    env = object_search_v1.parallel_env("office", **kwargs)
+    obs, _ = env.reset(seed=3)
+    for i, agent in enumerate(env.possible_agents[1:], start=1):
+        fresh = env._observe(i)
+        assert set(obs[agent]) == set(fresh)
+        for key in fresh:
+            if key == "action_mask":
+                assert obs[agent][key].sum() == 1 and obs[agent][key][0] == 1
+                continue
+            want = fresh[key].copy()
+            if key == "vector":
+                want[-1] = 0.0
+            np.testing.assert_array_equal(obs[agent][key], want, err_msg=key)
+        assert obs[agent]["belief"] is not obs["searcher_0"]["belief"]  # copies, not shared
+
+
 def test_paper_without_messages_is_independent_within_ci():
     """With every message lost, the paper's team has no ES, E_s and only the start
     positions for D: it must do as well as agents that ignore their teammates."""

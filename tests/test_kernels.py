@@ -33,6 +33,30 @@ def test_update_kernels_agree():
         np.testing.assert_array_equal(w, full)
 
 
+def test_update3_is_three_updates():
+    """The fused kernel of the v1 completion equals three single updates, numba and numpy,
+    including one weight vector whose update is certain (left as it is)."""
+    rng = np.random.default_rng(2)
+    n = 200
+    idx = np.sort(rng.choice(n, size=40, replace=False)).astype(np.int32)
+    ws = [rng.random(n + 1) for _ in range(3)]
+    ws[2][:] = 0.0
+    ws[2][idx] = 1.0 / idx.size  # all its mass on the look's cells: certain where vals = 1
+    for fn in (_kernels.update3, _kernels.update3_numpy):
+        for vals in (rng.random(idx.size), np.ones(idx.size)):
+            single = [w.copy() for w in ws]
+            fused = [w.copy() for w in ws]
+            totals = [float(w.sum()) for w in ws]
+            want = [
+                _kernels.update(w, idx, vals, 1 - vals, t)
+                for w, t in zip(single, totals, strict=True)
+            ]
+            got = fn(*fused, idx, vals, 1 - vals, *totals)
+            np.testing.assert_allclose(got, want, rtol=1e-13)
+            for a, b in zip(single, fused, strict=True):
+                np.testing.assert_array_equal(a, b)
+
+
 def test_broadcast_kernels_agree():
     rng = np.random.default_rng(1)
     for _ in range(50):

@@ -29,6 +29,15 @@ def update_numpy(
     return removed
 
 
+def update3_numpy(w0, w1, w2, idx, vals, miss, t0, t1, t2) -> tuple[float, float, float]:
+    """:func:`update_numpy` of one look on three weight vectors (one dispatch, not three)."""
+    return (
+        update_numpy(w0, idx, vals, miss, t0),
+        update_numpy(w1, idx, vals, miss, t1),
+        update_numpy(w2, idx, vals, miss, t2),
+    )
+
+
 def broadcast_numpy(row: np.ndarray, total: np.ndarray, ev: np.ndarray) -> int:
     """Count the cells of ``ev`` that others (total - row) examined, then add ``ev`` to the
     sender's ``row`` and the ``total``."""
@@ -48,7 +57,7 @@ def _compile():
     try:
         import numba
     except ImportError:
-        return None, None, None
+        return None, None, None, None
 
     @numba.njit(cache=True, nogil=True)
     def update(w, idx, vals, miss, total):  # pragma: no cover - compiled
@@ -62,6 +71,14 @@ def _compile():
             new = w[idx[k]] * (1.0 - vals[k])
             w[idx[k]] = new if new >= FLUSH else 0.0
         return removed
+
+    @numba.njit(cache=True, nogil=True)
+    def update3(w0, w1, w2, idx, vals, miss, t0, t1, t2):  # pragma: no cover - compiled
+        return (
+            update(w0, idx, vals, miss, t0),
+            update(w1, idx, vals, miss, t1),
+            update(w2, idx, vals, miss, t2),
+        )
 
     @numba.njit(cache=True, nogil=True)
     def broadcast(row, total, ev):  # pragma: no cover - compiled
@@ -80,10 +97,10 @@ def _compile():
             for k in range(ev.size):
                 counts[j, ev[k]] += 1
 
-    return update, broadcast, deliver
+    return update, broadcast, deliver, update3
 
 
-_NUMBA = (None, None, None) if os.environ.get("COSEARCH_NUMPY_KERNELS") else _compile()
+_NUMBA = (None, None, None, None) if os.environ.get("COSEARCH_NUMPY_KERNELS") else _compile()
 HAVE_NUMBA = _NUMBA[0] is not None
 # Index dtype of the detection rows: numba loops read int32 as fast as int64 (half the
 # bytes), numpy's fancy indexing is ~2x slower on int32 (it converts to intp first).
@@ -91,3 +108,4 @@ INDEX = np.int32 if HAVE_NUMBA else np.intp
 update = _NUMBA[0] or update_numpy
 broadcast = _NUMBA[1] or broadcast_numpy
 deliver = _NUMBA[2] or deliver_numpy
+update3 = _NUMBA[3] or update3_numpy

@@ -145,6 +145,10 @@ class Belief:
         removed = _kernels.update(
             self._w, idx, vals, 1.0 - vals if miss is None else miss, self._total
         )
+        return self._settle(removed)
+
+    def _settle(self, removed: float) -> float:
+        """The bookkeeping of an update that took ``removed`` off the weights: P(f)."""
         remaining = self._total - removed
         if remaining <= 0.0:
             raise ValueError("action detects the target with certainty; a failure is impossible")
@@ -153,6 +157,16 @@ class Belief:
         if remaining < self._RESCALE:
             self._rescale()
         return p_f
+
+    @staticmethod
+    def update_three(
+        beliefs: tuple[Belief, Belief, Belief], idx: np.ndarray, vals: np.ndarray, miss: np.ndarray
+    ) -> tuple[float, float, float]:
+        """:meth:`update` of three beliefs over the same cells (or support) by one failed
+        action, in one compiled call; returns the three P(f)."""
+        a, b, c = beliefs
+        removed = _kernels.update3(a._w, b._w, c._w, idx, vals, miss, a._total, b._total, c._total)
+        return a._settle(removed[0]), b._settle(removed[1]), c._settle(removed[2])
 
     def _rescale(self) -> None:
         # Recompute the total exactly too, so rounding in the running total cannot build up.

@@ -20,6 +20,7 @@ index), so a decision at t sees every message delivered at t.
 
 from __future__ import annotations
 
+import bisect
 import heapq
 from typing import NamedTuple
 
@@ -123,8 +124,9 @@ class EventSearch(SearchBase):
         # for the invalid moves, so one gather gives an action mask
         rows = 1 if self._shared else m
         self._fresh = np.ones((rows, n_vp + 1, det.n_looks), dtype=np.int8)
-        self._executed = np.zeros((n_vp, det.n_looks), dtype=bool)
+        self._executed: set[int] = set()  # vp * n_looks + look of executed operations
         self._n_looks = det.n_looks
+        self._parts = [det.look_components(f) for f in range(det.n_looks)]
         self._n_moves = len(self._neighbours[0])
         self._n = n
         self._det = det
@@ -155,7 +157,7 @@ class EventSearch(SearchBase):
             self._selected_total[:] = 0
         self._fresh[:] = 1
         self._fresh[:, -1] = 0
-        self._executed[:] = False
+        self._executed.clear()
         # plain lists: a few scalar reads and writes per message
         starts = [int(v) for v in self.episode.starts]
         rows = len(self._fresh)
@@ -164,8 +166,9 @@ class EventSearch(SearchBase):
         self._known_since = [[-np.inf] * m for _ in range(m)]  # send time of the position held
         self._heard: dict[int, int] = {}  # operation id -> bit mask of receivers holding it
         self._newest_heard = [-np.inf] * rows  # latest send time of a message each row holds
-        self.last_decision = np.zeros(m)
-        self.busy = np.zeros(m, dtype=bool)
+        # plain lists, as above
+        self.last_decision = [0.0] * m
+        self.busy = [False] * m
         self.now = 0.0
         self.expected_return = 0.0  # sum of q (1 - t / K): its expectation is J
         self.operations = self.repeats = 0
@@ -187,9 +190,10 @@ class EventSearch(SearchBase):
         """(len(MOVES), n_looks) int8: 1 for a valid move with a look that is not a known
         repeat (every look of a valid move where repeats are independent trials)."""
         v = self.states[agent].viewpoint
-        if self.repeat_looks == "independent":
+        if not self._no_repeats:
             return np.repeat(self._valid[v].astype(np.int8), self._n_looks, axis=1)
-        return self._fresh[self._row[agent]][self._dests[v]]
+        # whole rows gathered: a memcpy each, not an element-wise fancy index
+        return self._fresh[self._row[agent]].take(self._dests[v], axis=0)
 
     # -- dynamics --------------------------------------------------------------------------
 
@@ -211,7 +215,7 @@ class EventSearch(SearchBase):
             self.live[agent] = False
             decision = Decision(agent, vp, look, start, start, False, invalid, 0, 0)
         else:
-            pan, tilt, zoom, _ = self._det.look_components(look)
+            pan, tilt, zoom, _ = self._parts[look]
             self.states[agent] = CameraState(vp, pan, tilt, zoom)
             self.clocks[agent] = end
             self.busy[agent] = True
@@ -223,7 +227,7 @@ class EventSearch(SearchBase):
                 redundant = self.exam.receive(agent, ev)
                 self._fresh[0, vp, look] = 0
                 self._known_viewpoints[0][agent] = vp
-                self._broadcast_all(start)  # counted as delivered to all
+                self._broadcast_all(start)
             else:
                 redundant = _kernels.broadcast(self._selected[agent], self._selected_total, ev)
                 self._fresh[agent, vp, look] = 0
@@ -258,49 +262,47 @@ class EventSearch(SearchBase):
         self.operations += 1
         hit = False
         q = 0.0
-        repeat = self._no_repeats and self._executed[vp, look]
+        key = vp * self._n_looks + look
+        repeat = self._no_repeats and key in self._executed
         if repeat:
             self.repeats += 1
         else:
-            self._executed[vp, look] = True
+            self._executed.add(key)
             idx, val, miss = table.update_args(look)
             team = self.team
             target = self.episode.target
             if target < self._n:
                 cells, b = table.row(look)  # the full row: a fixed target may be anywhere
-                k = int(cells.searchsorted(target))
+                k = bisect.bisect_left(cells, target)  # a scalar search: cheaper than numpy's
                 if k < cells.size and cells[k] == target:
                     hit = bool(rng.random() < b[k])
-            # q: P(f) under the truth given the earlier failures (the update returns it)
-            q = (
-                self.truth.detection_probability(idx, val)
-                if hit
-                else self.truth.update(idx, val, miss)
-            )
-            late = 1.0 - end / self.budget
-            self._gain += q * late
-            self.expected_return += q * late
             mass = team.mass
             if hit:
                 # the search ends here: P[F] takes this look without a Bayes update (a
                 # certain detection would leave the belief no mass to renormalise)
+                q = self.truth.detection_probability(idx, val)
                 p_f = team.detection_probability(idx, val)
                 self._found_mass = mass * (1.0 - p_f)  # the team belief is not read again
                 self.found_by, self.found_time = agent, end
                 self.live[:] = False
-                self.busy[:] = False
+                self.busy = [False] * len(self.busy)
                 # messages still on their way are never delivered
                 self.messages_unsent = sum(len(e[4][0]) for e in self._events if e[1] == _DELIVER)
                 self._events.clear()
             else:
-                p_f = team.update(idx, val, miss)
-                self.beliefs[agent].update(idx, val, miss)
+                # q: P(f) under the truth given the earlier failures
+                q, p_f, _ = Belief.update_three(
+                    (self.truth, team, self.beliefs[agent]), idx, val, miss
+                )
+            late = 1.0 - end / self.budget
+            self._gain += q * late
+            self.expected_return += q * late
             removed = p_f * mass
             self._gain_p += removed
             self.area += removed * late
             self.curve.append((end, 1.0 - mass + removed))
             self.log.append((end, idx, val))
-        self._completed.append(Completion(agent, vp, look, start, end, hit, bool(repeat), q))
+        self._completed.append(Completion(agent, vp, look, start, end, hit, repeat, q))
         if hit:
             return
         if self._shared:  # the failure message: nothing in it is news to anyone
