@@ -195,7 +195,6 @@ def train(config: TrainConfig, log=print) -> Path:
     from cosearch import SearchModel, load_scenario
     from cosearch.envs import env_module
 
-    from .networks import ActionScoringFeatures, MapFeatures, scoring_policy
     from .sb3_env import DecisionVecEnv, SharedParameterVecEnv
 
     torch.set_num_threads(config.threads)
@@ -215,35 +214,10 @@ def train(config: TrainConfig, log=print) -> Path:
         run = Path(config.run_dir) / (config.run_name or auto)
     (run / "checkpoints").mkdir(parents=True, exist_ok=True)
     (run / "config.yaml").write_text(yaml.safe_dump(_plain(asdict(config)), sort_keys=False))
-    Algo = _algo_class(config.algo)
     if config.resume:
-        model = load_model(config.resume, config.algo, env=venv)
+        model = load_model(config.resume, env=venv, config=config)
     else:
-        scoring = config.action_features
-        model = Algo(
-            scoring_policy(config.algo) if scoring else "MultiInputPolicy",
-            venv,
-            n_steps=config.n_steps,
-            batch_size=config.batch_size,
-            n_epochs=config.n_epochs,
-            learning_rate=config.learning_rate,
-            gamma=config.gamma,
-            gae_lambda=config.gae_lambda,
-            clip_range=config.clip_range,
-            ent_coef=config.ent_coef,
-            seed=config.seed,
-            tensorboard_log=str(run / "tb"),
-            policy_kwargs={
-                "features_extractor_class": ActionScoringFeatures if scoring else MapFeatures,
-                "features_extractor_kwargs": {
-                    "features_dim": config.features_dim,
-                    "channels": tuple(config.cnn_channels),
-                    "teammates": model_data.m - 1,
-                },
-                "normalize_images": False,
-            },
-            verbose=0,
-        )
+        model = build_model(config, venv, model_data.m - 1, tensorboard_log=str(run / "tb"))
 
     class Progress(BaseCallback):
         """Progress on the terminal, and time to detection into TensorBoard."""
@@ -300,29 +274,106 @@ def _plain(value):
     return list(value) if isinstance(value, tuple) else value
 
 
-def load_model(path: str | Path, algo: str | None = None, env=None):
-    """Load a saved SB3 model; a missing or corrupt file raises a one-line ValueError."""
+def build_model(config: TrainConfig, env, teammates: int, tensorboard_log: str | None = None):
+    """The SB3 model a run's config describes, on the SB3 VecEnv ``env``, fresh weights."""
+    from .networks import ActionScoringFeatures, MapFeatures, scoring_policy
+
+    scoring = config.action_features
+    return _algo_class(config.algo)(
+        scoring_policy(config.algo) if scoring else "MultiInputPolicy",
+        env,
+        n_steps=config.n_steps,
+        batch_size=config.batch_size,
+        n_epochs=config.n_epochs,
+        learning_rate=config.learning_rate,
+        gamma=config.gamma,
+        gae_lambda=config.gae_lambda,
+        clip_range=config.clip_range,
+        ent_coef=config.ent_coef,
+        seed=config.seed,
+        tensorboard_log=tensorboard_log,
+        policy_kwargs={
+            "features_extractor_class": ActionScoringFeatures if scoring else MapFeatures,
+            "features_extractor_kwargs": {
+                "features_dim": config.features_dim,
+                "channels": tuple(config.cnn_channels),
+                "teammates": teammates,
+            },
+            "normalize_images": False,
+        },
+        verbose=0,
+    )
+
+
+MAX_MEMBER_BYTES = 256 * 2**20  # a model zip member larger than this is refused unread
+
+
+def load_model(path: str | Path, env=None, config: TrainConfig | None = None):
+    """Load a saved model without running anything from the file.
+
+    SB3's own ``load`` unpickles the classes, spaces and schedules stored in a model zip,
+    which runs whatever code a crafted file holds. Here the model is rebuilt from its run's
+    config (``config``, else the config.yaml of its run directory) on ``env`` (an SB3
+    VecEnv; None: one env copy built from the config), and only the weights
+    (``torch.load(weights_only=True)``) and the step count (plain JSON) are read from the
+    zip. A missing, corrupt or mismatched file raises a one-line ValueError naming it."""
+    import json
+
+    import torch
+
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"model file {path} does not exist")
     if not zipfile.is_zipfile(path):
         raise ValueError(f"model file {path} is not an SB3 .zip (corrupt or wrong file)")
-    algo = algo or _run_algo(path)
+    config = config or run_config(path)
+    if config is None:
+        raise ValueError(
+            f"model file {path} has no run config.yaml beside it or one directory up: "
+            f"models are rebuilt from their run's config, never unpickled"
+        )
     try:
-        return _algo_class(algo).load(path, env=env, device="cpu")
-    except Exception as exc:  # SB3 raises many kinds on a damaged archive
+        params, steps = {}, 0
+        with zipfile.ZipFile(path) as archive:
+            for info in archive.infolist():
+                if info.file_size > MAX_MEMBER_BYTES:
+                    raise ValueError(f"member {info.filename} is {info.file_size} bytes")
+            names = archive.namelist()
+            if "policy.pth" not in names:
+                raise ValueError("it holds no policy.pth (the weights)")
+            for name in names:
+                if name.endswith(".pth") and name != "pytorch_variables.pth":
+                    with archive.open(name) as f:
+                        params[name[:-4]] = torch.load(f, map_location="cpu", weights_only=True)
+            if "data" in names:  # plain JSON; its ":serialized:" entries are never decoded
+                value = json.loads(archive.read("data")).get("num_timesteps", 0)
+                steps = value if isinstance(value, int) and value >= 0 else 0
+        if env is None:
+            env = _config_vec_env(config)
+        from cosearch import load_scenario
+
+        teammates = load_scenario(config.scenario).agents.count - 1
+        model = build_model(config, env, teammates)
+        model.set_parameters(params, exact_match=True, device="cpu")
+    except Exception as exc:  # torch, zipfile and SB3 raise many kinds on a damaged archive
         raise ValueError(
             f"model file {path} cannot be loaded: {type(exc).__name__}: {exc}"
         ) from None
+    model.num_timesteps = steps
+    return model
 
 
-def _run_algo(path: Path) -> str:
-    for cfg in (path.parent / "config.yaml", path.parent.parent / "config.yaml"):
-        if cfg.is_file():
-            algo = (yaml.safe_load(cfg.read_text()) or {}).get("algo")
-            if algo in ALGOS:
-                return algo
-    return "maskable_ppo"
+def _config_vec_env(config: TrainConfig):
+    """One env copy of a run's config behind its SB3 adapter: the model's spaces."""
+    from cosearch import SearchModel, load_scenario
+    from cosearch.envs import env_module
+
+    from .sb3_env import DecisionVecEnv, SharedParameterVecEnv
+
+    data = SearchModel(load_scenario(config.scenario))
+    make = env_module(config.env_version).parallel_env
+    Vec = DecisionVecEnv if config.env_version == "v1" else SharedParameterVecEnv
+    return Vec(lambda: make(data, **env_kwargs(config)), 1, config.seed)
 
 
 def run_config(path: str | Path) -> TrainConfig | None:

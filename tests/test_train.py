@@ -62,6 +62,92 @@ def test_model_file_errors_are_one_line(tmp_path):
     assert out.stderr.strip().count("\n") == 0 and "not an SB3 .zip" in out.stderr
 
 
+class _Payload:
+    """Unpickling this creates a file: the code a crafted model zip would run."""
+
+    def __init__(self, target: Path) -> None:
+        self.target = str(target)
+
+    def __reduce__(self):
+        return (Path.touch, (Path(self.target),))
+
+
+def _saved_tiny_model(run: Path):
+    """An untrained tiny model saved by SB3 in a run directory with its config.yaml."""
+    from dataclasses import asdict
+
+    from cosearch.agents.ppo import _config_vec_env, build_model
+
+    config = TrainConfig(scenario="tiny", n_steps=8, batch_size=8, run_dir=str(run.parent))
+    run.mkdir()
+    plain = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(config).items()}
+    (run / "config.yaml").write_text(yaml.safe_dump(plain))
+    model = build_model(config, _config_vec_env(config), 1)
+    model.save(run / "model.zip")
+    return model
+
+
+def _rewrite_data(src: Path, dst: Path, change) -> None:
+    import json
+    import zipfile
+
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for item in zin.infolist():
+            body = zin.read(item.filename)
+            if item.filename == "data":
+                body = json.dumps(change(json.loads(body))).encode()
+            zout.writestr(item, body)
+
+
+def test_loading_a_crafted_model_runs_nothing(tmp_path):
+    """SB3's load unpickles every ":serialized:" entry of a model zip; load_model rebuilds
+    the model from the run's config and reads only weights and numbers."""
+    import base64
+    import json
+    import zipfile
+
+    import cloudpickle
+    import torch
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    run = tmp_path / "run"
+    model = _saved_tiny_model(run)
+    marker = tmp_path / "pwned"
+    evil = {":serialized:": base64.b64encode(cloudpickle.dumps(_Payload(marker))).decode()}
+    crafted = run / "crafted.zip"
+    _rewrite_data(run / "model.zip", crafted, lambda d: d | {"policy_class": evil, "x": evil})
+    # the payload is live: SB3's own reader runs it
+    load_from_zip_file(crafted, device="cpu")
+    assert marker.exists()
+    marker.unlink()
+    loaded = load_model(crafted)
+    assert not marker.exists()
+    a, b = model.policy.state_dict(), loaded.policy.state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    # a zip of nothing but the payload: a one-line error naming the file, nothing run
+    bare = run / "bare.zip"
+    with zipfile.ZipFile(bare, "w") as z:
+        z.writestr("data", json.dumps({"policy_class": evil}))
+    with pytest.raises(ValueError, match=r"bare\.zip .*no policy\.pth"):
+        load_model(bare)
+    assert not marker.exists()
+    # without its run's config a model is refused, not unpickled
+    alone = tmp_path / "alone.zip"
+    alone.write_bytes(crafted.read_bytes())
+    with pytest.raises(ValueError, match="no run config.yaml"):
+        load_model(alone)
+    assert not marker.exists()
+
+
+def test_model_weights_that_do_not_fit_the_config_are_refused(tmp_path):
+    run = tmp_path / "run"
+    _saved_tiny_model(run)
+    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    (run / "config.yaml").write_text(yaml.safe_dump(cfg | {"features_dim": 64}))
+    with pytest.raises(ValueError, match=r"model\.zip cannot be loaded: RuntimeError"):
+        load_model(run / "model.zip")
+
+
 @pytest.mark.slow
 def test_ppo_learns_on_tiny_and_beats_random(tmp_path):
     config = TrainConfig(
