@@ -10,6 +10,7 @@ import argparse
 import sys
 import time
 from dataclasses import fields
+from pathlib import Path
 
 
 def kind_of(default) -> str:
@@ -28,7 +29,18 @@ def parse_train(argv: list[str]):
         kind = kind_of(f.default)
         p.add_argument(f"--{f.name}", default=None, help=f"{docs.get(f.name, '')} ({kind})")
     args = p.parse_args(argv)
-    config = TrainConfig.load(args.config) if args.config else TrainConfig()
+    if args.config:
+        config = TrainConfig.load(args.config)
+    elif args.resume:  # the run's own config, so a resumed run keeps its settings
+        from cosearch.agents.ppo import run_config
+
+        if not Path(args.resume).is_file():
+            raise ValueError(f"--resume {args.resume} does not exist")
+        config = run_config(args.resume)
+        if config is None:
+            raise ValueError(f"--resume {args.resume} has no run config.yaml near it")
+    else:
+        config = TrainConfig()
     values = {}
     for f in fields(TrainConfig):
         raw = getattr(args, f.name)
@@ -110,9 +122,13 @@ def main(argv: list[str] | None = None) -> int:
         if argv and argv[0] == "fusion":
             return fusion_main(argv[1:])
         config = parse_train(argv)
-        from cosearch.agents.ppo import train
+        from cosearch.agents.ppo import TrainingInterrupted, train
 
-        train(config)
+        try:
+            train(config)
+        except TrainingInterrupted as exc:
+            print(f"\nstopped: {exc}", file=sys.stderr)
+            return 128 + exc.signum
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

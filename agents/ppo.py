@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import ast
 import inspect
+import io
+import os
 import sys
 import time
 import zipfile
@@ -187,16 +189,64 @@ def _algo_class(name: str):
     return MaskablePPO
 
 
+class TrainingInterrupted(Exception):
+    """SIGINT or SIGTERM stopped training; the model was saved first (``signal`` names
+    which, ``run`` is the run directory)."""
+
+    def __init__(self, message: str, signum: int, run: Path) -> None:
+        super().__init__(message)
+        self.signum, self.run = signum, run
+
+
+def run_directory(config: TrainConfig) -> Path:
+    """Where a run writes: the resumed checkpoint's run, else run_dir/run_name (or an
+    automatic name). ``run_name`` must be one path component, so a run stays in run_dir."""
+    if config.resume:
+        resume = Path(config.resume)
+        return resume.parent.parent if resume.parent.name == "checkpoints" else resume.parent
+    name = config.run_name
+    if name and (name in (".", "..") or Path(name).name != name or "\\" in name):
+        raise ValueError(f"run_name must be a plain directory name inside run_dir, got {name!r}")
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    auto = f"{Path(config.scenario).stem}__{config.algo}__{config.seed}__{stamp}"
+    return Path(config.run_dir) / (name or auto)
+
+
+def save_atomic(model, path: Path) -> None:
+    """model.save to a temporary file beside ``path``, then an atomic rename: a kill while
+    saving leaves the previous file (or none), never a torn one under the final name."""
+    buffer = io.BytesIO()
+    model.save(buffer)
+    write_atomic(path, buffer.getvalue())
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
 def train(config: TrainConfig, log=print) -> Path:
-    """Train; returns the run directory holding config.yaml, tb/, checkpoints/, model.zip."""
+    """Train; returns the run directory holding config.yaml, tb/, checkpoints/, model.zip.
+
+    Everything is checked (a resumed checkpoint loads, run_name stays in run_dir) before
+    anything is written. Checkpoints and model.zip are written atomically. SIGINT or SIGTERM
+    stop training at the next step, save model.zip and raise :class:`TrainingInterrupted`."""
+    import signal
+    import threading
+
     import torch
-    from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+    from stable_baselines3.common.callbacks import BaseCallback
 
     from cosearch import SearchModel, load_scenario
     from cosearch.envs import env_module
 
     from .sb3_env import DecisionVecEnv, SharedParameterVecEnv
 
+    run = run_directory(config)
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     model_data = SearchModel(load_scenario(config.scenario))
@@ -205,22 +255,19 @@ def train(config: TrainConfig, log=print) -> Path:
     Vec = DecisionVecEnv if config.env_version == "v1" else SharedParameterVecEnv
     venv = Vec(lambda: make(model_data, **kwargs), config.n_copies, config.seed)
     if config.resume:
-        resume = Path(config.resume)
-        run = resume.parent.parent if resume.parent.name == "checkpoints" else resume.parent
-    else:
-        name = Path(config.scenario).stem
-        stamp = time.strftime("%Y%m%d-%H%M%S")
-        auto = f"{name}__{config.algo}__{config.seed}__{stamp}"
-        run = Path(config.run_dir) / (config.run_name or auto)
-    (run / "checkpoints").mkdir(parents=True, exist_ok=True)
-    (run / "config.yaml").write_text(yaml.safe_dump(_plain(asdict(config)), sort_keys=False))
-    if config.resume:
         model = load_model(config.resume, env=venv, config=config)
+        model.tensorboard_log = str(run / "tb")
     else:
         model = build_model(config, venv, model_data.m - 1, tensorboard_log=str(run / "tb"))
+    (run / "checkpoints").mkdir(parents=True, exist_ok=True)
+    config_text = yaml.safe_dump({k: _plain(v) for k, v in asdict(config).items()}, sort_keys=False)
+    write_atomic(run / "config.yaml", config_text.encode())
+    stop: list[int] = []
+    every = max(1, config.checkpoint_every // venv.num_envs)
 
     class Progress(BaseCallback):
-        """Progress on the terminal, and time to detection into TensorBoard."""
+        """Progress on the terminal, time to detection into TensorBoard, atomic
+        checkpoints, and a stop at the next step after a signal."""
 
         def _on_training_start(self) -> None:
             self.t0 = time.perf_counter()
@@ -237,28 +284,44 @@ def train(config: TrainConfig, log=print) -> Path:
             if len(self.times) >= 20:
                 self.logger.record("rollout/time_to_detection", float(np.mean(self.times)))
                 self.times = []
+            if self.n_calls % every == 0:
+                name = f"model_{self.num_timesteps}_steps.zip"
+                save_atomic(self.model, run / "checkpoints" / name)
             pct = int(100 * (self.num_timesteps - self.start_steps) / config.total_timesteps)
             if pct != self.last:
                 self.last = pct
                 rate = (self.num_timesteps - self.start_steps) / (time.perf_counter() - self.t0)
                 print(f"\rtraining {pct:3d}%  {rate:6.0f} agent-steps/s", end="", file=sys.stderr)
-            return True
+            return not stop
 
-    progress = Progress()
-    checkpoints = CheckpointCallback(
-        max(1, config.checkpoint_every // venv.num_envs), str(run / "checkpoints"), "model"
-    )
+    handlers = {}
+    if threading.current_thread() is threading.main_thread():
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            handlers[signum] = signal.signal(signum, lambda signum, _: stop.append(signum))
     t0 = time.perf_counter()
     start = model.num_timesteps
-    model.learn(
-        config.total_timesteps,
-        callback=[progress, checkpoints],
-        reset_num_timesteps=not config.resume,
-        tb_log_name="ppo",
-    )
+    try:
+        model.learn(
+            config.total_timesteps,
+            callback=Progress(),
+            reset_num_timesteps=not config.resume,
+            tb_log_name="ppo",
+        )
+    finally:
+        for signum, handler in handlers.items():
+            signal.signal(signum, handler)
     wall = time.perf_counter() - t0
     print(file=sys.stderr)
-    model.save(run / "model.zip")
+    save_atomic(model, run / "model.zip")
+    venv.close()
+    if stop:
+        name = signal.Signals(stop[0]).name
+        raise TrainingInterrupted(
+            f"{name} at {model.num_timesteps} agent-steps: saved {run / 'model.zip'} "
+            f"(continue with --resume {run / 'model.zip'})",
+            stop[0],
+            run,
+        )
     steps = model.num_timesteps - start
     per_step = 1 if config.env_version == "v1" else model_data.m
     log(
@@ -266,7 +329,6 @@ def train(config: TrainConfig, log=print) -> Path:
         f"{steps / wall / per_step:.0f} env-steps/s ({model_data.m} agents, "
         f"{config.n_copies} env copies, {config.env_version}); run directory {run}"
     )
-    venv.close()
     return run
 
 
