@@ -500,3 +500,53 @@ def test_exact_j_agrees_with_the_monte_carlo_score():
         seed=0,
     )[0]["greedy"]
     assert len({round(r.j, 9) for r in office}) == 3 and all(0 < r.j < 1 for r in office)
+
+
+def _certain_detection_scenario(tmp_path):
+    """tiny with b = 1 wherever the camera sees and no mass outside: looks that detect
+    with certainty, and a budget long enough to run out of fresh operations."""
+    from pathlib import Path
+
+    import yaml
+
+    tiny = Path(__file__).resolve().parents[1] / "configs" / "tiny.yaml"
+    data = yaml.safe_load(tiny.read_text())
+    axes = {
+        "theta": np.linspace(-0.6, 0.6, 7),
+        "delta": np.linspace(-0.4, 0.4, 5),
+        "l": np.linspace(0.0, 4.0, 8),
+    }
+    np.savez(tmp_path / "ones.npz", **axes, b0=np.ones((7, 5, 8)))
+    data["recognizers"][0]["detection"] = {"kind": "table", "file": "ones.npz"}
+    data["target"]["p_out"] = 0.0
+    data["agents"]["priors"]["p_out"] = 0.0
+    data["budget"] = 300.0
+    path = tmp_path / "ones.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_certain_detections_and_exhausted_operations_never_crash(tmp_path):
+    """b0 = 1, p_out = 0: the detecting look would empty the team belief (it takes no
+    Bayes update), and late in an episode every reachable operation is a known repeat (the
+    mask then allows the valid moves' looks: the agent must still act)."""
+    env = object_search_v1.parallel_env(_certain_detection_scenario(tmp_path))
+    rng = np.random.default_rng(0)
+    found = exhausted = 0
+    for ep in range(200):
+        obs, _ = env.reset(seed=ep)
+        while env.agents:
+            (agent,) = env.deciding
+            i = env.possible_agents.index(agent)
+            mask = obs[agent]["action_mask"]
+            assert mask.any()
+            exhausted += bool(env.search.known_repeats(i).sum() == mask.sum())
+            obs, _, term, _, infos = env.step({agent: int(rng.choice(np.flatnonzero(mask)))})
+            assert np.isfinite(infos[agent]["p_detect"])
+        found += env.search.found_by is not None
+        if env.search.found_by is not None:
+            assert infos[agent]["p_detect"] <= 1.0
+    assert found >= 180 and exhausted > 0, (found, exhausted)
+    # (exact=False: with p_out = 0 the failure path behind exact J is itself impossible)
+    records, _ = evaluate(lambda **kw: env, {"greedy": POLICIES["greedy"]}, 50, 1, exact=False)
+    assert sum(r.success for r in records["greedy"]) >= 45

@@ -183,15 +183,23 @@ class EventSearch(SearchBase):
     def known_repeats(self, agent: int) -> np.ndarray | None:
         if self.repeat_looks == "independent":
             return None
-        # not allowed although the move is valid: a repeat the agent knows of
-        return (self.allowed_actions(agent) == 0) & self._valid[self.states[agent].viewpoint]
+        v = self.states[agent].viewpoint
+        # not fresh although the move is valid: a repeat the agent knows of
+        return (self._fresh_from(agent, v) == 0) & self._valid[v]
 
     def allowed_actions(self, agent: int) -> np.ndarray:
         """(len(MOVES), n_looks) int8: 1 for a valid move with a look that is not a known
-        repeat (every look of a valid move where repeats are independent trials)."""
+        repeat (every look of a valid move where repeats are independent trials, or where
+        every reachable operation is a known repeat: the agent must still act, and a
+        repeat only spends its time)."""
         v = self.states[agent].viewpoint
-        if not self._no_repeats:
-            return np.repeat(self._valid[v].astype(np.int8), self._n_looks, axis=1)
+        if self._no_repeats:
+            fresh = self._fresh_from(agent, v)
+            if fresh.any():
+                return fresh
+        return np.repeat(self._valid[v].astype(np.int8), self._n_looks, axis=1)
+
+    def _fresh_from(self, agent: int, v: int) -> np.ndarray:
         # whole rows gathered: a memcpy each, not an element-wise fancy index
         return self._fresh[self._row[agent]].take(self._dests[v], axis=0)
 
@@ -280,8 +288,9 @@ class EventSearch(SearchBase):
             if hit:
                 # the search ends here: P[F] takes this look without a Bayes update (a
                 # certain detection would leave the belief no mass to renormalise)
-                q = self.truth.detection_probability(idx, val)
-                p_f = team.detection_probability(idx, val)
+                # rounding can put a certain detection a few ulps above 1
+                q = min(1.0, self.truth.detection_probability(idx, val))
+                p_f = min(1.0, team.detection_probability(idx, val))
                 self._found_mass = mass * (1.0 - p_f)  # the team belief is not read again
                 self.found_by, self.found_time = agent, end
                 self.live[:] = False

@@ -191,7 +191,10 @@ class SearchBase:
         for end, idx, val in sorted(self.log, key=lambda op: op[0]):
             if end > stop:
                 break
-            total += belief.detection_probability(idx, val) * (1.0 - end / self.budget)
+            q = min(1.0, belief.detection_probability(idx, val))
+            total += q * (1.0 - end / self.budget)
+            if q >= 1.0:  # certain: no later operation is reached
+                break
             if end < stop:
                 belief.update(idx, val)
         return total
@@ -204,6 +207,8 @@ class SearchBase:
         area = 0.0
         for end, idx, val in sorted(self.log, key=lambda op: op[0]):
             mass = belief.mass
+            if belief.detection_probability(idx, val) >= 1.0:  # certain: all mass left
+                return 1.0, area + mass * (1.0 - end / self.budget)
             area += belief.update(idx, val) * mass * (1.0 - end / self.budget)
         return 1.0 - belief.mass, area
 
