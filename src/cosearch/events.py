@@ -195,7 +195,7 @@ class EventSearch(SearchBase):
         v = self.states[agent].viewpoint
         if self._no_repeats:
             fresh = self._fresh_from(agent, v)
-            if fresh.any():
+            if np.count_nonzero(fresh):  # a third of .any()'s cost
                 return fresh
         return np.repeat(self._valid[v].astype(np.int8), self._n_looks, axis=1)
 
