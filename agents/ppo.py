@@ -6,7 +6,6 @@ from __future__ import annotations
 import ast
 import inspect
 import io
-import os
 import sys
 import time
 import zipfile
@@ -18,6 +17,7 @@ import numpy as np
 import yaml
 
 from cosearch.scenario import ScenarioError
+from cosearch.table_cache import write_atomic
 
 from .base import Policy
 
@@ -218,15 +218,6 @@ def save_atomic(model, path: Path) -> None:
     buffer = io.BytesIO()
     model.save(buffer)
     write_atomic(path, buffer.getvalue())
-
-
-def write_atomic(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def train(config: TrainConfig, log=print) -> Path:

@@ -14,6 +14,7 @@ The directory is ``$COSEARCH_CACHE`` if set (``off`` disables the disk cache), e
 from __future__ import annotations
 
 import hashlib
+import io
 import os
 import tempfile
 import zipfile
@@ -24,7 +25,7 @@ from scipy import sparse
 
 FORMAT = 1  # bump whenever DetectionModel._build computes something else
 
-__all__ = ["FORMAT", "cache_dir", "load_table", "model_key", "save_table"]
+__all__ = ["FORMAT", "cache_dir", "load_table", "model_key", "save_table", "write_atomic"]
 
 
 def cache_dir() -> Path | None:
@@ -106,24 +107,36 @@ def save_table(key: str, viewpoint: int, b: sparse.csr_matrix, ev: sparse.csr_ma
     path = _path(key, viewpoint)
     if path is None:
         return
+    buffer = io.BytesIO()
+    np.savez(
+        buffer,
+        key=np.array(key),
+        viewpoint=np.array(viewpoint),
+        b_data=b.data,
+        b_indices=b.indices,
+        b_indptr=b.indptr,
+        ev_indices=ev.indices,
+        ev_indptr=ev.indptr,
+        sensed=sensed,
+    )
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-        with os.fdopen(fd, "wb") as f:
-            np.savez(
-                f,
-                key=np.array(key),
-                viewpoint=np.array(viewpoint),
-                b_data=b.data,
-                b_indices=b.indices,
-                b_indptr=b.indptr,
-                ev_indices=ev.indices,
-                ev_indptr=ev.indptr,
-                sensed=sensed,
-            )
-        os.replace(tmp, path)
+        write_atomic(path, buffer.getvalue())
     except OSError:
-        try:
-            os.unlink(tmp)
-        except (OSError, UnboundLocalError):
-            pass
+        pass
+
+
+def write_atomic(path: Path, data: bytes) -> None:
+    """Write ``data`` to a temporary file beside ``path``, fsync, then rename it over
+    ``path``: a reader, or a process killed while writing, never leaves or sees a torn file
+    under the final name (the temporary file is removed on an error)."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
