@@ -47,6 +47,23 @@ class _CopiesVecEnv(VecEnv):
     def slot_copy(self, slot: int) -> int:
         return slot // self.slots_per_copy
 
+    def _make_copies(self, make_env: Callable[[], Any], n_copies: int):
+        """Build the env copies; returns the first and its (observation, action) spaces of
+        one slot: the agent's, less the action mask (served by ``action_masks``)."""
+        if n_copies < 1:
+            raise ValueError(f"n_copies must be >= 1, got {n_copies}")
+        self.envs = [make_env() for _ in range(n_copies)]
+        first = self.envs[0]
+        self.agent_names = list(first.possible_agents)
+        full = first.observation_space(self.agent_names[0])
+        obs_space = spaces.Dict({k: v for k, v in full.spaces.items() if k != MASK_KEY})
+        return first, obs_space, first.action_space(self.agent_names[0])
+
+    @staticmethod
+    def _slot_info(info: dict) -> dict:
+        """An agent's info for SB3: the masks left out (``action_masks`` serves them)."""
+        return {key: v for key, v in info.items() if not key.startswith(MASK_KEY)}
+
     def _reset_copy(self, k: int, seed: int | None = None, options=None) -> list[dict]:
         """Reset copy k; returns the reset infos of its slots."""
         raise NotImplementedError
@@ -102,15 +119,8 @@ class _CopiesVecEnv(VecEnv):
 
 class SharedParameterVecEnv(_CopiesVecEnv):
     def __init__(self, make_env: Callable[[], Any], n_copies: int, seed: int | None = None):
-        if n_copies < 1:
-            raise ValueError(f"n_copies must be >= 1, got {n_copies}")
-        self.envs = [make_env() for _ in range(n_copies)]
-        first = self.envs[0]
-        self.agent_names = list(first.possible_agents)
+        _, obs_space, act_space = self._make_copies(make_env, n_copies)
         self.m = self.slots_per_copy = len(self.agent_names)
-        full = first.observation_space(self.agent_names[0])
-        obs_space = spaces.Dict({k: v for k, v in full.spaces.items() if k != MASK_KEY})
-        act_space = first.action_space(self.agent_names[0])
         super().__init__(n_copies * self.m, obs_space, act_space)
         self._zero = {k: np.zeros(s.shape, s.dtype) for k, s in obs_space.spaces.items()}
         if isinstance(act_space, spaces.Discrete):
@@ -151,7 +161,7 @@ class SharedParameterVecEnv(_CopiesVecEnv):
             self._waiting[slot] = False
             self._returns[slot] = 0.0
             self._lengths[slot] = 0
-            out.append({key: v for key, v in infos[a].items() if key != MASK_KEY})
+            out.append(self._slot_info(infos[a]))
         return out
 
     # -- VecEnv API ------------------------------------------------------------------------
@@ -177,7 +187,7 @@ class SharedParameterVecEnv(_CopiesVecEnv):
                 rewards[slot] = r
                 self._returns[slot] += r
                 self._lengths[slot] += 1
-                info = {key: v for key, v in inf[a].items() if key != MASK_KEY}
+                info = self._slot_info(inf[a])
                 if term[a] or trunc[a]:
                     dones[slot] = True
                     info["terminal_observation"] = self._slot_obs(obs[a])
@@ -226,19 +236,12 @@ class DecisionVecEnv(_CopiesVecEnv):
     """
 
     def __init__(self, make_env: Callable[[], Any], n_copies: int, seed: int | None = None):
-        if n_copies < 1:
-            raise ValueError(f"n_copies must be >= 1, got {n_copies}")
-        self.envs = [make_env() for _ in range(n_copies)]
-        first = self.envs[0]
+        first, obs_space, act_space = self._make_copies(make_env, n_copies)
         if not hasattr(first, "deciding"):
             raise ValueError(
                 f"DecisionVecEnv needs an env that steps one decision at a time "
                 f"(object_search_v1), got {first.metadata.get('name')!r}"
             )
-        self.agent_names = list(first.possible_agents)
-        full = first.observation_space(self.agent_names[0])
-        obs_space = spaces.Dict({k: v for k, v in full.spaces.items() if k != MASK_KEY})
-        act_space = first.action_space(self.agent_names[0])
         super().__init__(n_copies, obs_space, act_space)
         self._keys = list(obs_space.spaces)
         self._obs: list[dict] = [{} for _ in range(n_copies)]
@@ -265,7 +268,7 @@ class DecisionVecEnv(_CopiesVecEnv):
         self._lengths[k] = 0
         self._take(k, obs, infos)
         agent = self.envs[k].deciding[0]
-        return [{key: v for key, v in infos[agent].items() if not key.startswith(MASK_KEY)}]
+        return [self._slot_info(infos[agent])]
 
     def _stack(self) -> dict[str, np.ndarray]:
         return {key: np.stack([o[key] for o in self._obs]) for key in self._keys}
@@ -283,7 +286,7 @@ class DecisionVecEnv(_CopiesVecEnv):
             rewards[k] = r
             self._returns[k] += r
             self._lengths[k] += 1
-            info = {key: v for key, v in inf[agent].items() if not key.startswith(MASK_KEY)}
+            info = self._slot_info(inf[agent])
             if not env.agents:
                 dones[k] = True
                 last = self._obs[k] if agent not in obs else obs[agent]
