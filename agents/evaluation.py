@@ -77,15 +77,18 @@ def acting(env) -> list[str]:
     return env.deciding if hasattr(env, "deciding") else env.agents
 
 
-def play_episode(env, policy: Policy, seed: int, options: dict | None = None) -> None:
-    """Play one episode to its end (the outcome is in ``env.search``), no bookkeeping."""
+def play_episode(env, policy: Policy, seed: int, options: dict | None = None) -> int:
+    """Play one episode to its end (the outcome is in ``env.search``), no bookkeeping;
+    returns its number of env steps."""
     obs, _ = env.reset(seed=seed, options=options)
     policy.seed(seed)
-    start = True
+    start, steps = True, 0
     while env.agents:
         actions, _ = policy.predict({a: obs[a] for a in acting(env)}, episode_start=start)
         start = False
         obs, *_ = env.step(actions)
+        steps += 1
+    return steps
 
 
 def failure_path_j(env, policy: Policy, seed: int) -> float:

@@ -13,6 +13,7 @@ import argparse
 
 import numpy as np
 
+from cosearch.agents.evaluation import play_episode
 from cosearch.agents.heuristics import make_policy
 from cosearch.envs import object_search_v0
 from cosearch.limits import fixed_view_instance, optimal_allocation, relaxation_bound
@@ -40,13 +41,7 @@ def main() -> None:
             policy = make_policy(name, env)
             values = []
             for ep in range(args.episodes):
-                obs, _ = env.reset(seed=ep, options={"target": env.model.n})
-                policy.seed(ep)
-                start = True
-                while env.agents:
-                    acts, _ = policy.predict({a: obs[a] for a in env.agents}, episode_start=start)
-                    start = False
-                    obs, *_ = env.step(acts)
+                play_episode(env, policy, ep, {"target": env.model.n})
                 values.append(env.search.detection_probability)
             v = np.array(values)
             print(

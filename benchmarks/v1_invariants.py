@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 
 from cosearch import SearchModel, load_scenario
+from cosearch.agents.evaluation import play_episode
 from cosearch.agents.heuristics import make_policy
 from cosearch.envs import object_search_v1
 
@@ -17,14 +18,7 @@ def count(model: SearchModel, episodes: int) -> tuple[int, int, int, int, int]:
     policy = make_policy("greedy", env)
     decisions = future = counted = after = found = 0
     for ep in range(episodes):
-        obs, _ = env.reset(seed=ep)
-        policy.seed(ep)
-        start = True
-        while env.agents:
-            actions, _ = policy.predict({a: obs[a] for a in env.deciding}, episode_start=start)
-            start = False
-            obs, *_ = env.step(actions)
-            decisions += 1
+        decisions += play_episode(env, policy, ep)  # one decision per v1 step
         s = env.search
         future += s.future_decisions
         counted += len(s.log)
