@@ -39,6 +39,13 @@ def fresh_venv(path: Path, *requirements: str) -> Path:
     return py
 
 
+def run_outside(py: Path, code: str, cwd: Path) -> subprocess.CompletedProcess:
+    """Run ``code`` with the venv's python outside the repository (no PYTHONPATH), so only
+    the installed package can be imported."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    return subprocess.run([str(py), "-c", code], cwd=cwd, env=env, capture_output=True, text=True)
+
+
 @pytest.mark.slow
 def test_wheel_installs_and_imports_outside_repo(tmp_path, wheel):
     py = fresh_venv(tmp_path / "venv", str(wheel))
@@ -48,10 +55,8 @@ def test_wheel_installs_and_imports_outside_repo(tmp_path, wheel):
         "assert 'site-packages' in cosearch.__file__, cosearch.__file__;"
         "print(s.name, cosearch.SearchModel(cosearch.load_scenario('tiny')).n)"
     )
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    out = subprocess.run(
-        [str(py), "-c", code], cwd=tmp_path, env=env, check=True, capture_output=True, text=True
-    )
+    out = run_outside(py, code, tmp_path)
+    assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split() == ["office", "72"]
 
 
@@ -72,9 +77,6 @@ def test_the_pettingzoo_floor_runs_pettingzoos_tests(tmp_path, wheel):
         "t.seed_test(lambda: v1.env('tiny'), num_cycles=100);"
         "print(pettingzoo.__version__)"
     )
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    out = subprocess.run(
-        [str(py), "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True
-    )
+    out = run_outside(py, code, tmp_path)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split()[-1] == "1.24.3"
