@@ -100,11 +100,12 @@ def progress_bar(done: int, total: int, started: float) -> None:
 
 def ppo_spec(path: str, make_env, common: dict):
     """(factory, env kwargs) of a trained model; checks the file before any episode runs."""
-    from cosearch.agents.ppo import PPOPolicy, load_model, run_env_kwargs
+    from cosearch.agents.ppo import PPOPolicy, run_env_kwargs
 
-    load_model(path)  # a missing or corrupt file fails here, with a one-line message
     kwargs = run_env_kwargs(path) | common
-    PPOPolicy(make_env(**kwargs), path)  # env version and spaces must match
+    # loads the model (a missing or corrupt file is a one-line error here); the env version
+    # and spaces must match
+    PPOPolicy(make_env(**kwargs), path)
     return (lambda env: PPOPolicy(env, path)), kwargs
 
 
