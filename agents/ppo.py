@@ -401,12 +401,12 @@ def load_model(path: str | Path, env=None, config: TrainConfig | None = None):
             if "data" in names:  # plain JSON; its ":serialized:" entries are never decoded
                 value = json.loads(archive.read("data")).get("num_timesteps", 0)
                 steps = value if isinstance(value, int) and value >= 0 else 0
-        if env is None:
-            env = _config_vec_env(config)
         from cosearch import load_scenario
 
-        teammates = load_scenario(config.scenario).agents.count - 1
-        model = build_model(config, env, teammates)
+        scenario = load_scenario(config.scenario)
+        if env is None:
+            env = _config_vec_env(config, scenario)
+        model = build_model(config, env, scenario.agents.count - 1)
         model.set_parameters(params, exact_match=True, device="cpu")
     except Exception as exc:  # torch, zipfile and SB3 raise many kinds on a damaged archive
         raise ValueError(
@@ -416,14 +416,15 @@ def load_model(path: str | Path, env=None, config: TrainConfig | None = None):
     return model
 
 
-def _config_vec_env(config: TrainConfig):
-    """One env copy of a run's config behind its SB3 adapter: the model's spaces."""
+def _config_vec_env(config: TrainConfig, scenario=None):
+    """One env copy of a run's config behind its SB3 adapter: the model's spaces
+    (``scenario``: the config's, already loaded)."""
     from cosearch import SearchModel, load_scenario
     from cosearch.envs import env_module
 
     from .sb3_env import DecisionVecEnv, SharedParameterVecEnv
 
-    data = SearchModel(load_scenario(config.scenario))
+    data = SearchModel(scenario or load_scenario(config.scenario))
     make = env_module(config.env_version).parallel_env
     Vec = DecisionVecEnv if config.env_version == "v1" else SharedParameterVecEnv
     return Vec(lambda: make(data, **env_kwargs(config)), 1, config.seed)
