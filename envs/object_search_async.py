@@ -48,6 +48,8 @@ class ObjectSearchV1Env(ObjectSearchEnv):
     operation the agent knows the team already selected (its own, or a teammate's it heard
     of) is masked in ``action_mask`` (``"discrete"`` only) while repeats carry no
     information (``repeat_looks: none``, the default): the paper avoids repeated actions.
+    Once every reachable operation is a known repeat, the mask allows every look of the
+    valid moves again (the agent must act; a repeat only spends its time).
     An invalid move taken anyway is not an error: the agent stays and still looks.
 
     ## Observation space
@@ -287,7 +289,8 @@ class ObjectSearchV1Env(ObjectSearchEnv):
         return obs
 
     def _action_mask(self, i: int) -> np.ndarray:
-        """Valid moves, less the operations the agent knows the team already selected."""
+        """Valid moves, less the operations the agent knows the team already selected (all
+        looks of the valid moves again once every one of those is a known repeat)."""
         return self.search.allowed_actions(i).ravel()
 
     def _vector(self, i: int) -> np.ndarray:
