@@ -134,6 +134,8 @@ class EventSearch(SearchBase):
         nb = model.region.neighbours
         self._dests = np.where(nb >= 0, nb, n_vp)  # (V, moves): invalid -> the zero row
         self._valid = (nb >= 0)[:, :, None]
+        # (V, moves, looks) int8: every look of the valid moves, the mask without repeats
+        self._valid_looks = np.repeat(self._valid.astype(np.int8), det.n_looks, axis=2)
         self._m1 = m - 1
         self._range2 = None if comm.range is None else comm.range**2
         self._others = [[j for j in range(m) if j != i] for i in range(m)]
@@ -197,7 +199,7 @@ class EventSearch(SearchBase):
             fresh = self._fresh_from(agent, v)
             if np.count_nonzero(fresh):  # a third of .any()'s cost
                 return fresh
-        return np.repeat(self._valid[v].astype(np.int8), self._n_looks, axis=1)
+        return self._valid_looks[v].copy()
 
     def _fresh_from(self, agent: int, v: int) -> np.ndarray:
         # whole rows gathered: a memcpy each, not an element-wise fancy index
