@@ -550,3 +550,29 @@ def test_certain_detections_and_exhausted_operations_never_crash(tmp_path):
     # (exact=False: with p_out = 0 the failure path behind exact J is itself impossible)
     records, _ = evaluate(lambda **kw: env, {"greedy": POLICIES["greedy"]}, 50, 1, exact=False)
     assert sum(r.success for r in records["greedy"]) >= 45
+
+
+def test_v0_certain_detections_never_crash(tmp_path):
+    """The same scenario on the lockstep v0: the detecting look is checked before the team
+    belief takes it, so P[F] reaches exactly 1 and the area takes the look's whole mass."""
+    env = object_search_v0.parallel_env(_certain_detection_scenario(tmp_path))
+    rng = np.random.default_rng(0)
+    found = certain = 0
+    for ep in range(200):
+        obs, _ = env.reset(seed=ep)
+        ret = 0.0
+        while env.agents:
+            actions = {
+                a: int(rng.choice(np.flatnonzero(obs[a]["action_mask"]))) for a in env.agents
+            }
+            obs, rewards, _, _, infos = env.step(actions)
+            ret += next(iter(rewards.values()))  # shared by the live agents
+            for info in infos.values():
+                assert np.isfinite(info["p_detect"]) and 0.0 <= info["p_detect"] <= 1.0
+            assert np.isfinite(env.state()).all()
+        found += env.search.found_by is not None
+        certain += env.search.detection_probability == 1.0
+        # the anytime return is the normalised area under the P[F] curve
+        assert ret == pytest.approx(env.search.area, abs=1e-12)
+        assert 0.0 <= env.search.area <= 1.0
+    assert found >= 150 and certain > 0, (found, certain)

@@ -13,7 +13,12 @@ import numpy as np
 from cosearch import _kernels
 from cosearch._checks import as_belief, as_detection, check_cells
 
-__all__ = ["Belief", "bayes_update", "detection_probability"]
+__all__ = ["Belief", "CertainDetection", "bayes_update", "detection_probability"]
+
+
+class CertainDetection(ValueError):
+    """A Bayes update after a failure of a look that detects the target with certainty:
+    the failure is impossible (no mass is left to renormalise)."""
 
 
 def detection_probability(p: np.ndarray, b: np.ndarray) -> float:
@@ -150,8 +155,10 @@ class Belief:
     def _settle(self, removed: float) -> float:
         """The bookkeeping of an update that took ``removed`` off the weights: P(f)."""
         remaining = self._total - removed
-        if remaining <= 0.0:
-            raise ValueError("action detects the target with certainty; a failure is impossible")
+        if remaining <= 0.0:  # the weights are left as they were (see _kernels.update)
+            raise CertainDetection(
+                "action detects the target with certainty; a failure is impossible"
+            )
         p_f = removed / self._total
         self._total = remaining
         if remaining < self._RESCALE:
@@ -171,8 +178,8 @@ class Belief:
     def _rescale(self) -> None:
         # Recompute the total exactly too, so rounding in the running total cannot build up.
         total = float(self._w.sum())
-        if total <= 0.0:
-            raise ValueError("belief has no mass left; every cell was ruled out")
+        if total <= 0.0:  # the running total was positive by rounding alone
+            raise CertainDetection("belief has no mass left; every cell was ruled out")
         self._w /= total
         self._w[self._w < self._FLUSH] = 0.0
         self._log_scale += math.log(total)

@@ -17,7 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from cosearch.belief import Belief
+from cosearch.belief import Belief, CertainDetection
 from cosearch.cost import CameraState
 from cosearch.model import Episode, SearchModel
 from cosearch.team import ExaminationMaps, fuse_checked
@@ -230,12 +230,18 @@ class TeamSearch(SearchBase):
         """Draw priors, starts and the hidden target (``target`` fixes it: n = outside)."""
         self._reset_episode(rng, target)
         self._area_belief = self.team.copy()
+        self._certain = False  # a look detected the target with certainty (P[F] = 1)
         # (end, seq, cells, b, 1 - b) of executed operations not yet in the area
         self._pending: list[tuple] = []
         self._seq = 0
         self.exam.reset()
         # teammates' last broadcast positions; the starts are announced at reset
         self.broadcast_viewpoints = np.array(self.episode.starts, dtype=np.int64)
+
+    @property
+    def detection_probability(self) -> float:
+        """Team P[F] of all executed operations, formula (4)."""
+        return 1.0 if self._certain else 1.0 - self.team.mass
 
     def examined_by_team(self) -> np.ndarray:
         """How often each cell was in a broadcast EV(f) (all agents)."""
@@ -273,7 +279,15 @@ class TeamSearch(SearchBase):
                     hit = bool(rng.random() < b[k])
             idx, val, miss = table.update_args(look)  # the support: where beliefs have mass
             ev = table.ev_cells(look)
-            team.update(idx, val, miss)
+            if not self._certain:
+                try:
+                    team.update(idx, val, miss)
+                except CertainDetection:
+                    if not hit:
+                        raise
+                    # a certain detection: P[F] is 1 and the team belief, which has no
+                    # failure left to condition on, keeps its value before this look
+                    self._certain = True
             heapq.heappush(self._pending, (end, self._seq, idx, val, miss))
             self.log.append((end, idx, val))
             self._seq += 1
@@ -290,8 +304,9 @@ class TeamSearch(SearchBase):
             self.found_time, self.found_by = min(found)
             self.live[:] = False
         delta_area = self._commit(final=not self.live.any())
+        after = 0.0 if self._certain else team.mass
         return StepResult(
-            done, before - team.mass, delta_area, self.found_by, self.found_time, out_of_time
+            done, before - after, delta_area, self.found_by, self.found_time, out_of_time
         )
 
     def _commit(self, final: bool) -> float:
@@ -302,8 +317,14 @@ class TeamSearch(SearchBase):
         while pending and pending[0][0] <= horizon:
             end, _, idx, val, miss = heapq.heappop(pending)
             mass = belief.mass
-            # the mass removed is P(f) (of the normalised belief) times the mass before
-            gained += belief.update(idx, val, miss) * mass * (1.0 - end / budget)
+            try:
+                # the mass removed is P(f) (of the normalised belief) times the mass before
+                gained += belief.update(idx, val, miss) * mass * (1.0 - end / budget)
+            except CertainDetection:  # the detecting look took all the mass left
+                gained += mass * (1.0 - end / budget)
+                self.curve.append((end, 1.0))
+                pending.clear()  # nothing is left for later operations to remove
+                break
             self.curve.append((end, 1.0 - belief.mass))
         self.area += gained
         return gained
