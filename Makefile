@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 # CPU build on this machine's disk; installed only when torch is not importable yet.
 TORCH_SPEC ?= torch==2.13.0
 
-.PHONY: setup test run bench lint clean
+.PHONY: setup test run bench lint fuzz soak clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -38,6 +38,12 @@ bench: setup
 	$(PY) benchmarks/bench_env.py
 	$(PY) benchmarks/cold_start.py
 	$(PY) benchmarks/v1_invariants.py
+
+# The scenario mutation fuzz of the suite with more cases (the suite runs 300).
+FUZZ_EXAMPLES ?= 20000
+fuzz: setup
+	COSEARCH_FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) $(PY) -m pytest -q tests/test_hostile_input.py \
+		-k fuzz --hypothesis-show-statistics
 
 clean:
 	rm -rf $(VENV) build dist *.egg-info

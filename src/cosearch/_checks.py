@@ -13,10 +13,14 @@ BELIEF_TOL = 1e-9
 
 def as_finite(x: object, name: str, *, ndim: int | None = None) -> np.ndarray:
     """Return ``x`` as a float64 array, raising if it is not finite or has the wrong rank."""
+    raw = np.asarray(x)
+    # a cast to float64 would drop imaginary parts and parse strings, both silently
+    if raw.dtype.kind not in "biufO":
+        raise ValueError(f"{name} must hold real numbers, got dtype {raw.dtype}")
     try:
-        arr = np.asarray(x, dtype=np.float64)
+        arr = raw.astype(np.float64, copy=False)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be numeric, got {x!r}") from exc
+        raise ValueError(f"{name} must be numeric, got {type(x).__name__}") from exc
     if ndim is not None and arr.ndim != ndim:
         raise ValueError(f"{name} must be {ndim}-D, got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):

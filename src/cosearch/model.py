@@ -41,6 +41,11 @@ class SearchModel:
         recognizers = tuple(self._recognizer(scenario, r) for r in scenario.recognizers)
         self.surface_weights = dict(scenario.target.surface_weights)
         self.surface = surface_cells(self.region, self.surface_weights)
+        if not self.surface.any():
+            raise ScenarioError(
+                f"target.surface_weights {self.surface_weights} leave no cell where the target "
+                "can rest (the weighted floor or furniture tops are all covered or weighted 0)"
+            )
         # every distribution the model draws (truth, priors) lives on the resting cells, so
         # Bayes updates need only those cells of each detection row
         self.support = self.surface > 0

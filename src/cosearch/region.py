@@ -146,7 +146,8 @@ def build_region(spec: RegionSpec, robot: RobotSpec) -> Region:
     if not navigable.any():
         raise ScenarioError(
             f"region has no free floor for robot.clearance {robot.clearance!r} and "
-            f"camera_height {robot.camera_height!r}"
+            f"robot.camera_height {robot.camera_height!r} (see region.size, region.walls, "
+            "region.furniture)"
         )
     step = round(robot.viewpoint_spacing / cs)
     if step < 1:
@@ -160,7 +161,9 @@ def build_region(spec: RegionSpec, robot: RobotSpec) -> Region:
     viewpoints = cand[keep]
     if len(viewpoints) == 0:
         raise ScenarioError(
-            f"no viewpoint of spacing {robot.viewpoint_spacing!r} m lies on free floor"
+            f"no viewpoint of robot.viewpoint_spacing {robot.viewpoint_spacing!r} m lies on "
+            "the free floor of the region (see region.size, region.walls, region.furniture, "
+            "robot.clearance)"
         )
     lattice = (viewpoints - off) // step
     path = _floor_paths(navigable, viewpoints, cs)

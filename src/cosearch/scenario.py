@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import math
+import reprlib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import resources
@@ -18,11 +19,13 @@ from typing import Any
 import yaml
 
 __all__ = [
+    "LIMITS",
     "REPEAT_LOOKS",
     "AgentsSpec",
     "CameraSpec",
     "CommunicationSpec",
     "FurnitureSpec",
+    "Limits",
     "PriorSpec",
     "RecognizerSpec",
     "RegionSpec",
@@ -41,12 +44,59 @@ class ScenarioError(ValueError):
     """A scenario file or override is malformed; the message names the key and value."""
 
 
+@dataclass(frozen=True)
+class Limits:
+    """Bounds on what a scenario may ask for, checked before anything is allocated.
+
+    Each bound has at least 8x headroom over the shipped scenarios (``warehouse``: 115,200
+    cells, 185 viewpoints, 144 looks, 8 agents); together they keep a model's arrays within
+    a few GB. Pass a larger ``Limits`` to :func:`load_scenario` for bigger instances.
+    """
+
+    cells: int = 2_000_000  # n = nx ny nz
+    agent_cells: int = 20_000_000  # m n: every agent holds maps over all cells
+    viewpoints: int = 4_096  # lattice points (upper bound from the grid)
+    viewpoint_floor: int = 50_000_000  # viewpoints x floor cells: the shortest-path table
+    looks: int = 4_096  # pans x tilts x zooms x recognizers
+    look_cells: int = 50_000_000  # looks x n: the worst-case look table of one viewpoint
+    agents: int = 64
+    items: int = 10_000  # walls + furniture
+    item_cells: int = 200_000_000  # (walls + furniture) x n: the rasterisation work
+    doors: int = 1_000  # per wall
+    operations: int = 100_000  # budget / shortest operation time, per agent
+    table_points: int = 10_000_000  # entries of a recognizer's b0 table (.npz)
+    yaml_bytes: int = 1_048_576
+    yaml_depth: int = 32
+    yaml_nodes: int = 100_000  # counting every alias expansion
+
+
+LIMITS = Limits()
+
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxstring, _REPR.maxother, _REPR.maxlong = 2, 40, 40, 40
+_REPR.maxlist = _REPR.maxtuple = _REPR.maxdict = _REPR.maxset = 4
+
+
+def _preview(value: object, width: int = 120) -> str:
+    """A bounded repr: an error message never formats a huge or deeply shared value."""
+    try:
+        text = _REPR.repr(value)
+    except (ValueError, RecursionError):  # e.g. an int past Python's str digit limit
+        text = f"<{type(value).__name__}>"
+    return text if len(text) <= width else text[: width - 3] + "..."
+
+
+def _key_text(key: object) -> str:
+    """A mapping key as a message shows it: a string as is, anything else by its repr."""
+    return key[:60] if isinstance(key, str) else _preview(key, 60)
+
+
 class _Section:
     """Reads one mapping of a scenario, recording which keys were used."""
 
     def __init__(self, data: object, path: str) -> None:
         if not isinstance(data, Mapping):
-            raise ScenarioError(f"{path or 'scenario'} must be a mapping, got {data!r}")
+            raise ScenarioError(f"{path or 'scenario'} must be a mapping, got {_preview(data)}")
         self.data = dict(data)
         self.path = path
         self.used: set[str] = set()
@@ -74,50 +124,61 @@ class _Section:
     ) -> float:
         return _number(self.get(name, default), self.key(name), lo, hi, lo_open, hi_open)
 
-    def integer(self, name: str, default: Any = ..., *, lo: int | None = None) -> int:
+    def integer(
+        self, name: str, default: Any = ..., *, lo: int | None = None, hi: int | None = None
+    ) -> int:
         value = self.get(name, default)
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ScenarioError(f"{self.key(name)} must be an integer, got {value!r}")
+            raise ScenarioError(f"{self.key(name)} must be an integer, got {_preview(value)}")
         if lo is not None and value < lo:
-            raise ScenarioError(f"{self.key(name)} must be >= {lo}, got {value!r}")
+            raise ScenarioError(f"{self.key(name)} must be >= {lo}, got {_preview(value)}")
+        if hi is not None and value > hi:
+            raise ScenarioError(f"{self.key(name)} must be <= {hi}, got {_preview(value)}")
         return value
 
     def vector(self, name: str, size: int, default: Any = ..., **limits: Any) -> tuple:
         return _vector(self.get(name, default), self.key(name), size, **limits)
 
-    def items(self, name: str, default: Any = ...) -> list:
+    def items(self, name: str, default: Any = ..., *, most: int | None = None) -> list:
         value = self.get(name, default)
         if not isinstance(value, list):
-            raise ScenarioError(f"{self.key(name)} must be a list, got {value!r}")
+            raise ScenarioError(f"{self.key(name)} must be a list, got {_preview(value)}")
+        if most is not None and len(value) > most:
+            raise ScenarioError(
+                f"{self.key(name)} may list at most {most} entries, got {len(value)}"
+            )
         return value
 
     def section(self, name: str, default: Any = ...) -> _Section:
         return _Section(self.get(name, default), self.key(name))
 
     def done(self) -> None:
-        unknown = sorted(set(self.data) - self.used)
+        unknown = sorted(set(self.data) - self.used, key=str)
         if unknown:
             raise ScenarioError(
-                f"unknown key {self.key(unknown[0])!s} (allowed here: {sorted(self.used)})"
+                f"unknown key {self.key(_key_text(unknown[0]))} (allowed here: {sorted(self.used)})"
             )
 
 
 def _number(value, key, lo=None, hi=None, lo_open=False, hi_open=False) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ScenarioError(f"{key} must be a number, got {value!r}")
-    value = float(value)
+        raise ScenarioError(f"{key} must be a number, got {_preview(value)}")
+    try:
+        value = float(value)
+    except OverflowError:  # an int beyond the float range
+        value = math.inf
     if not math.isfinite(value):
-        raise ScenarioError(f"{key} must be finite, got {value!r}")
+        raise ScenarioError(f"{key} must be finite, got {_preview(value)}")
     if lo is not None and (value < lo or (lo_open and value == lo)):
-        raise ScenarioError(f"{key} must be {'>' if lo_open else '>='} {lo}, got {value!r}")
+        raise ScenarioError(f"{key} must be {'>' if lo_open else '>='} {lo}, got {_preview(value)}")
     if hi is not None and (value > hi or (hi_open and value == hi)):
-        raise ScenarioError(f"{key} must be {'<' if hi_open else '<='} {hi}, got {value!r}")
+        raise ScenarioError(f"{key} must be {'<' if hi_open else '<='} {hi}, got {_preview(value)}")
     return value
 
 
 def _vector(value, key, size, **limits) -> tuple:
     if not isinstance(value, list | tuple) or len(value) != size:
-        raise ScenarioError(f"{key} must be a list of {size} numbers, got {value!r}")
+        raise ScenarioError(f"{key} must be a list of {size} numbers, got {_preview(value)}")
     return tuple(_number(v, f"{key}[{i}]", **limits) for i, v in enumerate(value))
 
 
@@ -251,38 +312,42 @@ class Scenario:
     repeat_looks: str | None = None
 
     @classmethod
-    def from_dict(cls, data: Mapping, base_dir: str | Path = ".") -> Scenario:
-        """Validate a scenario mapping (as read from YAML)."""
+    def from_dict(
+        cls, data: Mapping, base_dir: str | Path = ".", *, limits: Limits = LIMITS
+    ) -> Scenario:
+        """Validate a scenario mapping (as read from YAML), within ``limits``."""
+        _check_tree(data, "scenario", limits)
         top = _Section(data, "")
         name = top.get("name", "scenario")
         if not isinstance(name, str):
-            raise ScenarioError(f"name must be a string, got {name!r}")
-        region = _region(top.section("region"))
+            raise ScenarioError(f"name must be a string, got {_preview(name)}")
+        region = _region(top.section("region"), limits)
         robot = _robot(top.section("robot"))
-        camera = _camera(top.section("camera"))
-        recognizers = _recognizers(top.items("recognizers"))
+        camera = _camera(top.section("camera"), limits)
+        recognizers = _recognizers(top.items("recognizers", most=limits.looks))
         target = _target(top.section("target"))
-        agents = _agents(top.section("agents"))
+        agents = _agents(top.section("agents"), limits)
         budget = top.number("budget", lo=0.0, lo_open=True)
         communication = _communication(top.section("communication", {}))
         repeat_looks = top.get("repeat_looks", None)
         if repeat_looks is not None and repeat_looks not in REPEAT_LOOKS:
             raise ScenarioError(
-                f"repeat_looks must be one of {list(REPEAT_LOOKS)}, got {repeat_looks!r}"
+                f"repeat_looks must be one of {list(REPEAT_LOOKS)}, got {_preview(repeat_looks)}"
             )
         top.done()
         kinds = {k for k, _ in target.surface_weights}
         for i, f in enumerate(region.furniture):
             if f.kind not in kinds:
                 raise ScenarioError(
-                    f"region.furniture[{i}].kind {f.kind!r} has no weight in "
-                    f"target.surface_weights {sorted(kinds)}"
+                    f"region.furniture[{i}].kind {_preview(f.kind)} has no weight in "
+                    f"target.surface_weights {_preview(sorted(kinds))}"
                 )
         if robot.camera_height >= region.size[2]:
             raise ScenarioError(
-                f"robot.camera_height {robot.camera_height!r} must be below the region "
-                f"height {region.size[2]!r}"
+                f"robot.camera_height {_preview(robot.camera_height)} must be below the region "
+                f"height {_preview(region.size[2])}"
             )
+        _check_sizes(region, robot, camera, recognizers, agents, budget, limits)
         return cls(
             name,
             region,
@@ -301,25 +366,33 @@ class Scenario:
         return Path(self.base_dir, rec.table) if rec.table else Path()
 
 
-def _region(s: _Section) -> RegionSpec:
+def _region(s: _Section, limits: Limits) -> RegionSpec:
     size = s.vector("size", 3, lo=0.0, lo_open=True)
     cell = s.number("cell_size", lo=0.0, lo_open=True)
     for i, axis in enumerate("xyz"):
         if size[i] < cell:
             raise ScenarioError(f"region.size[{i}] ({axis}) {size[i]!r} is below cell_size {cell}")
+    cells = math.prod(math.ceil(x / cell - 1e-9) for x in size)
+    if cells > limits.cells:
+        raise ScenarioError(
+            f"region.size {list(size)} at cell_size {cell} gives {cells:.3g} cells; "
+            f"at most {limits.cells:,} are allowed"
+        )
     walls = []
-    for i, raw in enumerate(s.items("walls", [])):
+    for i, raw in enumerate(s.items("walls", [], most=limits.items)):
         w = _Section(raw, s.key(f"walls[{i}]"))
         start = w.vector("start", 2)
         end = w.vector("end", 2)
         if start[0] != end[0] and start[1] != end[1]:
-            raise ScenarioError(f"{w.path} must be axis-aligned, got start={start} end={end}")
+            raise ScenarioError(
+                f"{w.path} must be axis-aligned, got start={list(start)} end={list(end)}"
+            )
         length = abs(end[0] - start[0]) + abs(end[1] - start[1])
         doors = []
-        for j, d in enumerate(w.items("doors", [])):
+        for j, d in enumerate(w.items("doors", [], most=limits.doors)):
             a, b = _vector(d, w.key(f"doors[{j}]"), 2, lo=0.0, hi=length)
             if b <= a:
-                raise ScenarioError(f"{w.key(f'doors[{j}]')} must have a < b, got {d!r}")
+                raise ScenarioError(f"{w.key(f'doors[{j}]')} must have a < b, got {_preview(d)}")
             doors.append((a, b))
         walls.append(
             WallSpec(
@@ -332,11 +405,11 @@ def _region(s: _Section) -> RegionSpec:
         )
         w.done()
     furniture = []
-    for i, raw in enumerate(s.items("furniture", [])):
+    for i, raw in enumerate(s.items("furniture", [], most=limits.items)):
         f = _Section(raw, s.key(f"furniture[{i}]"))
         kind = f.get("kind")
         if not isinstance(kind, str):
-            raise ScenarioError(f"{f.key('kind')} must be a string, got {kind!r}")
+            raise ScenarioError(f"{f.key('kind')} must be a string, got {_preview(kind)}")
         lo = f.vector("min", 3, lo=0.0)
         hi = f.vector("max", 3, lo=0.0)
         if any(b <= a for a, b in zip(lo, hi, strict=True)):
@@ -358,9 +431,9 @@ def _robot(s: _Section) -> RobotSpec:
     return spec
 
 
-def _camera(s: _Section) -> CameraSpec:
+def _camera(s: _Section, limits: Limits) -> CameraSpec:
     def angles(name: str, lo: float, hi: float) -> tuple[float, ...]:
-        values = s.items(name)
+        values = s.items(name, most=limits.looks)
         if not values:
             raise ScenarioError(f"{s.key(name)} must not be empty")
         return tuple(
@@ -369,17 +442,23 @@ def _camera(s: _Section) -> CameraSpec:
 
     def zoom(value, key) -> tuple[float, float]:
         if not isinstance(value, list | tuple) or len(value) != 2:
-            raise ScenarioError(f"{key} must be [width_deg, height_deg], got {value!r}")
+            raise ScenarioError(f"{key} must be [width_deg, height_deg], got {_preview(value)}")
         return tuple(_angle_deg(v, f"{key}[{i}]", lo=0.0, hi=180.0) for i, v in enumerate(value))
 
     pans_value = s.get("pans_deg")
     if isinstance(pans_value, int) and not isinstance(pans_value, bool):
-        if pans_value < 1:
-            raise ScenarioError(f"{s.key('pans_deg')} must be >= 1 when a count, got {pans_value}")
+        if not 1 <= pans_value <= limits.looks:
+            raise ScenarioError(
+                f"{s.key('pans_deg')} must lie in [1, {limits.looks}] when a count, "
+                f"got {_preview(pans_value)}"
+            )
         pans = tuple(2 * math.pi * i / pans_value for i in range(pans_value))
     else:
         pans = angles("pans_deg", -360.0, 360.0)
-    zooms = tuple(zoom(v, f"{s.key('zooms_deg')}[{i}]") for i, v in enumerate(s.items("zooms_deg")))
+    zooms = tuple(
+        zoom(v, f"{s.key('zooms_deg')}[{i}]")
+        for i, v in enumerate(s.items("zooms_deg", most=limits.looks))
+    )
     if not zooms:
         raise ScenarioError(f"{s.key('zooms_deg')} must not be empty")
     spec = CameraSpec(
@@ -405,7 +484,7 @@ def _recognizers(items: list) -> tuple[RecognizerSpec, ...]:
         s = _Section(raw, f"recognizers[{i}]")
         name = s.get("name")
         if not isinstance(name, str):
-            raise ScenarioError(f"{s.key('name')} must be a string, got {name!r}")
+            raise ScenarioError(f"{s.key('name')} must be a string, got {_preview(name)}")
         time = s.number("time", lo=0.0)
         frac = s.number("effective_fraction", 0.5, lo=0.0, hi=1.0, lo_open=True)
         d = s.section("detection")
@@ -414,7 +493,9 @@ def _recognizers(items: list) -> tuple[RecognizerSpec, ...]:
             near = d.number("near", lo=0.0)
             far = d.number("far", lo=0.0, lo_open=True)
             if far <= near:
-                raise ScenarioError(f"{d.key('far')} {far!r} must exceed near {near!r}")
+                raise ScenarioError(
+                    f"{d.key('far')} {_preview(far)} must exceed near {_preview(near)}"
+                )
             rec = RecognizerSpec(
                 name,
                 time,
@@ -428,16 +509,18 @@ def _recognizers(items: list) -> tuple[RecognizerSpec, ...]:
         elif kind == "table":
             table = d.get("file")
             if not isinstance(table, str):
-                raise ScenarioError(f"{d.key('file')} must be a path string, got {table!r}")
+                raise ScenarioError(f"{d.key('file')} must be a path string, got {_preview(table)}")
             rec = RecognizerSpec(name, time, frac, kind, table=table)
         else:
-            raise ScenarioError(f"{d.key('kind')} must be 'analytic' or 'table', got {kind!r}")
+            raise ScenarioError(
+                f"{d.key('kind')} must be 'analytic' or 'table', got {_preview(kind)}"
+            )
         d.done()
         s.done()
         out.append(rec)
     names = [r.name for r in out]
     if len(set(names)) != len(names):
-        raise ScenarioError(f"recognizers names must be unique, got {names}")
+        raise ScenarioError(f"recognizers names must be unique, got {_preview(names)}")
     return tuple(out)
 
 
@@ -449,7 +532,9 @@ def _target(s: _Section) -> TargetSpec:
     if "floor" not in dict(pairs):
         raise ScenarioError(f"{weights.path} must give a weight for 'floor'")
     if sum(v for _, v in pairs) <= 0:
-        raise ScenarioError(f"{weights.path} must have a positive weight somewhere, got {pairs}")
+        raise ScenarioError(
+            f"{weights.path} must have a positive weight somewhere, got {_preview(pairs)}"
+        )
     s.done()
     return TargetSpec(p_out, pairs)
 
@@ -465,8 +550,8 @@ def _communication(s: _Section) -> CommunicationSpec:
     return spec
 
 
-def _agents(s: _Section) -> AgentsSpec:
-    count = s.integer("count", lo=1)
+def _agents(s: _Section, limits: Limits) -> AgentsSpec:
+    count = s.integer("count", lo=1, hi=limits.agents)
     raw = s.get("priors", {"reliability": 1.0, "p_out": 0.5})
     items = raw if isinstance(raw, list) else [raw] * count
     if len(items) != count:
@@ -488,25 +573,151 @@ def _agents(s: _Section) -> AgentsSpec:
         if not isinstance(starts_raw, list) or len(starts_raw) != count:
             raise ScenarioError(
                 f"{s.key('starts')} must be 'random' or {count} [x, y] positions, "
-                f"got {starts_raw!r}"
+                f"got {_preview(starts_raw)}"
             )
         starts = tuple(_vector(v, s.key(f"starts[{i}]"), 2) for i, v in enumerate(starts_raw))
     s.done()
     return AgentsSpec(count, tuple(priors), starts)
 
 
-def _read_yaml(path: Path) -> dict:
+def _check_sizes(region, robot, camera, recognizers, agents, budget, limits: Limits) -> None:
+    """The sizes the model will allocate, from the spec alone (nothing is built yet)."""
+    nx, ny, nz = (math.ceil(x / region.cell_size - 1e-9) for x in region.size)
+    n = nx * ny * nz
+    step = max(1, round(robot.viewpoint_spacing / region.cell_size))
+    viewpoints = math.ceil(nx / step) * math.ceil(ny / step)  # lattice points on the grid
+    looks = len(camera.pans) * len(camera.tilts) * len(camera.zooms) * len(recognizers)
+    shortest = camera.picture_time + camera.update_time + min(r.time for r in recognizers)
+    walls, furniture = len(region.walls), len(region.furniture)
+    grid = "region.size / region.cell_size"
+    checks = (
+        (agents.count * n, "agent_cells", f"agents.count {agents.count} x {n:,} cells ({grid})"),
+        (viewpoints, "viewpoints", f"viewpoints ({grid} / robot.viewpoint_spacing)"),
+        (
+            viewpoints * nx * ny,
+            "viewpoint_floor",
+            f"viewpoints x floor cells ({grid}, robot.viewpoint_spacing)",
+        ),
+        (looks, "looks", "looks (camera.pans_deg x tilts_deg x zooms_deg x recognizers)"),
+        (
+            looks * n,
+            "look_cells",
+            f"looks x cells (camera.pans_deg x tilts_deg x zooms_deg x recognizers; {grid})",
+        ),
+        (walls + furniture, "items", "region.walls + region.furniture"),
+        (
+            (walls + furniture) * n,
+            "item_cells",
+            f"(region.walls + region.furniture) x cells ({grid})",
+        ),
+    )
+    for value, field, what in checks:
+        most = getattr(limits, field)
+        if value > most:
+            raise ScenarioError(
+                f"the scenario asks for {value:,} {what}; at most {most:,} (Limits.{field})"
+            )
+    if shortest <= 0.0:
+        raise ScenarioError(
+            "camera.picture_time + camera.update_time + the fastest recognizers[].time must "
+            "be > 0: an operation that takes no time never ends an episode"
+        )
+    if budget / shortest > limits.operations:
+        raise ScenarioError(
+            f"budget {budget!r} allows {budget / shortest:,.0f} operations per agent (shortest: "
+            f"camera.picture_time + update_time + recognizers[].time = {shortest:.3g} s); at "
+            f"most {limits.operations:,} (Limits.operations)"
+        )
+
+
+def _check_tree(data: object, where: str, limits: Limits) -> None:
+    """Nesting depth and node count of a parsed mapping, counting each alias expansion
+    (YAML anchors share one object; a validator or message would walk every copy).
+    Depth-first with one iterator per level: O(depth) memory, O(yaml_nodes) time."""
+    nodes = 0
+    stack: list[tuple[Any, object]] = [(iter([("", data)]), "")]
+    while stack:
+        try:
+            key, value = next(stack[-1][0])
+        except StopIteration:
+            stack.pop()
+            continue
+        nodes += 1
+        if nodes > limits.yaml_nodes or len(stack) > limits.yaml_depth:
+            path = "".join(
+                f"[{k}]" if isinstance(k, int) else f".{_key_text(k)}"
+                for k in [*(k for _, k in stack[1:]), key]
+            ).lstrip(".")
+            if nodes > limits.yaml_nodes:
+                raise ScenarioError(
+                    f"{where}: {path or 'the top level'} makes it hold more than "
+                    f"{limits.yaml_nodes:,} values (aliases expanded)"
+                )
+            raise ScenarioError(f"{where}: {path} nests deeper than {limits.yaml_depth} levels")
+        if isinstance(value, Mapping):
+            nodes += len(value)  # the keys
+            stack.append((iter(value.items()), key))
+        elif isinstance(value, list | tuple):
+            stack.append((iter(enumerate(value)), key))
+
+
+class _BoundedLoader(yaml.SafeLoader):
+    """SafeLoader that refuses deep nesting while composing (it recurses per level)."""
+
+    max_depth = LIMITS.yaml_depth
+
+    def compose_node(self, parent, index):  # noqa: ANN001, ANN201 - PyYAML's signature
+        self._depth = getattr(self, "_depth", 0) + 1
+        try:
+            if self._depth > self.max_depth:
+                mark = self.peek_event().start_mark
+                raise ScenarioError(
+                    f"line {mark.line + 1}: nests deeper than {self.max_depth} levels"
+                )
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def construct_yaml_int(self, node):  # noqa: ANN001, ANN201 - PyYAML's signature
+        try:
+            return super().construct_yaml_int(node)
+        except ValueError:  # more digits than Python converts
+            raise ScenarioError(
+                f"line {node.start_mark.line + 1}: an integer of {len(node.value):,} digits"
+            ) from None
+
+
+_BoundedLoader.add_constructor("tag:yaml.org,2002:int", _BoundedLoader.construct_yaml_int)
+
+
+def _read_yaml(path: Path, limits: Limits = LIMITS) -> dict:
     try:
-        text = path.read_text()
+        with path.open("rb") as f:
+            raw = f.read(limits.yaml_bytes + 1)
     except OSError as exc:
         raise ScenarioError(f"cannot read scenario file {path}: {exc.strerror}") from None
+    if len(raw) > limits.yaml_bytes:
+        raise ScenarioError(f"scenario file {path} is larger than {limits.yaml_bytes:,} bytes")
     try:
-        data = yaml.safe_load(text)
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(
+            f"scenario file {path} is not UTF-8 text (byte {exc.start} is "
+            f"{raw[exc.start : exc.start + 1]!r})"
+        ) from None
+    loader = _BoundedLoader(text)
+    loader.max_depth = limits.yaml_depth
+    try:
+        data = loader.get_single_data()
+    except ScenarioError as exc:
+        raise ScenarioError(f"scenario file {path}: {exc}") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"{path}:{mark.line + 1}" if mark is not None else str(path)
         problem = getattr(exc, "problem", None) or str(exc)
         raise ScenarioError(f"YAML error in {where}: {problem}") from None
+    finally:
+        loader.dispose()
     if not isinstance(data, dict):
         raise ScenarioError(f"scenario file {path} must hold a mapping, got {type(data).__name__}")
     return data
@@ -532,19 +743,23 @@ def merge_mappings(base: Mapping, overrides: Mapping) -> dict:
     return out
 
 
-def load_scenario(scenario: str | Path = "office", **overrides: Any) -> Scenario:
+def load_scenario(
+    scenario: str | Path = "office", *, limits: Limits = LIMITS, **overrides: Any
+) -> Scenario:
     """Load a shipped scenario by name, or a YAML file by path, then apply ``overrides``.
 
     Overrides are merged into the file's mapping (nested mappings merge key by key) and
-    validated with it, so an unknown override key is an error naming it.
+    validated with it, so an unknown override key is an error naming it. ``limits`` bounds
+    the file and the model it describes (:class:`Limits`).
     """
     path = Path(scenario)
     if path.suffix not in (".yaml", ".yml"):
         path = _configs_dir() / f"{scenario}.yaml"
         if not path.is_file():
             raise ScenarioError(
-                f"unknown scenario {str(scenario)!r}: not a shipped name {scenario_names()} "
-                "and not a .yaml path"
+                f"unknown scenario {_preview(str(scenario))}: not a shipped name "
+                f"{scenario_names()} and not a .yaml path"
             )
-    data = merge_mappings(_read_yaml(path), overrides)
-    return Scenario.from_dict(data, base_dir=path.parent)
+    _check_tree(overrides, "scenario overrides", limits)
+    data = merge_mappings(_read_yaml(path, limits), overrides)
+    return Scenario.from_dict(data, base_dir=path.parent, limits=limits)

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import hashlib
 import math
+import zipfile
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
@@ -16,6 +18,7 @@ import numpy as np
 from scipy.interpolate import RegularGridInterpolator
 
 from cosearch._checks import as_finite, as_nonnegative
+from cosearch.scenario import LIMITS
 
 __all__ = [
     "AnalyticDetection",
@@ -159,22 +162,53 @@ class TableDetection:
         self.fingerprint = f"TableDetection({b0.shape}, {digest.hexdigest()})"
 
     @classmethod
-    def load(cls, path: str | Path) -> TableDetection:
+    def load(cls, path: str | Path, max_points: int = LIMITS.table_points) -> TableDetection:
+        """Read a table .npz. Each array's declared shape and dtype are checked before its
+        data is read (at most ``max_points`` entries, real numbers); nothing is unpickled."""
         path = Path(path)
+        if not path.is_file():
+            raise ValueError(f"detection table {path} does not exist")
         try:
-            with np.load(path) as data:
-                arrays = {k: data[k] for k in ("theta", "delta", "l", "b0")}
-        except FileNotFoundError:
-            raise ValueError(f"detection table {path} does not exist") from None
-        except KeyError as exc:
-            raise ValueError(f"detection table {path} lacks array {exc}") from None
-        except (OSError, ValueError) as exc:
+            with zipfile.ZipFile(path) as archive:
+                arrays = {k: _read_member(archive, k, max_points) for k in _TABLE_ARRAYS}
+        except (zipfile.BadZipFile, EOFError, OSError, zlib.error) as exc:
             raise ValueError(f"detection table {path} is not a readable .npz: {exc}") from None
+        except ValueError as exc:
+            raise ValueError(f"detection table {path}: {exc}") from None
         return cls(**arrays)
 
     def __call__(self, theta0: np.ndarray, delta0: np.ndarray, l0: np.ndarray) -> np.ndarray:
         pts = np.stack(np.broadcast_arrays(theta0, delta0, l0), axis=-1)
         return self._interp(pts)
+
+
+_TABLE_ARRAYS = ("theta", "delta", "l", "b0")
+
+
+def _read_member(archive: zipfile.ZipFile, name: str, max_points: int) -> np.ndarray:
+    """One .npy member of an .npz, its header checked before the data is read."""
+    try:
+        info = archive.getinfo(f"{name}.npy")
+    except KeyError:
+        raise ValueError(f"lacks array {name!r} (it has {archive.namelist()[:8]})") from None
+    with archive.open(info) as f:
+        version = np.lib.format.read_magic(f)
+        if version == (1, 0):
+            shape, fortran, dtype = np.lib.format.read_array_header_1_0(f)
+        else:
+            shape, fortran, dtype = np.lib.format.read_array_header_2_0(f)
+        if dtype.kind not in "fiu" or dtype.hasobject:
+            raise ValueError(f"array {name!r} must hold real numbers, got dtype {dtype}")
+        size = math.prod(shape)
+        if size > max_points:
+            raise ValueError(
+                f"array {name!r} declares shape {shape}: {size:,} entries, at most {max_points:,}"
+            )
+        # one byte more than declared: reading to the end makes zipfile check the CRC
+        data = f.read(size * dtype.itemsize + 1)
+        if len(data) != size * dtype.itemsize:
+            raise ValueError(f"array {name!r} does not hold the {size:,} entries it declares")
+    return np.frombuffer(data, dtype).reshape(shape, order="F" if fortran else "C")
 
 
 def camera_basis(pan: float, tilt: float) -> np.ndarray:
