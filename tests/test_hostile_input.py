@@ -288,3 +288,106 @@ def test_fuzzed_scenarios_are_valid_or_name_a_key(case):
         action = int(rng.choice(np.flatnonzero(obs[agent]["action_mask"])))
         obs, _, _, _, infos = env.step({agent: action})
         assert np.isfinite(infos[agent]["p_detect"])
+
+
+# -- checked public hot paths ----------------------------------------------------------------
+
+
+def _small_belief():
+    from cosearch.belief import Belief
+
+    return Belief(np.array([0.2, 0.3, 0.1, 0.4]))  # 3 cells and c_out
+
+
+@pytest.mark.parametrize(
+    ("idx", "vals", "miss", "match"),
+    [
+        ([3], [0.5], None, r"idx must lie in \[0, 3\), got values in \[3, 3\]"),  # c_out's slot
+        ([10**6], [0.5], None, r"idx must lie in \[0, 3\)"),  # numba wrote out of bounds
+        ([-1], [0.5], None, r"idx must lie in \[0, 3\)"),  # numpy wrapped to c_out
+        ([0.0], [0.5], None, r"idx must be a 1-D integer array"),
+        ([[0]], [[0.5]], None, r"idx must be a 1-D integer array"),
+        ([1, 1], [0.5, 0.5], None, r"idx must hold distinct"),
+        ([0], [np.nan], None, r"vals must be finite"),
+        ([0], [1.5], None, r"vals must lie in \[0, 1\]"),
+        ([0], [-0.1], None, r"vals must lie in \[0, 1\]"),
+        ([0, 1], [0.5], None, r"vals must have the shape of idx"),
+        ([0], [0.5], [0.4], r"miss must equal 1 - vals"),
+        ([0], [0.5 + 0j], None, r"vals must hold real numbers"),
+    ],
+)
+def test_belief_update_checks_its_arguments(idx, vals, miss, match):
+    belief = _small_belief()
+    before = belief.probabilities()
+    with pytest.raises(ValueError, match=match):
+        belief.update(np.array(idx), np.array(vals), None if miss is None else np.array(miss))
+    np.testing.assert_array_equal(belief.probabilities(), before)  # nothing was written
+    if miss is None:  # P(f) reads the same arguments
+        with pytest.raises(ValueError, match=match):
+            belief.detection_probability(np.array(idx), np.array(vals))
+
+
+def test_belief_update_still_updates_after_the_checks():
+    belief = _small_belief()
+    assert belief.update(np.array([2, 0]), np.array([0.5, 0.25])) == pytest.approx(0.1)
+    np.testing.assert_allclose(belief.probabilities(), [0.15, 0.3, 0.05, 0.4] / np.float64(0.9))
+
+
+def test_examination_maps_check_indices():
+    from cosearch.team import DeliveredExamination, ExaminationMaps
+
+    exam = ExaminationMaps(3, 5)
+    for args, match in (
+        ((0, np.array([5])), r"ev_cells must lie in \[0, 5\)"),
+        ((0, np.array([-1])), r"ev_cells must lie in \[0, 5\)"),
+        ((0, np.array([1, 1])), r"ev_cells must hold distinct"),
+        ((3, np.array([1])), r"sender must lie in \[0, 3\)"),
+        ((-1, np.array([1])), r"sender must lie in \[0, 3\)"),
+        ((True, np.array([1])), r"sender must be an integer"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            exam.receive(*args)
+    assert not exam.counts.any() and not exam.total.any()
+    assert exam.receive(1, np.array([0, 4])) == 0
+    with pytest.raises(ValueError, match=r"cells must lie in \[0, 5\)"):
+        exam.others_at(0, np.array([-1]))
+    with pytest.raises(ValueError, match=r"agent must lie in \[0, 3\)"):
+        exam.others(-1)
+    with pytest.raises(ValueError, match=r"other must lie"):
+        exam.of(0, 3)
+    np.testing.assert_array_equal(exam.others_at(0, np.array([4, 1])), [1, 0])
+    delivered = DeliveredExamination(3, 5)
+    with pytest.raises(ValueError, match=r"receivers must lie in \[0, 3\)"):
+        delivered.deliver([0, 3], np.array([1]))
+    with pytest.raises(ValueError, match=r"ev_cells must lie"):
+        delivered.deliver([0], np.array([7]))
+    assert not delivered.counts.any()
+
+
+def test_search_steps_refuse_out_of_range_operations():
+    from cosearch.events import EventSearch
+    from cosearch.search import TeamSearch
+
+    model = SearchModel(load_scenario("tiny"))
+    team = TeamSearch(model)
+    team.reset(np.random.default_rng(0))
+    L = model.detection.n_looks
+    for ops, match in (
+        ({0: (-1, -1)}, r"move of agent 0 must lie in \[0, 9\)"),  # wrapped to (8, L - 1)
+        ({0: (0, L)}, rf"look of agent 0 must lie in \[0, {L}\)"),
+        ({0: (1.5, 0)}, r"move of agent 0 must be an integer"),
+        ({5: (0, 0)}, r"agent must lie in \[0, 2\)"),
+        ({-1: (0, 0)}, r"agent must lie in \[0, 2\)"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            team.step(ops, np.random.default_rng(0))
+    assert not team.log and (team.clocks == 0).all()
+    event = EventSearch(model)
+    event.reset(np.random.default_rng(0))
+    for move, look in ((-1, 0), (0, -1), (0, 1.5), (9, 0)):
+        with pytest.raises(ValueError, match=r"\(move, look\) must be integers"):
+            event.decide(move, look, np.random.default_rng(0))
+    with pytest.raises(ValueError, match=r"start must lie"):
+        model.cost.travel_time(-1, 0)
+    with pytest.raises(ValueError, match=r"look must lie"):
+        model.detection.look_components(-1)

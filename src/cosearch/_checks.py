@@ -61,3 +61,32 @@ def check_cells(p: np.ndarray, b: np.ndarray, p_name: str = "p", b_name: str = "
             f"{b_name} must have n = {p.shape[0] - 1} columns (len({p_name}) - 1), "
             f"got shape {b.shape}"
         )
+
+
+def as_indices(x: object, size: int, name: str, *, distinct: bool = False) -> np.ndarray:
+    """A 1-D integer index array with every entry in [0, size) (numpy would wrap a negative
+    index silently, a numba kernel would write out of bounds); O(len(x))."""
+    arr = np.asarray(x)
+    if arr.size == 0 and arr.ndim == 1:
+        return arr.astype(np.intp)
+    if arr.ndim != 1 or arr.dtype.kind not in "iu":
+        raise ValueError(
+            f"{name} must be a 1-D integer array, got dtype {arr.dtype} and shape {arr.shape}"
+        )
+    lo, hi = int(arr.min()), int(arr.max())
+    if lo < 0 or hi >= size:
+        raise ValueError(f"{name} must lie in [0, {size}), got values in [{lo}, {hi}]")
+    # rows are sorted in practice: the O(k) test first, the sort only when it fails
+    if distinct and arr.size > 1 and not np.all(arr[1:] > arr[:-1]):
+        if np.unique(arr).size != arr.size:
+            raise ValueError(f"{name} must hold distinct indices")
+    return arr
+
+
+def as_index(x: object, size: int, name: str) -> int:
+    """One integer index in [0, size) (a bool or a float is refused, not truncated)."""
+    if isinstance(x, bool | np.bool_) or not isinstance(x, int | np.integer):
+        raise ValueError(f"{name} must be an integer, got {x!r} of type {type(x).__name__}")
+    if not 0 <= x < size:
+        raise ValueError(f"{name} must lie in [0, {size}), got {x!r}")
+    return int(x)

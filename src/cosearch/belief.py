@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from cosearch import _kernels
-from cosearch._checks import as_belief, as_detection, check_cells
+from cosearch._checks import as_belief, as_detection, as_indices, check_cells
 
 __all__ = ["Belief", "CertainDetection", "bayes_update", "detection_probability"]
 
@@ -132,6 +132,7 @@ class Belief:
     def detection_probability(self, idx: np.ndarray, vals: np.ndarray) -> float:
         """P(f) of a sparse detection vector (weight positions ``idx`` with values ``vals``:
         cells, or positions in ``cells`` for a belief over a support), eq (1)."""
+        idx, vals = self._checked(idx, vals)
         return float(self._w[idx] @ vals) / self._total
 
     def score(self, matrix) -> np.ndarray:
@@ -143,14 +144,30 @@ class Belief:
     def update(self, idx: np.ndarray, vals: np.ndarray, miss: np.ndarray | None = None) -> float:
         """Bayes update after the action (idx, vals) failed; returns its P(f) before the update.
 
-        ``miss`` = 1 - vals may be passed precomputed (the detection cache keeps it).
-        ``idx`` must hold distinct weight positions (as every detection row does): cells,
-        or positions in ``cells`` for a belief over a support.
+        ``idx`` holds distinct weight positions (as every detection row does): cells, or
+        positions in ``cells`` for a belief over a support; ``vals`` in [0, 1]. ``miss`` =
+        1 - vals may be passed precomputed (the detection cache keeps it). Checked at
+        O(len(idx)); raises :class:`CertainDetection` if the action cannot fail.
         """
-        removed = _kernels.update(
-            self._w, idx, vals, 1.0 - vals if miss is None else miss, self._total
-        )
-        return self._settle(removed)
+        idx, vals = self._checked(idx, vals)
+        if miss is None:
+            miss = 1.0 - vals
+        else:
+            miss = as_detection(miss, "miss")
+            if miss.shape != vals.shape or np.any(np.abs(miss - (1.0 - vals)) > 1e-12):
+                raise ValueError("miss must equal 1 - vals, entry by entry")
+        return self._update(idx, vals, miss)
+
+    def _checked(self, idx: object, vals: object) -> tuple[np.ndarray, np.ndarray]:
+        idx = as_indices(idx, self._w.size - 1, "idx", distinct=True)
+        vals = as_detection(vals, "vals")
+        if vals.shape != idx.shape:
+            raise ValueError(f"vals must have the shape of idx {idx.shape}, got {vals.shape}")
+        return idx, vals
+
+    def _update(self, idx: np.ndarray, vals: np.ndarray, miss: np.ndarray) -> float:
+        """:meth:`update` without the checks, for the rows of a look table."""
+        return self._settle(_kernels.update(self._w, idx, vals, miss, self._total))
 
     def _settle(self, removed: float) -> float:
         """The bookkeeping of an update that took ``removed`` off the weights: P(f)."""
@@ -166,10 +183,10 @@ class Belief:
         return p_f
 
     @staticmethod
-    def update_three(
+    def _update_three(
         beliefs: tuple[Belief, Belief, Belief], idx: np.ndarray, vals: np.ndarray, miss: np.ndarray
     ) -> tuple[float, float, float]:
-        """:meth:`update` of three beliefs over the same cells (or support) by one failed
+        """:meth:`_update` of three beliefs over the same cells (or support) by one failed
         action, in one compiled call; returns the three P(f)."""
         a, b, c = beliefs
         removed = _kernels.update3(a._w, b._w, c._w, idx, vals, miss, a._total, b._total, c._total)

@@ -7,6 +7,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from cosearch._checks import as_index
 from cosearch.detection import DetectionModel
 from cosearch.scenario import CameraSpec
 
@@ -50,7 +51,9 @@ class CostModel:
         self._path = (detection.region.path_length / speed).tolist()
 
     def travel_time(self, start: int, end: int) -> float:
-        return self._path[start][end]
+        """Seconds along the shortest free path between two viewpoints (inf: unreachable)."""
+        n = len(self._path)
+        return self._path[as_index(start, n, "start")][as_index(end, n, "end")]
 
     def look_times(self, state: CameraState) -> np.ndarray:
         """Time of every look (flat look index) from ``state``, travel excluded."""
@@ -68,7 +71,7 @@ class CostModel:
         pan, tilt, zoom, rec = self.detection.look_components(look)
         pan_t, tilt_t, zoom_t, rec_t = self._lists
         return (
-            self._path[state.viewpoint][viewpoint]
+            self._path[state.viewpoint][as_index(viewpoint, len(self._path), "viewpoint")]
             + pan_t[state.pan][pan]
             + tilt_t[state.tilt][tilt]
             + zoom_t[state.zoom][zoom]

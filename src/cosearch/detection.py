@@ -19,6 +19,7 @@ import numpy as np
 from scipy import sparse
 
 from cosearch import _kernels, table_cache
+from cosearch._checks import as_index
 from cosearch.region import Region
 from cosearch.sensing import StandardDetection, camera_basis, zoom_transform_tan
 
@@ -219,11 +220,12 @@ class DetectionModel:
 
     def look_components(self, look: int) -> tuple[int, int, int, int]:
         """(pan, tilt, zoom, recognizer) indices of a look."""
-        return self._parts[look]
+        return self._parts[as_index(look, len(self._parts), "look")]
 
     def visible_from(self, viewpoint: int) -> tuple[np.ndarray, np.ndarray]:
         """Free cells within sensing distance and unoccluded from the viewpoint's camera:
         (flat indices, offsets from the camera centre (k, 3))."""
+        as_index(viewpoint, len(self.region.viewpoints), "viewpoint")
         origin = self.region.camera_position(viewpoint)
         offsets = self._centres[self._free] - origin
         near = np.einsum("ij,ij->i", offsets, offsets) <= self.max_distance**2
@@ -253,7 +255,8 @@ class DetectionModel:
                         tx[sel], ty[sel], z[sel], tw, th, tw0, th0
                     )
                     for rec in self.recognizers:
-                        b = rec.b0(theta0, delta0, l0)
+                        # interpolation can overshoot 1 by an ulp; a probability cannot
+                        b = np.minimum(rec.b0(theta0, delta0, l0), 1.0)
                         keep = b > 0.0
                         idx, val = cells[sel[keep]], b[keep]
                         b_rows.append((idx, val))
@@ -269,6 +272,7 @@ class DetectionModel:
         region = self.region
         cameras = np.array([region.camera_position(v) for v in range(len(region.viewpoints))])
         parts = [
+            _TABLE_FORMAT,
             region.solid,
             region.cell_size,
             cameras,
@@ -343,6 +347,10 @@ class DetectionModel:
         out = np.zeros(self.region.n)
         out[idx] = val
         return out
+
+
+# bumped whenever _build computes different values for the same inputs (2: b clipped at 1)
+_TABLE_FORMAT = 2
 
 
 def _csr(rows: list[tuple[np.ndarray, np.ndarray]], n: int) -> sparse.csr_matrix:

@@ -212,9 +212,11 @@ class EventSearch(SearchBase):
         agent = self.due
         if agent is None:
             raise ValueError("the search is over; reset it")
-        if not (0 <= move < self._n_moves and 0 <= look < self._n_looks):
+        if not (0 <= move < self._n_moves and 0 <= look < self._n_looks) or not (
+            isinstance(move, int | np.integer) and isinstance(look, int | np.integer)
+        ):
             raise ValueError(
-                f"(move, look) must lie in [0, {self._n_moves}) x [0, {self._n_looks}), "
+                f"(move, look) must be integers in [0, {self._n_moves}) x [0, {self._n_looks}), "
                 f"got {(move, look)!r}"
             )
         vp, invalid, start, end = self._timed_operation(agent, move, look)
@@ -234,7 +236,7 @@ class EventSearch(SearchBase):
             op = self._seq
             self._seq += 1
             if self._shared:  # the intention reaches every teammate now
-                redundant = self.exam.receive(agent, ev)
+                redundant = self.exam._receive(agent, ev)
                 self._fresh[0, vp, look] = 0
                 self._known_viewpoints[0][agent] = vp
                 self._broadcast_all(start)
@@ -302,7 +304,7 @@ class EventSearch(SearchBase):
                 self._events.clear()
             else:
                 # q: P(f) under the truth given the earlier failures
-                q, p_f, _ = Belief.update_three(
+                q, p_f, _ = Belief._update_three(
                     (self.truth, team, self.beliefs[agent]), idx, val, miss
                 )
             late = 1.0 - end / self.budget
@@ -377,7 +379,7 @@ class EventSearch(SearchBase):
                 heard |= 1 << j
                 fresh[j, vp, look] = 0
             self._heard[op] = heard
-            self.exam.deliver(self._others_array[sender] if full else new, ev)
+            self.exam._deliver(self._others_array[sender] if full else new, ev)
         since, newest, where = self._known_since, self._newest_heard, self._known_viewpoints
         for j in receivers:
             if sent >= since[j][sender]:

@@ -17,6 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from cosearch._checks import as_index
 from cosearch.belief import Belief, CertainDetection
 from cosearch.cost import CameraState
 from cosearch.model import Episode, SearchModel
@@ -155,7 +156,7 @@ class SearchBase:
         state, belief = self.states[agent], self.beliefs[agent]
         # over the support: the belief is zero elsewhere, so products there add nothing
         cells = det.support_cells
-        exam = self.exam.others(agent) if cells is None else self.exam.others_at(agent, cells)
+        exam = self.exam.others(agent) if cells is None else self.exam._others_at(agent, cells)
         own = belief.position_probabilities()
         known = self.known_repeats(agent)
         weights = np.column_stack([own, own * (exam == 0)])
@@ -257,8 +258,13 @@ class TeamSearch(SearchBase):
         done: list[Operation] = []
         out_of_time = []
         found: list[tuple[float, int]] = []
+        n_moves, n_looks = len(self._neighbours[0]), det.n_looks
         for i in sorted(ops):
             move, look = ops[i]
+            # numpy would wrap a negative index to the last move or look silently
+            as_index(i, self.model.m, "agent")
+            as_index(move, n_moves, f"move of agent {i}")
+            as_index(look, n_looks, f"look of agent {i}")
             if not self.live[i]:
                 raise ValueError(f"agent {i} is no longer searching")
             vp, invalid, start, end = self._timed_operation(i, move, look)
@@ -281,7 +287,7 @@ class TeamSearch(SearchBase):
             ev = table.ev_cells(look)
             if not self._certain:
                 try:
-                    team.update(idx, val, miss)
+                    team._update(idx, val, miss)
                 except CertainDetection:
                     if not hit:
                         raise
@@ -292,13 +298,13 @@ class TeamSearch(SearchBase):
             self.log.append((end, idx, val))
             self._seq += 1
             if hit:
-                redundant = int(np.count_nonzero(exam.others_at(i, ev)))
+                redundant = int(np.count_nonzero(exam._others_at(i, ev)))
                 found.append((end, i))
             else:
-                self.beliefs[i].update(idx, val, miss)
+                self.beliefs[i]._update(idx, val, miss)
                 self.broadcast_viewpoints[i] = vp
                 self.messages += 1
-                redundant = exam.receive(i, ev)
+                redundant = exam._receive(i, ev)
             done.append(Operation(i, vp, look, start, end, True, invalid, hit, ev.size, redundant))
         if found:
             self.found_time, self.found_by = min(found)
@@ -319,7 +325,7 @@ class TeamSearch(SearchBase):
             mass = belief.mass
             try:
                 # the mass removed is P(f) (of the normalised belief) times the mass before
-                gained += belief.update(idx, val, miss) * mass * (1.0 - end / budget)
+                gained += belief._update(idx, val, miss) * mass * (1.0 - end / budget)
             except CertainDetection:  # the detecting look took all the mass left
                 gained += mass * (1.0 - end / budget)
                 self.curve.append((end, 1.0))

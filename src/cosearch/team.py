@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from cosearch import _kernels
-from cosearch._checks import BELIEF_TOL, as_belief, as_nonnegative
+from cosearch._checks import BELIEF_TOL, as_belief, as_index, as_indices, as_nonnegative
 
 __all__ = [
     "DeliveredExamination",
@@ -34,10 +34,20 @@ class _ExaminedView:
     def m(self) -> int:
         return self._fraction.shape[0]
 
+    @property
+    def n(self) -> int:
+        return self._fraction.shape[1]
+
     def others(self, agent: int) -> np.ndarray:
         raise NotImplementedError
 
     def others_at(self, agent: int, cells: np.ndarray) -> np.ndarray:
+        """sum_{j != agent} E(a_j, c) as ``agent`` knows it, for the given cells only:
+        O(len(cells)), the indices checked."""
+        agent = as_index(agent, self.m, "agent")
+        return self._others_at(agent, as_indices(cells, self.n, "cells"))
+
+    def _others_at(self, agent: int, cells: np.ndarray) -> np.ndarray:
         raise NotImplementedError
 
     def _changed(self, agent: int, cells: np.ndarray) -> None:
@@ -58,7 +68,7 @@ class _ExaminedView:
         elif stale:
             # E(agent) changes only where a teammate broadcast; repeated cells are harmless
             cells = np.concatenate(stale) if len(stale) > 1 else stale[0]
-            e = self.others_at(agent, cells).astype(np.float32)
+            e = self._others_at(agent, cells).astype(np.float32)
             frac[cells] = e / (e + np.float32(1.0))
             stale.clear()
         return frac.copy()
@@ -88,8 +98,11 @@ class ExaminationMaps(_ExaminedView):
 
         Returns how many of those cells some other agent had already examined.
         """
-        if not 0 <= sender < self.m:
-            raise ValueError(f"sender must lie in [0, {self.m}), got {sender!r}")
+        sender = as_index(sender, self.m, "sender")
+        return self._receive(sender, as_indices(ev_cells, self.n, "ev_cells", distinct=True))
+
+    def _receive(self, sender: int, ev_cells: np.ndarray) -> int:
+        """:meth:`receive` without the checks, for the EV(f) of a look table."""
         for i in range(self.m):
             if i != sender:
                 self._changed(i, ev_cells)
@@ -97,6 +110,7 @@ class ExaminationMaps(_ExaminedView):
 
     def of(self, agent: int, other: int) -> np.ndarray:
         """E(a_other, c) as ``agent`` knows it (read-only view)."""
+        agent, other = as_index(agent, self.m, "agent"), as_index(other, self.m, "other")
         if agent == other:
             raise ValueError(f"agent {agent} keeps no examination map of itself")
         view = self.counts[other]
@@ -105,10 +119,9 @@ class ExaminationMaps(_ExaminedView):
 
     def others(self, agent: int) -> np.ndarray:
         """sum_{j != agent} E(a_j, c) over all cells (a new array)."""
-        return self.total - self.counts[agent]
+        return self.total - self.counts[as_index(agent, self.m, "agent")]
 
-    def others_at(self, agent: int, cells: np.ndarray) -> np.ndarray:
-        """sum_{j != agent} E(a_j, c) for the given cells only: O(len(cells))."""
+    def _others_at(self, agent: int, cells: np.ndarray) -> np.ndarray:
         return self.total[cells] - self.counts[agent][cells]
 
     def reset(self) -> None:
@@ -131,6 +144,11 @@ class DeliveredExamination(_ExaminedView):
 
     def deliver(self, receivers: list[int] | np.ndarray, ev_cells: np.ndarray) -> None:
         """Each of ``receivers`` records one teammate operation's EV(f) (distinct cells)."""
+        receivers = as_indices(np.asarray(receivers), self.m, "receivers", distinct=True)
+        self._deliver(receivers, as_indices(ev_cells, self.n, "ev_cells", distinct=True))
+
+    def _deliver(self, receivers: list[int] | np.ndarray, ev_cells: np.ndarray) -> None:
+        """:meth:`deliver` without the checks, for the EV(f) of a look table."""
         if len(receivers) == 1:
             self.counts[receivers[0]][ev_cells] += 1
         else:
@@ -139,9 +157,9 @@ class DeliveredExamination(_ExaminedView):
             self._changed(j, ev_cells)
 
     def others(self, agent: int) -> np.ndarray:
-        return self.counts[agent].copy()
+        return self.counts[as_index(agent, self.m, "agent")].copy()
 
-    def others_at(self, agent: int, cells: np.ndarray) -> np.ndarray:
+    def _others_at(self, agent: int, cells: np.ndarray) -> np.ndarray:
         return self.counts[agent][cells]
 
     def reset(self) -> None:
