@@ -4,12 +4,16 @@ from __future__ import annotations
 
 import functools
 import math
+import os
+import warnings
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from cosearch._checks import as_index
 from cosearch.model import SearchModel
 from cosearch.region import MOVES
 from cosearch.scenario import CommunicationSpec, load_scenario
@@ -28,6 +32,7 @@ ACTION_FEATURES = (
 )
 N_ACTION_FEATURES = len(ACTION_FEATURES)
 MAP_VIEWS = ("3d", "2d")
+RESET_OPTIONS = ("target",)
 REWARDS = ("anytime", "p_detect", "sparse")
 
 
@@ -187,6 +192,11 @@ class ObjectSearchEnv(ParallelEnv):
         self.action_encoding = action_encoding
         self.map_view = map_view
         self.reward_mode = reward
+        if not isinstance(scenario, str | os.PathLike | SearchModel):
+            raise ValueError(
+                "scenario must be a shipped scenario name, a YAML path or a SearchModel, "
+                f"got {scenario!r} of type {type(scenario).__name__}"
+            )
         if isinstance(scenario, SearchModel):
             if overrides:
                 raise ValueError(
@@ -197,8 +207,8 @@ class ObjectSearchEnv(ParallelEnv):
             self.model = SearchModel(load_scenario(scenario, **overrides))
         self.search = self._make_search(fusion_weights)
         m = self.model.m
-        if render_agent is not None and not 0 <= render_agent < m:
-            raise ValueError(f"render_agent must be None or in [0, {m}), got {render_agent!r}")
+        if render_agent is not None:
+            render_agent = as_index(render_agent, m, "render_agent")
         self.render_agent = render_agent
         self.possible_agents = [f"searcher_{i}" for i in range(m)]
         self.agents: list[str] = []
@@ -238,6 +248,7 @@ class ObjectSearchEnv(ParallelEnv):
         self.state_space = spaces.Box(-1.0, 1.0, (self.model.n + 2 + 7 * m,), np.float32)
         self.np_random = np.random.default_rng()
         self._renderer = None
+        self._started = False  # reset() was called
 
     def _make_search(self, fusion_weights: Any) -> TeamSearch:
         scenario = self.model.scenario
@@ -337,19 +348,45 @@ class ObjectSearchEnv(ParallelEnv):
 
     # -- API -------------------------------------------------------------------------------
 
-    def reset(self, seed: int | None = None, options: dict | None = None):
+    def _reset_search(self, seed: int | None, options: dict | None) -> None:
+        """Check reset's arguments, seed the env and reset the search."""
+        if seed is not None:
+            if isinstance(seed, bool | np.bool_) or not isinstance(seed, int | np.integer):
+                raise ValueError(f"seed must be None or an integer, got {seed!r}")
+            if seed < 0:
+                raise ValueError(f"seed must be >= 0, got {seed!r}")
+        if options is None:
+            options = {}
+        if not isinstance(options, Mapping):
+            raise ValueError(f"options must be a dict or None, got {options!r}")
+        unknown = sorted(str(k) for k in options if k not in RESET_OPTIONS)
+        if unknown:
+            # a warning, not an error: PettingZoo's own API tests reset with an unknown option
+            warnings.warn(
+                f"reset option {unknown[0]!r} ignored; known: {list(RESET_OPTIONS)}", stacklevel=3
+            )
+        target = options.get("target")
+        if target is not None:  # cell n is outside the region
+            target = as_index(target, self.model.n + 1, "options['target']")
         if seed is not None:
             self.np_random = np.random.default_rng(seed)
-        options = dict(options or {})
-        target = options.pop("target", None)
         self.search.reset(self.np_random, target=target)
+        self._started = True
         self.agents = list(self.possible_agents)
+
+    def _check_started(self, call: str) -> None:
+        if not self._started:
+            raise RuntimeError(f"{self.metadata['name']}: call reset() before {call}()")
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        self._reset_search(seed, options)
         observations = {a: self._observe(i) for i, a in enumerate(self.agents)}
         infos = {a: self._info(i, None) for i, a in enumerate(self.agents)}
         return observations, infos
 
     def step(self, actions: dict):
         if not self.agents:
+            self._check_started("step")
             return {}, {}, {}, {}, {}
         if not isinstance(actions, dict):
             raise ValueError(f"actions must be a dict of agent -> action, got {actions!r}")
@@ -466,6 +503,7 @@ class ObjectSearchEnv(ParallelEnv):
     def state(self) -> np.ndarray:
         """Team-consistent belief (n + 1), team P[F], then per agent x, y, cos pan, sin pan,
         tilt, zoom (as in ``vector``) and clock / K."""
+        self._check_started("state")
         s, n, m = self.search, self.model.n, self.model.m
         out = np.empty(n + 2 + 7 * m, np.float32)
         np.multiply(s.team.probabilities(), 1.0, out=out[: n + 1], casting="same_kind")
@@ -481,6 +519,7 @@ class ObjectSearchEnv(ParallelEnv):
     def render(self):
         if self.render_mode is None:
             return None
+        self._check_started("render")
         from cosearch.envs.rendering import Renderer
 
         if self._renderer is None:

@@ -203,12 +203,7 @@ class ObjectSearchV1Env(ObjectSearchEnv):
     # -- API -------------------------------------------------------------------------------
 
     def reset(self, seed: int | None = None, options: dict | None = None):
-        if seed is not None:
-            self.np_random = np.random.default_rng(seed)
-        options = dict(options or {})
-        target = options.pop("target", None)
-        self.search.reset(self.np_random, target=target)
-        self.agents = list(self.possible_agents)
+        self._reset_search(seed, options)
         due = self.search.due
         first = self._observe(due)
         self._obs = [
@@ -219,6 +214,7 @@ class ObjectSearchV1Env(ObjectSearchEnv):
 
     def step(self, actions: dict):
         if not self.agents:
+            self._check_started("step")
             return {}, {}, {}, {}, {}
         if not isinstance(actions, dict):
             raise ValueError(f"actions must be a dict of agent -> action, got {actions!r}")

@@ -72,3 +72,41 @@ def test_rgb_array_frame_shows_agents():
     assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype.name == "uint8"
     for colour in ([230, 25, 75], [60, 180, 75]):  # searcher_0 and searcher_1
         assert (frame == colour).all(axis=-1).any()
+
+
+@pytest.mark.parametrize("version", ["v0", "v1"])
+def test_call_order_and_argument_mistakes_raise_clear_errors(version):
+    import numpy as np
+
+    from cosearch.envs import env_module
+
+    make = env_module(version).parallel_env
+    for kwargs, match in (
+        ({"scenario": 123}, r"scenario must be a shipped scenario name, a YAML path or a Search"),
+        ({"render_agent": "0"}, r"render_agent must be an integer, got '0'"),
+        ({"render_agent": 2}, r"render_agent must lie in \[0, 2\)"),
+        ({"fusion_weights": [float("nan"), 1.0]}, r"fusion_weights must be finite"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            make(**({"scenario": "tiny"} | kwargs))
+    env = make("tiny", render_mode="rgb_array")
+    for call in ("step", "state", "render"):
+        with pytest.raises(RuntimeError, match=rf"call reset\(\) before {call}\(\)"):
+            getattr(env, call)(*([{}] if call == "step" else []))
+    n = env.model.n
+    for seed, options, match in (
+        (-1, None, r"seed must be >= 0, got -1"),
+        (1.5, None, r"seed must be None or an integer, got 1\.5"),
+        (0, [1], r"options must be a dict or None"),
+        (0, {"target": 1.7}, r"options\['target'\] must be an integer, got 1\.7"),  # was cell 1
+        (0, {"target": True}, r"options\['target'\] must be an integer"),
+        (0, {"target": n + 1}, rf"options\['target'\] must lie in \[0, {n + 1}\)"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            env.reset(seed=seed, options=options)
+    # an unknown option is ignored with a warning (PettingZoo's API test passes one)
+    with pytest.warns(UserWarning, match="reset option 'tagret' ignored"):
+        env.reset(seed=0, options={"tagret": 3})
+    env.reset(seed=np.int64(0), options={"target": np.int64(n)})
+    assert env.search.episode.target == n
+    assert env.state().shape == env.state_space.shape

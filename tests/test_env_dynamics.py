@@ -248,7 +248,7 @@ def test_bad_options_and_overrides():
     with pytest.raises(ValueError, match="fusion_weights must be non-negative and sum to 1"):
         object_search_v0.parallel_env("tiny", fusion_weights=[0.7, 0.7])
     env = object_search_v0.parallel_env("tiny")
-    with pytest.raises(ValueError, match="target must be a cell"):
+    with pytest.raises(ValueError, match=r"options\['target'\] must lie in \[0, 73\)"):
         env.reset(seed=0, options={"target": 10**6})
 
 

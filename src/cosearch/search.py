@@ -17,7 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from cosearch._checks import as_index
+from cosearch._checks import as_finite, as_index
 from cosearch.belief import Belief, CertainDetection
 from cosearch.cost import CameraState
 from cosearch.model import Episode, SearchModel
@@ -79,7 +79,7 @@ class SearchBase:
         m = model.m
         if fusion_weights is None:
             fusion_weights = np.full(m, 1.0 / m)
-        fusion_weights = np.asarray(fusion_weights, dtype=np.float64)
+        fusion_weights = as_finite(fusion_weights, "fusion_weights")
         if fusion_weights.shape != (m,):
             raise ValueError(
                 f"fusion_weights must have one weight per agent ({m}), got {fusion_weights!r}"
@@ -99,10 +99,8 @@ class SearchBase:
         """Draw priors, starts and the hidden target (``target`` fixes it: n = outside)."""
         model = self.model
         ep = model.sample_episode(rng)
-        if target is not None:
-            if not 0 <= int(target) <= model.n:
-                raise ValueError(f"target must be a cell in [0, {model.n}], got {target!r}")
-            ep = Episode(ep.priors, ep.starts, int(target))
+        if target is not None:  # cell n: outside the region
+            ep = Episode(ep.priors, ep.starts, as_index(target, model.n + 1, "target"))
         self.episode = ep
         # the model's priors are distributions by construction; the weights were checked above
         self.p0 = fuse_checked(ep.priors, self.fusion_weights)
