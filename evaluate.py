@@ -132,6 +132,7 @@ def build(args: argparse.Namespace, names: list[str], extra: dict | None = None)
         from cosearch.agents.fusion import load_fusion_weights
 
         common["fusion_weights"] = load_fusion_weights(args.fusion)
+        make_env(**common).close()  # one weight per agent of this scenario
     specs = {}
     for n in names:
         if n.startswith("ppo:"):
@@ -153,6 +154,18 @@ def check_common(args: argparse.Namespace) -> list[str]:
         )
     if args.episodes <= 0:
         raise ValueError(f"--episodes must be > 0, got {args.episodes}")
+    if args.seed < 0:
+        raise ValueError(f"--seed must be >= 0, got {args.seed}")
+    if args.out:  # found now, not after every episode ran
+        out = Path(args.out)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            probe = out / ".write_test"
+            probe.write_bytes(b"")
+            probe.unlink()
+        except OSError as exc:
+            msg = f"--out {args.out} is not a writable directory: {exc.strerror}"
+            raise ValueError(msg) from None
     return names
 
 
@@ -176,7 +189,7 @@ def main(argv: list[str] | None = None) -> int:
             if b not in names:
                 raise ValueError(f"--baseline {b!r} is not in --policies {names}")
         model, make_env, specs = build(args, names)
-    except (ValueError, yaml.YAMLError) as exc:
+    except (ValueError, OSError, yaml.YAMLError) as exc:
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     started = time.perf_counter()
@@ -223,7 +236,7 @@ def sweep_main(argv: list[str]) -> int:
         if not args.out:
             raise ValueError("sweep needs --out, the directory for sweep.csv and sweep.png")
         runs = [build(args, names, SWEEPS[args.param](v)) for v in values]  # all checked first
-    except (ValueError, yaml.YAMLError) as exc:
+    except (ValueError, OSError, yaml.YAMLError) as exc:
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     rows = []

@@ -129,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
         except TrainingInterrupted as exc:
             print(f"\nstopped: {exc}", file=sys.stderr)
             return 128 + exc.signum
-    except ValueError as exc:
+    except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     return 0

@@ -79,12 +79,22 @@ def load_fusion_weights(path: str | Path) -> list[float]:
     """The weights of a fusion JSON; a missing, corrupt or invalid file raises ValueError."""
     path = Path(path)
     try:
-        data = json.loads(path.read_text())
+        data = json.loads(path.read_bytes())
         w = np.asarray(data["weights"], dtype=np.float64)
     except FileNotFoundError:
         raise ValueError(f"fusion weights file {path} does not exist") from None
+    except OSError as exc:
+        raise ValueError(f"cannot read fusion weights file {path}: {exc.strerror}") from None
     except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
         raise ValueError(f"fusion weights file {path} is malformed: {exc}") from None
-    if w.ndim != 1 or np.any(w < 0) or abs(w.sum() - 1.0) > 1e-9:
-        raise ValueError(f"fusion weights in {path} must be >= 0 and sum to 1, got {w.tolist()}")
+    if (
+        w.ndim != 1
+        or not w.size
+        or not np.all(np.isfinite(w))
+        or np.any(w < 0)
+        or abs(w.sum() - 1.0) > 1e-9
+    ):
+        raise ValueError(
+            f"fusion weights in {path} must be finite, >= 0 and sum to 1, got {w.tolist()[:16]}"
+        )
     return w.tolist()

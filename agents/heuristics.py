@@ -7,6 +7,7 @@ matrix (looks x cells) with the belief.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any
@@ -21,12 +22,23 @@ from cosearch.team import coordination, update_distance_weights
 from .base import AgentView, ModelTools, Observation, Policy
 
 
+def _check_fields(params: Any) -> None:
+    """Every parameter a finite number >= 0 (NaN would turn every score into NaN)."""
+    for f in fields(params):
+        v = getattr(params, f.name)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
+            raise ValueError(f"{f.name} must be a finite number >= 0, got {v!r}")
+
+
 @dataclass(frozen=True)
 class GreedyParams:
     """move_fraction: move when the best look here is worth less than this fraction of the
     best sensible probability S_prob elsewhere."""
 
     move_fraction: float = 0.25
+
+    def __post_init__(self) -> None:
+        _check_fields(self)
 
 
 @dataclass(frozen=True)
@@ -39,26 +51,30 @@ class PaperParams:
     move_fraction: float = 0.25
     delta: float = 0.8
 
+    def __post_init__(self) -> None:
+        _check_fields(self)
+        if self.delta > 1.0:
+            raise ValueError(f"delta must lie in [0, 1], got {self.delta!r}")
+
 
 def load_params(section: str, cls, path: str | Path | None = None):
     """Read one section of the heuristics config; unknown keys and bad values are errors."""
     path = Path(path) if path else _default_config()
     try:
         data = yaml.safe_load(path.read_text()) or {}
-    except (OSError, yaml.YAMLError) as exc:
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
         raise ScenarioError(f"cannot read heuristics config {path}: {exc}") from None
-    raw = data.get(section, {})
+    raw = data.get(section, {}) if isinstance(data, dict) else None
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"{section} in heuristics config {path} must be a mapping")
     allowed = {f.name for f in fields(cls)}
-    unknown = sorted(set(raw) - allowed)
+    unknown = sorted(set(raw) - allowed, key=str)
     if unknown:
         raise ScenarioError(f"unknown key {section}.{unknown[0]} in {path} (allowed: {allowed})")
-    for k, v in raw.items():
-        if isinstance(v, bool) or not isinstance(v, int | float) or v < 0:
-            raise ScenarioError(f"{section}.{k} must be a non-negative number, got {v!r}")
-    params = cls(**{k: float(v) for k, v in raw.items()})
-    if getattr(params, "delta", 0.0) > 1.0:
-        raise ScenarioError(f"{section}.delta must lie in [0, 1], got {params.delta!r}")
-    return params
+    try:
+        return cls(**raw)
+    except ValueError as exc:
+        raise ScenarioError(f"{section}.{exc} (in {path})") from None
 
 
 def _default_config() -> Path:

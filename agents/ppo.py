@@ -6,6 +6,7 @@ from __future__ import annotations
 import ast
 import inspect
 import io
+import math
 import sys
 import time
 import zipfile
@@ -105,8 +106,13 @@ class TrainConfig:
             "cnn_channels": len(self.cnn_channels) >= 1 and min(self.cnn_channels) >= 1,
             "checkpoint_every": self.checkpoint_every >= 1,
             "threads": self.threads >= 1,
+            "seed": 0 <= self.seed < 2**32,
             "action_features": not self.action_features or self.action_encoding == "discrete",
         }
+        for f in fields(self):  # inf passes "> 0" and turns the logits into NaN
+            v = getattr(self, f.name)
+            if isinstance(v, float) and not math.isfinite(v):
+                checks[f.name] = False
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
             raise ScenarioError(f"bad training config value {bad[0]}={getattr(self, bad[0])!r}")
@@ -127,6 +133,8 @@ class TrainConfig:
                 if not isinstance(v, list | tuple) or not all(isinstance(x, int) for x in v):
                     raise ScenarioError(f"{k} in {source} must be a list of integers, got {v!r}")
                 v = tuple(v)
+            elif isinstance(v, bool):  # a bool is an int to Python, never a count or a rate
+                raise ScenarioError(f"{k} in {source} must be {type(default).__name__}, got {v!r}")
             elif not isinstance(v, type(default)):
                 if isinstance(default, float) and isinstance(v, int) and not isinstance(v, bool):
                     v = float(v)
@@ -138,19 +146,23 @@ class TrainConfig:
         return cls(**values)
 
     @classmethod
-    def load(cls, path: str | Path) -> TrainConfig:
+    def load(cls, path: str | Path, defaults: dict | None = None) -> TrainConfig:
+        """A YAML file of fields (``defaults`` fill the missing ones); every mistake is a
+        one-line ScenarioError naming the file."""
         path = Path(path)
         try:
-            data = yaml.safe_load(path.read_text()) or {}
+            data = yaml.safe_load(path.read_bytes().decode()) or {}
         except OSError as exc:
             raise ScenarioError(f"cannot read training config {path}: {exc.strerror}") from None
+        except UnicodeDecodeError:
+            raise ScenarioError(f"training config {path} is not UTF-8 text") from None
         except yaml.YAMLError as exc:
             mark = getattr(exc, "problem_mark", None)
             where = f"{path}:{mark.line + 1}" if mark else str(path)
             raise ScenarioError(f"YAML error in {where}: {getattr(exc, 'problem', exc)}") from None
         if not isinstance(data, dict):
             raise ScenarioError(f"training config {path} must hold a mapping")
-        return cls.from_mapping(data, str(path))
+        return cls.from_mapping((defaults or {}) | data, str(path))
 
 
 def field_docs(cls=TrainConfig) -> dict[str, str]:
@@ -250,7 +262,10 @@ def train(config: TrainConfig, log=print) -> Path:
         model.tensorboard_log = str(run / "tb")
     else:
         model = build_model(config, venv, model_data.m - 1, tensorboard_log=str(run / "tb"))
-    (run / "checkpoints").mkdir(parents=True, exist_ok=True)
+    try:  # an unwritable run directory is found here, before the first rollout
+        (run / "checkpoints").mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"cannot create the run directory {run}: {exc.strerror}") from None
     config_text = yaml.safe_dump({k: _plain(v) for k, v in asdict(config).items()}, sort_keys=False)
     write_atomic(run / "config.yaml", config_text.encode())
     stop: list[int] = []
@@ -437,9 +452,7 @@ def run_config(path: str | Path) -> TrainConfig | None:
     path = Path(path)
     for cfg in (path.parent / "config.yaml", path.parent.parent / "config.yaml"):
         if cfg.is_file():
-            data = yaml.safe_load(cfg.read_text()) or {}
-            data.setdefault("env_version", "v0")
-            return TrainConfig.from_mapping(data, str(cfg))
+            return TrainConfig.load(cfg, defaults={"env_version": "v0"})
     return None
 
 

@@ -78,3 +78,32 @@ def test_off_writes_nothing(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     SearchModel(load_scenario("tiny")).detection.table(0)
     assert not list(tmp_path.rglob("*.npz"))
+
+
+def test_threads_sharing_a_model_keep_the_cache_consistent(tmp_path, monkeypatch):
+    """Six threads miss the same viewpoints at once (cold disk cache): before the lock, every
+    duplicate build was counted and the byte count drifted (9.7 MB counted, 0.6 MB held)."""
+    import threading
+
+    monkeypatch.setenv("COSEARCH_CACHE", str(tmp_path))
+    model = SearchModel(load_scenario("office"), cache_bytes=3 * 2**20)
+    det = model.detection
+    barrier = threading.Barrier(6)
+    errors = []
+
+    def work():
+        barrier.wait()
+        try:
+            for v in (0, 1, 2, 0, 3, 4, 5, 6, 7, 1):
+                det.table(v)
+        except Exception as exc:  # noqa: BLE001 - reported below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=work) for _ in range(6)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors
+    assert det.cached_bytes == sum(t.nbytes for t in det._tables.values())
+    assert det.cached_bytes <= 3 * 2**20 or len(det._tables) == 1

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import functools
 import math
+import threading
 from collections import OrderedDict
 from dataclasses import dataclass, field
 
@@ -188,8 +189,11 @@ class DetectionModel:
         self.cache_bytes = int(cache_bytes)
         self.support = None if support is None else np.asarray(support, dtype=bool)
         self._parts = [tuple(int(v) for v in p) for p in np.ndindex(*self.shape)]
+        # the LRU cache of tables; the lock keeps it and its byte count consistent when
+        # threads share one model (envs of a vector env in threads)
         self._tables: OrderedDict[int, LookTable] = OrderedDict()
         self._bytes = 0
+        self._lock = threading.Lock()
         self._centres = region.cell_centres()
         self._free = np.flatnonzero(~region.solid.ravel())
         tw0, th0 = (math.tan(a / 2) for a in reference_zoom)
@@ -201,6 +205,15 @@ class DetectionModel:
             depth = max(depth, max(r.b0.max_range for r in self.recognizers) / scale)
         widest = max(math.tan(w / 2) ** 2 + math.tan(h / 2) ** 2 for w, h in self.zooms)
         self.max_distance = depth * math.sqrt(1.0 + widest)
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        del state["_lock"]  # a lock cannot be pickled (a model sent to a subprocess)
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._lock = threading.Lock()
 
     @property
     def shape(self) -> tuple[int, int, int, int]:
@@ -302,17 +315,24 @@ class DetectionModel:
             raise ValueError(
                 f"viewpoint must lie in [0, {len(self.region.viewpoints)}), got {viewpoint!r}"
             )
-        tab = self._tables.get(viewpoint)
-        if tab is not None:
-            self._tables.move_to_end(viewpoint)
-            return tab
-        tab = self._load_or_build(viewpoint)
-        self._tables[viewpoint] = tab
-        self._bytes += tab.nbytes
-        while self._bytes > self.cache_bytes and len(self._tables) > 1:
-            _, old = self._tables.popitem(last=False)
-            self._bytes -= old.nbytes
-        return tab
+        with self._lock:
+            tab = self._tables.get(viewpoint)
+            if tab is not None:
+                self._tables.move_to_end(viewpoint)
+                return tab
+        # built outside the lock: threads build different viewpoints in parallel
+        built = self._load_or_build(viewpoint)
+        with self._lock:
+            tab = self._tables.get(viewpoint)
+            if tab is not None:  # another thread built it meanwhile: keep one copy
+                self._tables.move_to_end(viewpoint)
+                return tab
+            self._tables[viewpoint] = built
+            self._bytes += built.nbytes
+            while self._bytes > self.cache_bytes and len(self._tables) > 1:
+                _, old = self._tables.popitem(last=False)
+                self._bytes -= old.nbytes
+        return built
 
     @property
     def cached_bytes(self) -> int:
