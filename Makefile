@@ -45,5 +45,10 @@ fuzz: setup
 	COSEARCH_FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) $(PY) -m pytest -q tests/test_hostile_input.py \
 		-k fuzz --hypothesis-show-statistics
 
+# The random-action soak with the invariant checks (not part of make test).
+SOAK_STEPS ?= 1000000
+soak: setup
+	$(PY) benchmarks/soak.py --steps $(SOAK_STEPS) --env both
+
 clean:
 	rm -rf $(VENV) build dist *.egg-info

@@ -31,7 +31,7 @@ from cosearch.belief import Belief
 from cosearch.cost import CameraState
 from cosearch.model import SearchModel
 from cosearch.scenario import REPEAT_LOOKS, CommunicationSpec
-from cosearch.search import SearchBase
+from cosearch.search import SearchBase, _probability
 from cosearch.team import DeliveredExamination, ExaminationMaps
 
 __all__ = ["Completion", "Decision", "EventSearch", "Outcome"]
@@ -328,9 +328,7 @@ class EventSearch(SearchBase):
     @property
     def detection_probability(self) -> float:
         """Team P[F] of the operations that completed, formula (4)."""
-        if self.found_by is not None:
-            return 1.0 - self._found_mass
-        return 1.0 - self.team.mass
+        return _probability(1.0 - (self.team.mass if self.found_by is None else self._found_mass))
 
     def _broadcast_all(self, t: float) -> None:
         """Count one message delivered to every teammate at ``t`` (the shared knowledge is

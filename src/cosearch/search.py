@@ -64,6 +64,12 @@ class StepResult:
     out_of_time: list[int] = field(default_factory=list)
 
 
+def _probability(p: float) -> float:
+    """p clipped to [0, 1]: the mass of a prior that sums to 1 up to rounding can exceed 1 by
+    an ulp, which would put P[F] = 1 - mass at -2e-16 before any detection."""
+    return min(1.0, max(0.0, p))
+
+
 class SearchBase:
     """What every team search holds: the common prior, each agent's belief, camera state and
     clock, and the values of its actions by what it knows. :class:`TeamSearch` (lockstep,
@@ -125,7 +131,7 @@ class SearchBase:
     @property
     def detection_probability(self) -> float:
         """Team P[F] of all executed operations, formula (4)."""
-        return 1.0 - self.team.mass
+        return _probability(1.0 - self.team.mass)
 
     def valid_moves(self, agent: int) -> np.ndarray:
         """Which of the len(MOVES) moves are allowed from the agent's viewpoint (0 always)."""
@@ -240,7 +246,7 @@ class TeamSearch(SearchBase):
     @property
     def detection_probability(self) -> float:
         """Team P[F] of all executed operations, formula (4)."""
-        return 1.0 if self._certain else 1.0 - self.team.mass
+        return 1.0 if self._certain else _probability(1.0 - self.team.mass)
 
     def examined_by_team(self) -> np.ndarray:
         """How often each cell was in a broadcast EV(f) (all agents)."""
