@@ -9,6 +9,7 @@ import io
 import os
 import tracemalloc
 import zipfile
+from datetime import timedelta
 from pathlib import Path
 
 import numpy as np
@@ -45,6 +46,9 @@ def _refused(fn, match: str):
         # 6.6 GiB before: the viewpoint x floor shortest-path table of a 0.1 m grid
         ({"region": {"size": [100, 75, 2.5], "cell_size": 0.1}}, r"region\.size .* cells"),
         ({"region": {"size": [4e6, 4e6, 2.5]}}, r"region\.size .*at most 2,000,000"),
+        # found by make fuzz: huge finite floats overflowed an int conversion
+        ({"region": {"size": [4.5e307, 7.5, 2.5]}}, r"region\.size .*4\.5e\+307"),
+        ({"agents": {"count": 1, "starts": [[9e307, 0.75]]}}, r"agents\.starts\[0\] .*outside"),
         ({"region": {"size": [50, 50, 2.5], "cell_size": 0.25}}, r"Limits\.viewpoint"),
         ({"camera": {"pans_deg": 10**9}}, r"camera\.pans_deg must lie in \[1, 4096\]"),
         ({"camera": {"pans_deg": 512, "tilts_deg": list(range(-80, 80, 10))}}, r"Limits\.looks"),
@@ -257,23 +261,29 @@ def mutated(draw):
 
 @settings(
     max_examples=FUZZ_EXAMPLES,
-    deadline=None,
+    # a generous bound against hangs (a 4e6 m grid used to hang), not a speed test
+    deadline=timedelta(seconds=20),
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
 )
 @given(mutated())
 def test_fuzzed_scenarios_are_valid_or_name_a_key(case):
     """Only two outcomes: a model that builds, or one ScenarioError that names a key the
-    mutations touched (every other exception is a bug)."""
+    mutations touched (every other exception is a bug); a refusal allocates little."""
     name, data, touched = case
+    tracemalloc.start()
     try:
         scenario = Scenario.from_dict(data, base_dir=CONFIGS, limits=FUZZ_LIMITS)
         model = SearchModel(scenario)
     except ScenarioError as exc:
+        _, peak = tracemalloc.get_traced_memory()
         message = str(exc)
         assert "\n" not in message and len(message) < 600, message
         assert any(k in message for k in touched), (sorted(touched), message)
+        assert peak < REFUSAL_BYTES, (peak, message)
         event("refused")
         return
+    finally:
+        tracemalloc.stop()
     event("valid")
     assert model.n <= FUZZ_LIMITS.cells
     assert np.isclose(model.truth.sum(), 1.0)

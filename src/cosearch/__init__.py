@@ -9,7 +9,7 @@ from cosearch.allocation import (
     lemma1_belief,
     sequential_detection_probability,
 )
-from cosearch.belief import Belief, bayes_update, detection_probability
+from cosearch.belief import Belief, CertainDetection, bayes_update, detection_probability
 from cosearch.cost import CameraState, CostModel
 from cosearch.detection import DetectionModel, LookTable, Recognizer, visible_cells
 from cosearch.distributions import (
@@ -22,7 +22,7 @@ from cosearch.distributions import (
 )
 from cosearch.model import Episode, SearchModel
 from cosearch.region import MOVES, Region, build_region, random_office_layout
-from cosearch.scenario import Scenario, ScenarioError, load_scenario, scenario_names
+from cosearch.scenario import LIMITS, Limits, Scenario, ScenarioError, load_scenario, scenario_names
 from cosearch.sensing import AnalyticDetection, TableDetection, camera_basis, zoom_transform
 from cosearch.team import (
     ExaminationMaps,
@@ -37,14 +37,17 @@ from cosearch.team import (
 __version__ = "0.1.0"
 
 __all__ = [
+    "LIMITS",
     "MOVES",
     "AnalyticDetection",
     "Belief",
     "CameraState",
+    "CertainDetection",
     "CostModel",
     "DetectionModel",
     "Episode",
     "ExaminationMaps",
+    "Limits",
     "LookTable",
     "Recognizer",
     "Region",

@@ -347,6 +347,11 @@ class Scenario:
                 f"robot.camera_height {_preview(robot.camera_height)} must be below the region "
                 f"height {_preview(region.size[2])}"
             )
+        for i, xy in enumerate(agents.starts or ()):
+            if not all(0.0 <= v <= top for v, top in zip(xy, region.size, strict=False)):
+                raise ScenarioError(
+                    f"agents.starts[{i}] {list(xy)} lies outside region.size {list(region.size)}"
+                )
         _check_sizes(region, robot, camera, recognizers, agents, budget, limits)
         return cls(
             name,
@@ -372,7 +377,7 @@ def _region(s: _Section, limits: Limits) -> RegionSpec:
     for i, axis in enumerate("xyz"):
         if size[i] < cell:
             raise ScenarioError(f"region.size[{i}] ({axis}) {size[i]!r} is below cell_size {cell}")
-    cells = math.prod(math.ceil(x / cell - 1e-9) for x in size)
+    cells = math.prod(x / cell for x in size)  # a float: 1e300 / 0.25 stays representable
     if cells > limits.cells:
         raise ScenarioError(
             f"region.size {list(size)} at cell_size {cell} gives {cells:.3g} cells; "
@@ -624,7 +629,7 @@ def _check_sizes(region, robot, camera, recognizers, agents, budget, limits: Lim
         )
     if budget / shortest > limits.operations:
         raise ScenarioError(
-            f"budget {budget!r} allows {budget / shortest:,.0f} operations per agent (shortest: "
+            f"budget {budget!r} allows {budget / shortest:.3g} operations per agent (shortest: "
             f"camera.picture_time + update_time + recognizers[].time = {shortest:.3g} s); at "
             f"most {limits.operations:,} (Limits.operations)"
         )
