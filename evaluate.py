@@ -112,15 +112,16 @@ def ppo_spec(path: str, make_env, common: dict):
 def build(args: argparse.Namespace, names: list[str], extra: dict | None = None):
     """(model, make_env, policy specs) of the command line, with the scenario override
     ``extra`` merged over ``--override``; every mistake is a one-line ValueError."""
-    from cosearch import SearchModel, load_scenario
+    from cosearch import load_scenario
     from cosearch.agents.heuristics import POLICIES
     from cosearch.envs import env_module
+    from cosearch.layouts import search_models
     from cosearch.scenario import merge_mappings
 
     override = yaml.safe_load(args.override) if args.override else {}
     if not isinstance(override, dict):
         raise ValueError(f"--override must be a YAML mapping, got {args.override!r}")
-    model = SearchModel(load_scenario(args.scenario, **merge_mappings(override, extra or {})))
+    model = search_models(load_scenario(args.scenario, **merge_mappings(override, extra or {})))
     make = env_module(args.env).parallel_env
 
     def make_env(**kw):

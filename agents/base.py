@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -69,17 +70,47 @@ class ModelTools:
 
     def __init__(self, env) -> None:
         self.env = env
-        self.model: SearchModel = env.model
-        region, det = self.model.region, self.model.detection
         if env.map_view != "3d":
             raise ValueError(f"heuristic policies read the 3d maps; got map_view={env.map_view!r}")
-        self.n_looks = det.n_looks
-        xy = env._vp_xy.astype(np.float64)
-        self._xy_index = {tuple(np.float32(v) for v in row): k for k, row in enumerate(xy)}
-        self.xy = region.viewpoint_xy()
         # the env's own encoding tables, so decoding matches what it wrote exactly
         self._pans, self._tilts, self._zooms = env._pan_cs, env._tilt_norm, env._zoom_frac
-        self.next_move, self.distance = self._lattice_routes()
+        # region-derived lookups, one set per model: a layout family switches models
+        self._caches: dict[SearchModel, dict[str, Any]] = {}
+
+    @property
+    def model(self) -> SearchModel:
+        """The env's current model (a layout family changes it between episodes)."""
+        return self.env.model
+
+    def per_model(self, key: str, build: Callable[[], Any]) -> Any:
+        """``build()`` for the current model, computed once per model and kept."""
+        cache = self._caches.setdefault(self.env.model, {})
+        if key not in cache:
+            cache[key] = build()
+        return cache[key]
+
+    @property
+    def n_looks(self) -> int:
+        return self.model.detection.n_looks
+
+    @property
+    def xy(self) -> np.ndarray:
+        """(V, 2) viewpoint positions in metres."""
+        return self.per_model("xy", self.model.region.viewpoint_xy)
+
+    @property
+    def next_move(self) -> np.ndarray:
+        """(V, V) move index of the first step from v towards g along shortest free paths."""
+        return self.per_model("routes", self._lattice_routes)[0]
+
+    @property
+    def distance(self) -> np.ndarray:
+        """(V, V) lattice path length in metres (inf: unreachable)."""
+        return self.per_model("routes", self._lattice_routes)[1]
+
+    def _xy_index(self) -> dict[tuple, int]:
+        xy = self.env._vp_xy.astype(np.float64)
+        return {tuple(np.float32(v) for v in row): k for k, row in enumerate(xy)}
 
     def _lattice_routes(self) -> tuple[np.ndarray, np.ndarray]:
         region = self.model.region
@@ -114,9 +145,10 @@ class ModelTools:
 
     def viewpoint_of(self, xy: np.ndarray) -> int:
         key = (np.float32(xy[0]), np.float32(xy[1]))
-        if key not in self._xy_index:
+        index = self.per_model("xy_index", self._xy_index)
+        if key not in index:
             raise ValueError(f"observation position {tuple(xy)} is not a viewpoint")
-        return self._xy_index[key]
+        return index[key]
 
     def view(self, obs: dict[str, np.ndarray]) -> AgentView:
         vec = obs["vector"].astype(np.float64)

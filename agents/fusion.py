@@ -15,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cosearch import SearchModel, load_scenario
+from cosearch import load_scenario
+from cosearch.layouts import search_models
 
 from .evaluation import run_episode
 from .heuristics import POLICIES
@@ -36,7 +37,7 @@ def train_fusion_weights(
     from cosearch.envs import env_module
 
     make = env_module(env_version).parallel_env
-    model = SearchModel(load_scenario(scenario))
+    model = search_models(load_scenario(scenario))
     m = model.m
     envs = [make(model, fusion_weights=np.eye(m)[k]) for k in range(m)]
     policies = [POLICIES[policy](env) for env in envs]

@@ -16,6 +16,7 @@ import numpy as np
 import yaml
 from scipy import sparse
 
+from cosearch.model import SearchModel
 from cosearch.scenario import ScenarioError
 from cosearch.team import coordination, update_distance_weights
 
@@ -95,8 +96,12 @@ class _ModelPolicy(Policy):
     def __init__(self, env) -> None:
         super().__init__(env)
         self.tools = ModelTools(env)
-        self.model = self.tools.model
         self.rng = np.random.default_rng()
+
+    @property
+    def model(self) -> SearchModel:
+        """The env's current model (a layout family changes it between episodes)."""
+        return self.tools.model
 
     def seed(self, seed: int | None) -> None:
         self.rng = np.random.default_rng(seed)
@@ -175,14 +180,22 @@ class SweepPolicy(_ModelPolicy):
 
     def __init__(self, env) -> None:
         super().__init__(env)
-        lat = self.model.region.lattice
-        order = sorted(range(len(lat)), key=lambda k: (lat[k][0], lat[k][1] * (-1) ** lat[k][0]))
-        self.tour = np.array(order)
         det = self.model.detection
         self.looks = [
             det.look_index(p, t, 0, 0) for t in range(len(det.tilts)) for p in range(len(det.pans))
         ]
         self._progress: dict[str, list[int]] = {}
+
+    @property
+    def tour(self) -> np.ndarray:
+        """The boustrophedon order of the current layout's lattice."""
+
+        def build() -> np.ndarray:
+            lat = self.model.region.lattice
+            key = lambda k: (lat[k][0], lat[k][1] * (-1) ** lat[k][0])  # noqa: E731
+            return np.array(sorted(range(len(lat)), key=key))
+
+        return self.tools.per_model("tour", build)
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         if episode_start:
@@ -305,15 +318,15 @@ class PaperPolicy(GreedyPolicy):
         super().__init__(env, params=GreedyParams(self.paper.move_fraction))
         mates = self.model.m - 1  # w_ij starts uniform: 1 / (m - 1) (no teammates: empty)
         self.weights = {a: np.full(mates, 1.0 / max(mates, 1)) for a in env.possible_agents}
-        self._omega: dict[int, sparse.csr_matrix] = {}
 
     def _pattern(self, viewpoint: int) -> sparse.csr_matrix:
-        """0/1 pattern of Omega(f) for every look at ``viewpoint``."""
-        pat = self._omega.get(viewpoint)
+        """0/1 pattern of Omega(f) for every look at ``viewpoint`` (kept per model)."""
+        omega = self.tools.per_model("omega", dict)
+        pat = omega.get(viewpoint)
         if pat is None:
             pat = self.model.detection.table(viewpoint).b.copy()
             pat.data[:] = 1.0
-            self._omega[viewpoint] = pat
+            omega[viewpoint] = pat
         return pat
 
     def look_value(self, view: AgentView, viewpoint: int) -> np.ndarray:

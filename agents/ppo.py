@@ -244,15 +244,16 @@ def train(config: TrainConfig, log=print) -> Path:
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from cosearch import SearchModel, load_scenario
+    from cosearch import load_scenario
     from cosearch.envs import env_module
+    from cosearch.layouts import search_models
 
     from .sb3_env import DecisionVecEnv, SharedParameterVecEnv
 
     run = run_directory(config)
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
-    model_data = SearchModel(load_scenario(config.scenario))
+    model_data = search_models(load_scenario(config.scenario))
     kwargs = env_kwargs(config)
     make = env_module(config.env_version).parallel_env
     Vec = DecisionVecEnv if config.env_version == "v1" else SharedParameterVecEnv
@@ -434,12 +435,13 @@ def load_model(path: str | Path, env=None, config: TrainConfig | None = None):
 def _config_vec_env(config: TrainConfig, scenario=None):
     """One env copy of a run's config behind its SB3 adapter: the model's spaces
     (``scenario``: the config's, already loaded)."""
-    from cosearch import SearchModel, load_scenario
+    from cosearch import load_scenario
     from cosearch.envs import env_module
+    from cosearch.layouts import search_models
 
     from .sb3_env import DecisionVecEnv, SharedParameterVecEnv
 
-    data = SearchModel(scenario or load_scenario(config.scenario))
+    data = search_models(scenario or load_scenario(config.scenario))
     make = env_module(config.env_version).parallel_env
     Vec = DecisionVecEnv if config.env_version == "v1" else SharedParameterVecEnv
     return Vec(lambda: make(data, **env_kwargs(config)), 1, config.seed)

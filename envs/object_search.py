@@ -7,13 +7,14 @@ import math
 import os
 import warnings
 from collections.abc import Mapping
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from cosearch._checks import as_index
+from cosearch.layouts import LayoutSet, search_models
 from cosearch.model import SearchModel
 from cosearch.region import MOVES
 from cosearch.scenario import CommunicationSpec, load_scenario
@@ -32,8 +33,17 @@ ACTION_FEATURES = (
 )
 N_ACTION_FEATURES = len(ACTION_FEATURES)
 MAP_VIEWS = ("3d", "2d")
-RESET_OPTIONS = ("target",)
+RESET_OPTIONS = ("target", "layout")
 REWARDS = ("anytime", "p_detect", "sparse")
+
+
+class _RegionArrays(NamedTuple):
+    occupancy: np.ndarray  # the static occupancy map every observation shares
+    vp_xy: np.ndarray  # (V, 2) viewpoint x / X, y / Y
+    vp_xy_list: list
+    move_masks: np.ndarray  # (V, len(MOVES)) int8
+    flat_masks: np.ndarray  # (V, N) int8, the Discrete mask of each viewpoint
+    max_step: float  # the longest lattice step (m)
 
 
 def _relative(x: np.ndarray, top: float | None = None) -> np.ndarray:
@@ -192,19 +202,24 @@ class ObjectSearchEnv(ParallelEnv):
         self.action_encoding = action_encoding
         self.map_view = map_view
         self.reward_mode = reward
-        if not isinstance(scenario, str | os.PathLike | SearchModel):
+        if not isinstance(scenario, str | os.PathLike | SearchModel | LayoutSet):
             raise ValueError(
-                "scenario must be a shipped scenario name, a YAML path or a SearchModel, "
-                f"got {scenario!r} of type {type(scenario).__name__}"
+                "scenario must be a shipped scenario name, a YAML path, a SearchModel or a "
+                f"LayoutSet, got {scenario!r} of type {type(scenario).__name__}"
             )
-        if isinstance(scenario, SearchModel):
+        if isinstance(scenario, SearchModel | LayoutSet):
             if overrides:
                 raise ValueError(
                     f"overrides {sorted(overrides)} need a scenario name or path, not a model"
                 )
-            self.model = scenario
+            source = scenario
         else:
-            self.model = SearchModel(load_scenario(scenario, **overrides))
+            source = search_models(load_scenario(scenario, **overrides))
+        # a layout family: every reset draws one of its layouts (``layout`` says which)
+        self.layouts = source if isinstance(source, LayoutSet) else None
+        self.layout = 0 if self.layouts is not None else None
+        self.model = source if self.layouts is None else source.model(0)
+        self._fusion_weights = fusion_weights
         self.search = self._make_search(fusion_weights)
         m = self.model.m
         if render_agent is not None:
@@ -216,30 +231,20 @@ class ObjectSearchEnv(ParallelEnv):
         det = self.model.detection
         self.action_nvec = (len(MOVES), *det.shape)
         self.n_actions = int(np.prod(self.action_nvec))
-        region = self.model.region
-        nz, ny, nx = region.shape
+        nz, ny, nx = self.model.region.shape
         self.map_shape = (nz, ny, nx) if map_view == "3d" else (ny, nx)
-        self._extent = np.array([nx, ny]) * region.cell_size
-        solid = region.solid.astype(np.float32)
-        self._occupancy = solid if map_view == "3d" else solid.max(axis=0)
-        self._occupancy.flags.writeable = False  # static: every observation shares it
-        self._vp_xy = (region.viewpoint_xy() / self._extent).astype(np.float32)
+        self._extent = np.array([nx, ny]) * self.model.region.cell_size
         self._pan_cs = np.array([[math.cos(p), math.sin(p)] for p in det.pans], np.float32)
         self._tilt_norm = np.array(det.tilts, np.float32) / np.float32(math.pi / 2)
         z = len(det.zooms)
         self._zoom_frac = np.arange(z, dtype=np.float32) / max(1, z - 1)
         # python lists for the scalar lookups of every observation
-        self._vp_xy_list = self._vp_xy.tolist()
         self._pan_cs_list = self._pan_cs.tolist()
         self._tilt_list = self._tilt_norm.tolist()
         self._zoom_list = self._zoom_frac.tolist()
         self._mates = [np.array([j for j in range(m) if j != i], np.int64) for i in range(m)]
-        moves_ok = (region.neighbours >= 0).astype(np.int8)  # (V, len(MOVES))
-        self._move_masks = moves_ok
-        self._flat_masks = np.repeat(moves_ok, det.n_looks, axis=1)  # (V, N), per viewpoint
-        nb = region.neighbours
-        steps = [region.path_length[v, t] for v in range(len(nb)) for t in nb[v, 1:] if t >= 0]
-        self._max_step = max(steps, default=1.0)
+        self._layouts_seen: dict[int | None, tuple] = {}
+        self._set_region(self._region_arrays())
         self._observation_space = self._make_observation_space()
         if action_encoding == "discrete":
             self._action_space = spaces.Discrete(self.n_actions)
@@ -249,6 +254,42 @@ class ObjectSearchEnv(ParallelEnv):
         self.np_random = np.random.default_rng()
         self._renderer = None
         self._started = False  # reset() was called
+
+    def _region_arrays(self) -> _RegionArrays:
+        """What the observations and masks read from the current model's region (its
+        occupancy, viewpoints and moves): one set per layout."""
+        region, det = self.model.region, self.model.detection
+        solid = region.solid.astype(np.float32)
+        occupancy = solid if self.map_view == "3d" else solid.max(axis=0)
+        occupancy.flags.writeable = False  # static: every observation shares it
+        vp_xy = (region.viewpoint_xy() / self._extent).astype(np.float32)
+        moves_ok = (region.neighbours >= 0).astype(np.int8)  # (V, len(MOVES))
+        nb = region.neighbours
+        steps = [region.path_length[v, t] for v in range(len(nb)) for t in nb[v, 1:] if t >= 0]
+        flat = np.repeat(moves_ok, det.n_looks, axis=1)  # (V, N), per viewpoint
+        return _RegionArrays(
+            occupancy, vp_xy, vp_xy.tolist(), moves_ok, flat, max(steps, default=1.0)
+        )
+
+    def _set_region(self, r: _RegionArrays) -> None:
+        self._region = r
+        self._occupancy, self._vp_xy, self._vp_xy_list = r.occupancy, r.vp_xy, r.vp_xy_list
+        self._move_masks, self._flat_masks, self._max_step = r.move_masks, r.flat_masks, r.max_step
+
+    def _use_layout(self, index: int) -> None:
+        """Make layout ``index`` the current one: its model, its search, its arrays (each
+        layout's search is built once and kept)."""
+        if index == self.layout:
+            return
+        self._layouts_seen[self.layout] = (self.model, self.search, self._region)
+        if index in self._layouts_seen:
+            self.model, self.search, arrays = self._layouts_seen[index]
+        else:
+            self.model = self.layouts.model(index)
+            self.search = self._make_search(self._fusion_weights)
+            arrays = self._region_arrays()
+        self._set_region(arrays)
+        self.layout = index
 
     def _make_search(self, fusion_weights: Any) -> TeamSearch:
         scenario = self.model.scenario
@@ -368,8 +409,17 @@ class ObjectSearchEnv(ParallelEnv):
         target = options.get("target")
         if target is not None:  # cell n is outside the region
             target = as_index(target, self.model.n + 1, "options['target']")
+        layout = options.get("layout")
+        if layout is not None:
+            if self.layouts is None:
+                raise ValueError("options['layout'] needs a scenario with layouts")
+            layout = as_index(layout, len(self.layouts), "options['layout']")
         if seed is not None:
             self.np_random = np.random.default_rng(seed)
+        if self.layouts is not None:  # drawn after seeding: the seed fixes the layout too
+            if layout is None:
+                layout = int(self.np_random.integers(len(self.layouts)))
+            self._use_layout(layout)
         self.search.reset(self.np_random, target=target)
         self._started = True
         self.agents = list(self.possible_agents)

@@ -25,18 +25,15 @@ class Renderer:
     def __init__(self, env, mode: str) -> None:
         self.env = env
         self.mode = mode
-        region = env.model.region
-        nz, ny, nx = region.shape
-        self.scale = max(2, 640 // max(nx, ny))
-        labels = region.labels
-        self.wall = (labels == WALL).any(axis=0)
-        self.furniture = ((labels != FREE) & (labels != WALL)).any(axis=0)
+        self._static(env.model.region)
         self.window = None
         self.clock = None
 
     def frame(self) -> np.ndarray:
         env, s = self.env, self.env.search
         region = env.model.region
+        if region is not self._region:
+            self._static(region)
         nz, ny, nx = region.shape
         agent = env.render_agent
         belief = s.team if agent is None else s.beliefs[agent]
@@ -106,6 +103,15 @@ class Renderer:
         d = cs * 1.5
         self._line(img, (x - d, y - d), (x + d, y + d), colour)
         self._line(img, (x - d, y + d), (x + d, y - d), colour)
+
+    def _static(self, region) -> None:
+        """What stays fixed for a region (redrawn when a layout family switches layout)."""
+        self._region = region
+        nz, ny, nx = region.shape
+        self.scale = max(2, 640 // max(nx, ny))
+        labels = region.labels
+        self.wall = (labels == WALL).any(axis=0)
+        self.furniture = ((labels != FREE) & (labels != WALL)).any(axis=0)
 
     def draw(self) -> np.ndarray | None:
         frame = self.frame()

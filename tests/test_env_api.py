@@ -82,7 +82,10 @@ def test_call_order_and_argument_mistakes_raise_clear_errors(version):
 
     make = env_module(version).parallel_env
     for kwargs, match in (
-        ({"scenario": 123}, r"scenario must be a shipped scenario name, a YAML path or a Search"),
+        (
+            {"scenario": 123},
+            r"scenario must be a shipped scenario name, a YAML path, a SearchModel or a",
+        ),
         ({"render_agent": "0"}, r"render_agent must be an integer, got '0'"),
         ({"render_agent": 2}, r"render_agent must lie in \[0, 2\)"),
         ({"fusion_weights": [float("nan"), 1.0]}, r"fusion_weights must be finite"),

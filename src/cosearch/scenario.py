@@ -21,10 +21,12 @@ import yaml
 __all__ = [
     "LIMITS",
     "REPEAT_LOOKS",
+    "SPLITS",
     "AgentsSpec",
     "CameraSpec",
     "CommunicationSpec",
     "FurnitureSpec",
+    "LayoutsSpec",
     "Limits",
     "PriorSpec",
     "RecognizerSpec",
@@ -65,6 +67,7 @@ class Limits:
     doors: int = 1_000  # per wall
     operations: int = 100_000  # budget / shortest operation time, per agent
     table_points: int = 10_000_000  # entries of a recognizer's b0 table (.npz)
+    layouts: int = 1_024  # procedural layouts of one split
     yaml_bytes: int = 1_048_576
     yaml_depth: int = 32
     yaml_nodes: int = 100_000  # counting every alias expansion
@@ -292,6 +295,23 @@ class CommunicationSpec:
 
 
 REPEAT_LOOKS = ("none", "independent")
+SPLITS = ("train", "test")
+LAYOUT_KINDS = ("table", "shelf")  # the furniture random_office_layout places
+
+
+@dataclass(frozen=True)
+class LayoutsSpec:
+    """Procedural layouts: each episode's region is one of ``count`` seeded random offices
+    (:func:`cosearch.random_office_layout` over ``region.size`` and ``region.cell_size``) of
+    ``split``. Layout i of a split draws from the stream (``seed``, split, i): the train
+    and test layouts of one seed are disjoint, and a layout's index names it for good."""
+
+    split: str = "train"
+    count: int = 64
+    seed: int = 0
+    rooms: int = 3
+    tables_per_room: int = 2
+    shelves_per_room: int = 1
 
 
 @dataclass(frozen=True)
@@ -310,6 +330,7 @@ class Scenario:
     # (the paper: "repeated actions are avoided"); "independent": a fresh i.i.d. trial;
     # None (unset): the env version's own rule (v1: "none"; v0 knows only "independent")
     repeat_looks: str | None = None
+    layouts: LayoutsSpec | None = None  # None: the one region of the file
 
     @classmethod
     def from_dict(
@@ -329,6 +350,9 @@ class Scenario:
         agents = _agents(top.section("agents"), limits)
         budget = top.number("budget", lo=0.0, lo_open=True)
         communication = _communication(top.section("communication", {}))
+        layouts = top.get("layouts", None)
+        if layouts is not None:
+            layouts = _layouts(_Section(layouts, "layouts"), region, agents, target, limits)
         repeat_looks = top.get("repeat_looks", None)
         if repeat_looks is not None and repeat_looks not in REPEAT_LOOKS:
             raise ScenarioError(
@@ -348,7 +372,7 @@ class Scenario:
                 f"height {_preview(region.size[2])}"
             )
         for i, xy in enumerate(agents.starts or ()):
-            if not all(0.0 <= v <= top for v, top in zip(xy, region.size, strict=False)):
+            if not all(0.0 <= v <= side for v, side in zip(xy, region.size, strict=False)):
                 raise ScenarioError(
                     f"agents.starts[{i}] {list(xy)} lies outside region.size {list(region.size)}"
                 )
@@ -365,6 +389,7 @@ class Scenario:
             str(base_dir),
             communication,
             repeat_looks,
+            layouts,
         )
 
     def table_path(self, rec: RecognizerSpec) -> Path:
@@ -542,6 +567,39 @@ def _target(s: _Section) -> TargetSpec:
         )
     s.done()
     return TargetSpec(p_out, pairs)
+
+
+def _layouts(s: _Section, region, agents, target, limits: Limits) -> LayoutsSpec:
+    split = s.get("split", "train")
+    if split not in SPLITS:
+        raise ScenarioError(f"layouts.split must be one of {list(SPLITS)}, got {_preview(split)}")
+    spec = LayoutsSpec(
+        split,
+        s.integer("count", 64, lo=1, hi=limits.layouts),
+        s.integer("seed", 0, lo=0, hi=2**32 - 1),
+        s.integer("rooms", 3, lo=1, hi=16),
+        s.integer("tables_per_room", 2, lo=0, hi=16),
+        s.integer("shelves_per_room", 1, lo=0, hi=16),
+    )
+    s.done()
+    if region.walls or region.furniture:
+        raise ScenarioError(
+            "region.walls and region.furniture must be empty with layouts (each layout draws "
+            "its own)"
+        )
+    if agents.starts is not None:
+        raise ScenarioError(
+            "agents.starts must be 'random' with layouts (a fixed start may "
+            "lie inside a layout's furniture)"
+        )
+    weighted = {k for k, _ in target.surface_weights}
+    missing = [k for k in LAYOUT_KINDS if k not in weighted]
+    if missing:
+        raise ScenarioError(
+            f"target.surface_weights needs a weight for {missing[0]!r}: the layouts place "
+            f"{list(LAYOUT_KINDS)}"
+        )
+    return spec
 
 
 def _communication(s: _Section) -> CommunicationSpec:

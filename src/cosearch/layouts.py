@@ -1,0 +1,96 @@
+"""Procedural layouts: a scenario family whose episodes draw their region from seeded random
+offices, with disjoint train and test sets (the scenario key ``layouts``).
+
+Layout i of a split is ``random_office_layout`` drawn from the stream (seed, split, i), so a
+layout is named by its index for good and no test layout is a train layout. Each layout is
+a :class:`SearchModel` of its own (built on first use); their look tables go to the disk
+cache like any model's (``COSEARCH_CACHE``), and :meth:`LayoutSet.build_tables` builds them
+all ahead, in several processes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+
+import numpy as np
+
+from cosearch.model import SearchModel
+from cosearch.region import random_office_layout
+from cosearch.scenario import SPLITS, Scenario, ScenarioError
+
+__all__ = ["LayoutSet", "layout_scenario", "search_models"]
+
+
+def layout_scenario(scenario: Scenario, index: int) -> Scenario:
+    """The concrete scenario of layout ``index`` of a layout family (its own region)."""
+    spec = scenario.layouts
+    if spec is None:
+        raise ValueError(f"scenario {scenario.name!r} has no layouts")
+    if not 0 <= index < spec.count:
+        raise ValueError(f"layout index must lie in [0, {spec.count}), got {index!r}")
+    rng = np.random.default_rng([spec.seed, SPLITS.index(spec.split), index])
+    region = random_office_layout(
+        rng,
+        scenario.region.size,
+        scenario.region.cell_size,
+        spec.rooms,
+        spec.tables_per_room,
+        spec.shelves_per_room,
+    )
+    return dataclasses.replace(
+        scenario, name=f"{scenario.name}/{spec.split}_{index}", region=region, layouts=None
+    )
+
+
+class LayoutSet:
+    """The models of a layout family, built on first use and shared by the envs given it.
+
+    All layouts share the scenario's grid, camera and team, so every env space is the same
+    across them; only the walls, furniture, viewpoints and look tables differ.
+    """
+
+    def __init__(self, scenario: Scenario) -> None:
+        if scenario.layouts is None:
+            raise ValueError(f"scenario {scenario.name!r} has no layouts")
+        self.scenario = scenario
+        self._models: list[SearchModel | None] = [None] * scenario.layouts.count
+
+    def __len__(self) -> int:
+        return len(self._models)
+
+    @property
+    def m(self) -> int:
+        return self.scenario.agents.count
+
+    def model(self, index: int) -> SearchModel:
+        """The model of layout ``index`` (built now if it was not)."""
+        model = self._models[index]
+        if model is None:
+            try:
+                model = SearchModel(layout_scenario(self.scenario, index))
+            except ScenarioError as exc:  # a draw the generator cannot serve, named
+                raise ScenarioError(f"layout {index} of {self.scenario.name}: {exc}") from None
+            self._models[index] = model
+        return model
+
+    def build_tables(self, workers: int = 1) -> None:
+        """Build every look table of every layout into the disk cache (``workers``
+        processes); later models read them from there."""
+        indices = range(len(self))
+        if workers <= 1:
+            for k in indices:
+                _build_tables(self.scenario, k)
+            return
+        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+            list(pool.map(_build_tables, [self.scenario] * len(self), indices))
+
+
+def _build_tables(scenario: Scenario, index: int) -> None:
+    SearchModel(layout_scenario(scenario, index)).detection.sensed_matrix  # noqa: B018
+
+
+def search_models(scenario: Scenario) -> SearchModel | LayoutSet:
+    """What an env is built on: the scenario's model, or its layout set."""
+    return SearchModel(scenario) if scenario.layouts is None else LayoutSet(scenario)
