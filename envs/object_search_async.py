@@ -121,9 +121,12 @@ class ObjectSearchV1Env(ObjectSearchEnv):
 
     ## Arguments
 
-    - ``scenario``: a shipped config name (``tiny``, ``office``, ``warehouse``), a YAML path,
-      or a built :class:`cosearch.SearchModel` (envs sharing one model share its detection
-      cache).
+    - ``scenario``: a shipped config name (``tiny``, ``office``, ``warehouse``,
+      ``office_procgen``), a YAML path, a built :class:`cosearch.SearchModel` (envs sharing
+      one model share its detection cache) or a :class:`cosearch.layouts.LayoutSet`. With a
+      layout family (a scenario with ``layouts``) every ``reset(seed)`` draws one of its
+      layouts from the seed (``options={"layout": k}`` fixes it; ``env.layout`` is its
+      index); the spaces are the same for all of them.
     - ``render_mode``: None, ``"human"`` (pygame window) or ``"rgb_array"`` (HWC uint8).
     - ``action_encoding``: ``"discrete"`` (default) or ``"multidiscrete"``.
     - ``map_view``: ``"3d"`` (default) maps of shape (nz, ny, nx), or ``"2d"``, (ny, nx).
