@@ -115,7 +115,7 @@ def build(args: argparse.Namespace, names: list[str], extra: dict | None = None)
     from cosearch import load_scenario
     from cosearch.agents.heuristics import POLICIES
     from cosearch.envs import env_module
-    from cosearch.layouts import search_models
+    from cosearch.layouts import LayoutSet, search_models
     from cosearch.scenario import merge_mappings
 
     override = yaml.safe_load(args.override) if args.override else {}
@@ -140,6 +140,13 @@ def build(args: argparse.Namespace, names: list[str], extra: dict | None = None)
             specs[n] = ppo_spec(n[4:], make_env, common)
         else:
             specs[n] = (POLICIES[n], common)
+    if isinstance(model, LayoutSet):  # every check passed: the tables now, in parallel
+        t0 = time.perf_counter()
+        model.build_tables()
+        print(
+            f"look tables of {len(model)} layouts ready in {time.perf_counter() - t0:.0f} s",
+            file=sys.stderr,
+        )
     return model, make_env, specs
 
 

@@ -246,7 +246,7 @@ def train(config: TrainConfig, log=print) -> Path:
 
     from cosearch import load_scenario
     from cosearch.envs import env_module
-    from cosearch.layouts import search_models
+    from cosearch.layouts import LayoutSet, search_models
 
     from .sb3_env import DecisionVecEnv, SharedParameterVecEnv
 
@@ -254,6 +254,10 @@ def train(config: TrainConfig, log=print) -> Path:
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     model_data = search_models(load_scenario(config.scenario))
+    if isinstance(model_data, LayoutSet):  # ahead, in parallel, not lazily in rollouts
+        t0 = time.perf_counter()
+        model_data.build_tables()
+        log(f"look tables of {len(model_data)} layouts ready in {time.perf_counter() - t0:.0f} s")
     kwargs = env_kwargs(config)
     make = env_module(config.env_version).parallel_env
     Vec = DecisionVecEnv if config.env_version == "v1" else SharedParameterVecEnv

@@ -11,7 +11,10 @@ all ahead, in several processes.
 from __future__ import annotations
 
 import dataclasses
+import os
+import warnings
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
 
 import numpy as np
@@ -75,16 +78,29 @@ class LayoutSet:
             self._models[index] = model
         return model
 
-    def build_tables(self, workers: int = 1) -> None:
+    def build_tables(self, workers: int | None = None) -> None:
         """Build every look table of every layout into the disk cache (``workers``
-        processes); later models read them from there."""
+        processes, default up to 2); later models read them from there. With a warm cache
+        this only reads them (64 office layouts: ~5 s)."""
+        workers = min(2, os.cpu_count() or 1) if workers is None else workers
         indices = range(len(self))
         if workers <= 1:
             for k in indices:
                 _build_tables(self.scenario, k)
             return
-        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-            list(pool.map(_build_tables, [self.scenario] * len(self), indices))
+        try:  # spawn, not fork: the caller may hold torch's or numba's threads
+            with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+                list(pool.map(_build_tables, [self.scenario] * len(self), indices))
+        except BrokenProcessPool:
+            # a spawned worker re-imports __main__, which fails for code read from stdin or
+            # a script without an ``if __name__ == "__main__"`` guard: build here instead
+            warnings.warn(
+                "worker processes failed to start; building the tables in this process",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+            for k in indices:
+                _build_tables(self.scenario, k)
 
 
 def _build_tables(scenario: Scenario, index: int) -> None:
