@@ -13,7 +13,7 @@ $(PY):
 
 setup: $(PY)
 	$(PY) -c "import torch" 2>/dev/null || $(PY) -m pip install -q "$(TORCH_SPEC)"
-	$(PY) -m pip install -q -e ".[train,dev,rl]"
+	$(PY) -m pip install -q -e ".[train,dev,rl,tune]"
 
 lint: setup
 	$(PY) -m ruff check .

@@ -2,11 +2,13 @@
 
 python train.py --config configs/train/office_ppo.yaml [--total_timesteps N ...]
 python train.py fusion --scenario office_mixed --sets 40 --policy paper --out W.json
+python train.py tune --policy paper --trials 40 --episodes 40 --out results/tune_paper.json
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from dataclasses import fields
@@ -116,11 +118,49 @@ def fusion_main(argv: list[str]) -> int:
     return 0
 
 
+def tune_main(argv: list[str]) -> int:
+    p = argparse.ArgumentParser(description="tune a heuristic's parameters with optuna")
+    p.add_argument("--policy", required=True, choices=["greedy", "paper"])
+    p.add_argument("--scenario", default="office_procgen", help="its train layouts by default")
+    p.add_argument("--trials", type=int, default=40, help="optuna trials (trial 0: defaults)")
+    p.add_argument("--episodes", type=int, default=40, help="paired episodes per trial")
+    p.add_argument("--seed", type=int, default=100_000, help="episode seeds seed, seed+1, ...")
+    p.add_argument("--study_seed", type=int, default=0, help="seed of optuna's sampler")
+    p.add_argument("--env", default="v1", choices=["v1", "v0"])
+    p.add_argument("--out", default=None, help="JSON of the result and every trial")
+    args = p.parse_args(argv)
+    from cosearch.agents.tuning import tune
+
+    def progress(done: int, total: int, j: float) -> None:
+        print(f"\rtrial {done}/{total}: J {j:.4f}", end="", file=sys.stderr)
+
+    t0 = time.perf_counter()
+    result = tune(
+        args.policy, args.scenario, args.trials, args.episodes, args.seed, args.study_seed,
+        args.env, progress,
+    )  # fmt: skip
+    print(file=sys.stderr)
+    if args.out:
+        from cosearch.table_cache import write_atomic
+
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(Path(args.out), json.dumps(result, indent=2).encode())
+    best = ", ".join(f"{k}: {v:.4g}" for k, v in result["best"].items())
+    print(
+        f"{args.policy} on {args.scenario}, seeds {result['seeds'][0]}..{result['seeds'][1]}, "
+        f"{args.trials} trials in {time.perf_counter() - t0:.0f} s: best J "
+        f"{result['best_j']:.4f} ({best}); defaults J {result['default_j']:.4f}"
+    )
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     try:
         if argv and argv[0] == "fusion":
             return fusion_main(argv[1:])
+        if argv and argv[0] == "tune":
+            return tune_main(argv[1:])
         config = parse_train(argv)
         from cosearch.agents.ppo import TrainingInterrupted, train
 

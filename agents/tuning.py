@@ -1,0 +1,109 @@
+"""Tune the heuristics' parameters with optuna (the ``tune`` extra) on tuning seeds.
+
+The objective is the mean exact J (each episode's failure-path J, see
+:class:`cosearch.agents.evaluation.EpisodeRecord`) over ``episodes`` paired episodes with
+seeds ``seed .. seed + episodes - 1``: every trial sees the same episodes, so trials are
+compared on paired draws. Pick tuning seeds and layouts that the test never uses (the
+shipped values: the train layouts of ``office_procgen``, seeds from 100,000; tests run on
+its test layouts with seeds 0-199).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+from typing import Any
+
+from cosearch import load_scenario
+from cosearch.layouts import LayoutSet, search_models
+
+from .evaluation import evaluate
+from .heuristics import GreedyParams, GreedyPolicy, PaperParams, PaperPolicy
+
+__all__ = ["SPACES", "tune"]
+
+# (low, high, log scale) of every tuned parameter; paper's delta is not tuned (it only acts
+# across episodes, on the distance weights)
+SPACES: dict[str, dict[str, tuple[float, float, bool]]] = {
+    "greedy": {"move_fraction": (0.0, 1.0, False)},
+    "paper": {
+        "w1": (0.1, 10.0, True),
+        "w2": (1e-5, 0.1, True),
+        "w3": (1e-4, 1.0, True),
+        "move_fraction": (0.0, 1.0, False),
+    },
+}
+
+
+def _factory(policy: str, values: dict[str, float]):
+    if policy == "greedy":
+        params = GreedyParams(**values)
+        return lambda env: GreedyPolicy(env, params=params)
+    params = PaperParams(**values)
+    return lambda env: PaperPolicy(env, params=params)
+
+
+def tune(
+    policy: str,
+    scenario: str = "office_procgen",
+    trials: int = 40,
+    episodes: int = 40,
+    seed: int = 100_000,
+    study_seed: int = 0,
+    env_version: str = "v1",
+    progress=None,
+) -> dict[str, Any]:
+    """Optuna's TPE over :data:`SPACES` [policy]; returns the best values, their J, the
+    default values' J on the same episodes, and every trial."""
+    import optuna
+
+    from cosearch.envs import env_module
+
+    if policy not in SPACES:
+        raise ValueError(f"policy must be one of {sorted(SPACES)}, got {policy!r}")
+    for name, value in (("trials", trials), ("episodes", episodes)):
+        if value < 1:
+            raise ValueError(f"{name} must be >= 1, got {value}")
+    models = search_models(load_scenario(scenario))
+    if isinstance(models, LayoutSet):
+        models.build_tables()
+    make = env_module(env_version).parallel_env
+
+    def mean_j(values: dict[str, float]) -> float:
+        records, _ = evaluate(
+            lambda **kw: make(models, **kw), {policy: _factory(policy, values)}, episodes, seed
+        )
+        return float(sum(r.j for r in records[policy]) / episodes)
+
+    def objective(trial) -> float:
+        values = {
+            name: trial.suggest_float(name, lo, hi, log=log)
+            for name, (lo, hi, log) in SPACES[policy].items()
+        }
+        j = mean_j(values)
+        if progress:
+            progress(trial.number + 1, trials, j)
+        return j
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    study = optuna.create_study(
+        direction="maximize", sampler=optuna.samplers.TPESampler(seed=study_seed)
+    )
+    defaults = GreedyParams() if policy == "greedy" else PaperParams()
+    default_values = {k: v for k, v in asdict(defaults).items() if k in SPACES[policy]}
+    study.enqueue_trial(default_values)  # trial 0: the shipped defaults, as the reference
+    study.optimize(objective, n_trials=trials)
+    return {
+        "policy": policy,
+        "scenario": scenario,
+        "env_version": env_version,
+        "seeds": [seed, seed + episodes - 1],
+        "episodes": episodes,
+        "trials": trials,
+        "study_seed": study_seed,
+        "optuna": optuna.__version__,
+        "best": study.best_params,
+        "best_j": study.best_value,
+        "default": default_values,
+        "default_j": study.trials[0].value,
+        "history": [{"params": t.params, "j": t.value} for t in study.trials],
+    }
