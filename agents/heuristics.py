@@ -65,7 +65,9 @@ def load_params(section: str, cls, path: str | Path | None = None):
         data = yaml.safe_load(path.read_text()) or {}
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
         raise ScenarioError(f"cannot read heuristics config {path}: {exc}") from None
-    raw = data.get(section, {}) if isinstance(data, dict) else None
+    if not isinstance(data, dict) or section not in data:
+        raise ScenarioError(f"heuristics config {path} has no section {section!r}")
+    raw = data[section]
     if not isinstance(raw, dict):
         raise ScenarioError(f"{section} in heuristics config {path} must be a mapping")
     allowed = {f.name for f in fields(cls)}
@@ -486,6 +488,9 @@ POLICIES = {
     "greedy_rate": lambda env: GreedyPolicy(env, rate=True),
     "independent": lambda env: GreedyPolicy(env, use_broadcasts=False),
     "paper": PaperPolicy,
+    # the same policies with the values tuned on office_procgen's train layouts
+    "greedy_tuned": lambda env: GreedyPolicy(env, params=load_params("greedy_tuned", GreedyParams)),
+    "paper_tuned": lambda env: PaperPolicy(env, params=load_params("paper_tuned", PaperParams)),
     "central": CentralPolicy,
     "oracle": OraclePolicy,
 }

@@ -113,6 +113,7 @@ def test_heuristic_config_files_are_checked(tmp_path):
         ("paper: {delta: 1.5}\n", r"paper\.delta must lie in \[0, 1\]"),
         ("paper: [1]\n", r"paper in heuristics config .* must be a mapping"),
         ("paper: {w9: 1}\n", r"unknown key paper\.w9"),
+        ("greedy: {}\n", r"has no section 'paper'"),
     ):
         path.write_text(text)
         with pytest.raises(ScenarioError, match=match):
