@@ -7,3 +7,16 @@ paper:
   w3: 0.01                # eq (8): weight of D(x, y), per metre
   move_fraction: 0.25
   delta: 0.8              # learning rate of the distance weights w_ij (paper's delta)
+# Tuned values (policies greedy_tuned, paper_tuned): optuna 5.1.0 TPE (sampler seed 0), trial
+# 0 = the values above, objective = mean exact J over the same 60 episodes of object_search_v1
+# on office_procgen's train layouts, seeds 100000..100059 (never used for testing):
+#   python train.py tune --policy greedy --trials 20 --episodes 60   (J 0.5094 -> 0.5386)
+#   python train.py tune --policy paper --trials 60 --episodes 60    (J 0.4536 -> 0.5365)
+greedy_tuned:
+  move_fraction: 0.06132
+paper_tuned:
+  w1: 1.351
+  w2: 3.878e-05
+  w3: 0.1033
+  move_fraction: 0.09456
+  delta: 0.8              # not tuned (it acts across episodes only)
