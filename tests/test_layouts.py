@@ -34,6 +34,8 @@ def test_train_and_test_layouts_are_disjoint_and_fixed_by_their_index():
     assert all(_fingerprint(more, k) == _fingerprint(train, k) for k in (0, 5, 63))
     other_seed = load_scenario("office_procgen", layouts={"seed": 1})
     assert _fingerprint(other_seed, 0) not in a
+    with pytest.raises(ValueError, match="is a layout family: build it with"):
+        SearchModel(train)  # not silently the empty template room
 
 
 @pytest.mark.parametrize(

@@ -35,6 +35,11 @@ class SearchModel:
     """The domain model of a scenario: everything the env and the policies share."""
 
     def __init__(self, scenario: Scenario, cache_bytes: int = 512 * 2**20) -> None:
+        if scenario.layouts is not None:
+            raise ValueError(
+                f"scenario {scenario.name!r} is a layout family: build it with "
+                "cosearch.layouts.LayoutSet (or search_models), one model per layout"
+            )
         self.scenario = scenario
         self.region: Region = build_region(scenario.region, scenario.robot)
         cam = scenario.camera
