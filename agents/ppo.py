@@ -11,6 +11,7 @@ import sys
 import time
 import zipfile
 from dataclasses import asdict, dataclass, fields
+from importlib import resources
 from pathlib import Path
 from typing import Any
 
@@ -449,6 +450,27 @@ def _config_vec_env(config: TrainConfig, scenario=None):
     make = env_module(config.env_version).parallel_env
     Vec = DecisionVecEnv if config.env_version == "v1" else SharedParameterVecEnv
     return Vec(lambda: make(data, **env_kwargs(config)), 1, config.seed)
+
+
+PRETRAINED = "pretrained/"
+
+
+def pretrained_names() -> list[str]:
+    """The models shipped with the package (``ppo:pretrained/<name>``)."""
+    root = Path(str(resources.files("cosearch.configs"))) / "pretrained"
+    return sorted(p.parent.name for p in root.glob("*/model.zip"))
+
+
+def resolve_model(path: str | Path) -> Path:
+    """``pretrained/<name>`` (a model shipped in the package, with its run config) unless a
+    file of that name exists here; any other path as it is."""
+    text = str(path)
+    if not text.startswith(PRETRAINED) or Path(text).exists():
+        return Path(path)
+    name = text[len(PRETRAINED) :].removesuffix("/model.zip")
+    if name not in pretrained_names():
+        raise ValueError(f"no pretrained model {name!r}; shipped: {pretrained_names()}")
+    return Path(str(resources.files("cosearch.configs"))) / "pretrained" / name / "model.zip"
 
 
 def run_config(path: str | Path) -> TrainConfig | None:

@@ -80,3 +80,21 @@ def test_the_pettingzoo_floor_runs_pettingzoos_tests(tmp_path, wheel):
     out = run_outside(py, code, tmp_path)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split()[-1] == "1.24.3"
+
+
+def test_the_wheel_ships_the_layouts_and_the_pretrained_model(wheel):
+    import zipfile
+
+    names = set(zipfile.ZipFile(wheel).namelist())
+    for member in (
+        "cosearch/configs/office_procgen.yaml",
+        "cosearch/configs/train/office_procgen_ppo.yaml",
+        "cosearch/configs/pretrained/office_procgen_ppo/model.zip",
+        "cosearch/configs/pretrained/office_procgen_ppo/config.yaml",
+        "cosearch/layouts.py",
+    ):
+        assert member in names, member
+    info = zipfile.ZipFile(wheel).getinfo(
+        "cosearch/configs/pretrained/office_procgen_ppo/model.zip"
+    )
+    assert info.file_size <= 2 * 2**20  # issue 11: a shipped model of at most 2 MB

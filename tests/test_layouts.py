@@ -132,3 +132,21 @@ def test_tables_built_ahead_are_read_from_the_cache(tmp_path, monkeypatch):
         model = fresh.model(k)
         assert isinstance(model, SearchModel)
         assert model.detection.sensed_matrix.shape[0] == len(model.region.viewpoints)
+
+
+def test_the_pretrained_model_loads_and_beats_random_on_test_layouts():
+    pytest.importorskip("torch")
+    from cosearch.agents.ppo import PPOPolicy, pretrained_names, resolve_model, run_env_kwargs
+
+    assert "office_procgen_ppo" in pretrained_names()
+    path = resolve_model("pretrained/office_procgen_ppo")
+    assert path.is_file() and path.stat().st_size <= 2 * 2**20
+    test = LayoutSet(load_scenario("office_procgen", layouts={"split": "test", "count": 3}))
+    make = lambda **kw: object_search_v1.parallel_env(test, **kw)  # noqa: E731
+    ppo = (lambda env: PPOPolicy(env, path), run_env_kwargs(path))  # its own env options
+    specs = {"ppo": ppo, "random": POLICIES["random"]}
+    records, _ = evaluate(make, specs, 8, seed=0)
+    j = {k: float(np.mean([r.j for r in records[k]])) for k in specs}
+    assert j["ppo"] > j["random"] + 0.2, j
+    with pytest.raises(ValueError, match=r"no pretrained model 'nope'; shipped: \["):
+        resolve_model("pretrained/nope")
