@@ -315,8 +315,11 @@ class PaperPolicy(GreedyPolicy):
     name = "paper"
     stateful = True
 
-    def __init__(self, env, params: PaperParams | None = None) -> None:
+    def __init__(self, env, params: PaperParams | None = None, normalised_es: bool = False) -> None:
         self.paper = params or load_params("paper", PaperParams)
+        # False: the paper's ES(f) and E_s(x, y), counts that grow with m and K; True: the
+        # fraction of Omega(f) (of SS(x, y)) that some teammate examined, in [0, 1]
+        self.normalised_es = normalised_es
         super().__init__(env, params=GreedyParams(self.paper.move_fraction))
         mates = self.model.m - 1  # w_ij starts uniform: 1 / (m - 1) (no teammates: empty)
         self.weights = {a: np.full(mates, 1.0 / max(mates, 1)) for a in env.possible_agents}
@@ -331,14 +334,22 @@ class PaperPolicy(GreedyPolicy):
             omega[viewpoint] = pat
         return pat
 
+    def _examined(self, matrix: sparse.csr_matrix, examined: np.ndarray) -> np.ndarray:
+        """Per row of a 0/1 cell pattern: sum of E (the paper), or the fraction of its cells
+        with E > 0 (``normalised_es``)."""
+        if not self.normalised_es:
+            return matrix @ examined
+        sizes = np.maximum(np.diff(matrix.indptr), 1)
+        return (matrix @ (examined > 0).astype(np.float64)) / sizes
+
     def look_value(self, view: AgentView, viewpoint: int) -> np.ndarray:
-        es = self._pattern(viewpoint) @ view.examined  # eq (6), all looks at once
+        es = self._examined(self._pattern(viewpoint), view.examined)  # eq (6), all looks
         return self.paper.w1 * self.look_scores(viewpoint, view.belief) - self.paper.w2 * es
 
     def destination_scores(self, view: AgentView, agent: str) -> np.ndarray:
         sensed = self.tools.sensed
         s_prob = sensed @ view.belief[:-1]  # S_prob(x, y) of every viewpoint
-        e_s = sensed @ view.examined  # eq (7)
+        e_s = self._examined(sensed, view.examined)  # eq (7)
         score = self.paper.w1 * s_prob - self.paper.w2 * e_s
         if len(view.mates):
             w = self.weights[agent]
@@ -491,6 +502,10 @@ POLICIES = {
     # the same policies with the values tuned on office_procgen's train layouts
     "greedy_tuned": lambda env: GreedyPolicy(env, params=load_params("greedy_tuned", GreedyParams)),
     "paper_tuned": lambda env: PaperPolicy(env, params=load_params("paper_tuned", PaperParams)),
+    # ES(f), E_s(x, y) as the examined fraction of the cells, with its own tuned weights
+    "paper_norm_tuned": lambda env: PaperPolicy(
+        env, params=load_params("paper_norm_tuned", PaperParams), normalised_es=True
+    ),
     "central": CentralPolicy,
     "oracle": OraclePolicy,
 }

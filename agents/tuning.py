@@ -31,6 +31,13 @@ SPACES: dict[str, dict[str, tuple[float, float, bool]]] = {
         "w3": (1e-4, 1.0, True),
         "move_fraction": (0.0, 1.0, False),
     },
+    # the examined fraction lies in [0, 1], on the scale of P(f): w2 has another range
+    "paper_norm": {
+        "w1": (0.1, 10.0, True),
+        "w2": (1e-4, 1.0, True),
+        "w3": (1e-4, 1.0, True),
+        "move_fraction": (0.0, 1.0, False),
+    },
 }
 
 
@@ -39,7 +46,8 @@ def _factory(policy: str, values: dict[str, float]):
         params = GreedyParams(**values)
         return lambda env: GreedyPolicy(env, params=params)
     params = PaperParams(**values)
-    return lambda env: PaperPolicy(env, params=params)
+    normalised = policy == "paper_norm"
+    return lambda env: PaperPolicy(env, params=params, normalised_es=normalised)
 
 
 def tune(

@@ -12,6 +12,8 @@ paper:
 # on office_procgen's train layouts, seeds 100000..100059 (never used for testing):
 #   python train.py tune --policy greedy --trials 20 --episodes 60   (J 0.5094 -> 0.5386)
 #   python train.py tune --policy paper --trials 60 --episodes 60    (J 0.4536 -> 0.5365)
+#   python train.py tune --policy paper_norm --trials 60 --episodes 60  (J 0.5022 -> 0.5102;
+#   ES(f), E_s(x, y) as the examined fraction of the cells, policy paper_norm_tuned)
 greedy_tuned:
   move_fraction: 0.06132
 paper_tuned:
@@ -20,3 +22,9 @@ paper_tuned:
   w3: 0.1033
   move_fraction: 0.09456
   delta: 0.8              # not tuned (it acts across episodes only)
+paper_norm_tuned:
+  w1: 7.08
+  w2: 0.1143
+  w3: 0.4163
+  move_fraction: 0.573
+  delta: 0.8

@@ -178,3 +178,18 @@ def test_fixed_view_instance_refuses_moving_scenarios():
     env.reset(seed=0)
     with pytest.raises(ValueError, match="allows moves"):
         fixed_view_instance(env.model, env.search.episode.starts)
+
+
+def test_normalised_es_is_the_examined_fraction_of_the_cells():
+    """ES(f) of the paper counts examinations (it grows with m and K); the normalised form
+    is the fraction of Omega(f) that a teammate examined, in [0, 1]."""
+    from scipy import sparse
+
+    env = object_search_v0.parallel_env("tiny")
+    env.reset(seed=0)
+    pattern = sparse.csr_matrix(np.array([[1.0, 1.0, 0.0, 1.0], [0.0, 0.0, 0.0, 0.0]]))
+    examined = np.array([3.0, 0.0, 5.0, 1.0])
+    literal = PaperPolicy(env)._examined(pattern, examined)
+    normalised = PaperPolicy(env, normalised_es=True)._examined(pattern, examined)
+    np.testing.assert_allclose(literal, [4.0, 0.0])  # 3 + 1 over the row's cells
+    np.testing.assert_allclose(normalised, [2 / 3, 0.0])  # 2 of its 3 cells examined
