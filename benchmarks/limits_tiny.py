@@ -1,15 +1,18 @@
-"""Heuristics against the exact DP optimum of P[F] and the relaxation bound on tiny_dp.
+"""Heuristics against the exact DP optimum of P[F] and the relaxation bound on tiny_dp and
+tiny_dp_shared.
 
-tiny_dp gives each agent one fixed viewpoint and instant slews, so look times are fixed and
-the DP over counts of failed actions (cosearch.limits) is the true optimum. Every episode
-fixes the target outside the region, so each policy spends its whole budget. Prints, per
-policy, P[F] at K over the ratio to the optimum, for 1 agent and for 2 agents.
-Run: ``python benchmarks/limits_tiny.py [--episodes N]``.
+Both give each agent one fixed viewpoint and instant slews, so look times are fixed and the
+DP over counts of failed actions (cosearch.limits) is the true optimum: on tiny_dp the two
+agents search separate rooms, on tiny_dp_shared one room from the same viewpoint (reaching
+the optimum takes coordination). Every episode fixes the target outside the region, so each
+policy spends its whole budget. Prints, per policy, P[F] at K over the ratio to the optimum,
+for 1 agent and for 2 agents. Run: ``python benchmarks/limits_tiny.py [--episodes N]``.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 
 import numpy as np
 
@@ -25,16 +28,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=20)
     args = parser.parse_args()
-    for agents in (1, 2):
+    for scenario, agents in itertools.product(("tiny_dp", "tiny_dp_shared"), (1, 2)):
         overrides = {} if agents == 2 else {"agents": {"count": 1, "starts": [[0.75, 0.75]]}}
-        env = object_search_v0.parallel_env("tiny_dp", **overrides)
+        env = object_search_v0.parallel_env(scenario, **overrides)
         env.reset(seed=0)
         s = env.search
         Bs, ts = fixed_view_instance(env.model, s.episode.starts)
         dp, counts = optimal_allocation(s.p0, Bs, ts, s.budget)
         bound = relaxation_bound(s.p0, Bs, ts, s.budget)
         print(
-            f"tiny_dp, {agents} agent(s), K = {s.budget} s: DP optimum P[F] = {dp:.4f}, "
+            f"{scenario}, {agents} agent(s), K = {s.budget} s: DP optimum P[F] = {dp:.4f}, "
             f"relaxation bound = {bound:.4f} (gap {bound / dp - 1:.2%})"
         )
         for name in POLICIES:

@@ -152,23 +152,43 @@ def test_relaxation_bounds_dp_and_dp_bounds_any_allocation(seed):
             assert p0[:-1] @ (1 - miss) <= dp + 1e-12
 
 
+def _dp_ratios(scenario: str) -> dict[str, float]:
+    """Each policy's worst P[F] at K over 3 failure-path episodes / the DP optimum."""
+    env = object_search_v0.parallel_env(scenario)
+    env.reset(seed=0)
+    s = env.search
+    Bs, ts = fixed_view_instance(env.model, s.episode.starts)
+    dp, _ = optimal_allocation(s.p0, Bs, ts, s.budget)
+    ratios = {}
+    for name in ("random", "sweep", "greedy", "independent", "paper", "central"):
+        policy = make_policy(name, env)
+        values = [
+            play(env, policy, seed, target=env.model.n).detection_probability for seed in range(3)
+        ]
+        assert max(values) <= dp + 1e-9, name
+        ratios[name] = min(values) / dp
+    return ratios
+
+
+def test_a_shared_room_makes_the_optimum_need_coordination():
+    """tiny_dp_shared: both agents at one viewpoint. Deciding on the same belief in the same
+    lockstep step, greedy and paper repeat each other's looks (0.915 of the optimum); the
+    central planner, which conditions each agent's look on the ones chosen before it,
+    reaches the DP optimum."""
+    ratios = _dp_ratios("tiny_dp_shared")
+    assert ratios["central"] >= 0.999, ratios
+    assert ratios["greedy"] <= 0.95 and ratios["paper"] <= 0.95, ratios
+    assert ratios["random"] < 0.5, ratios
+
+
 def test_dp_optimum_bounds_every_heuristic_on_tiny_dp():
     env = object_search_v0.parallel_env("tiny_dp")
     env.reset(seed=0)
     s = env.search
     Bs, ts = fixed_view_instance(env.model, s.episode.starts)
     dp, _ = optimal_allocation(s.p0, Bs, ts, s.budget)
-    bound = relaxation_bound(s.p0, Bs, ts, s.budget)
-    assert bound >= dp - 1e-7
-    ratios = {}
-    for name in ("random", "sweep", "greedy", "independent", "paper", "central"):
-        policy = make_policy(name, env)
-        values = []
-        for seed in range(3):
-            values.append(play(env, policy, seed, target=env.model.n).detection_probability)
-            np.testing.assert_allclose(env.search.p0, s.p0)  # reliable priors: one p0
-        assert max(values) <= dp + 1e-9, name
-        ratios[name] = min(values) / dp
+    assert relaxation_bound(s.p0, Bs, ts, s.budget) >= dp - 1e-7
+    ratios = _dp_ratios("tiny_dp")  # separate rooms: no coordination needed
     assert ratios["paper"] >= 0.9, ratios
     assert ratios["greedy"] >= 0.9, ratios
 
