@@ -87,6 +87,8 @@ def test_the_env_draws_a_layout_per_episode_from_its_seed(layouts):
         np.testing.assert_array_equal(obs[a]["occupancy"], env.model.region.solid)
         drawn.append(env.layout)
     assert len(set(drawn)) == 4
+    with pytest.raises(ValueError, match=r"layout index must lie in \[0, 4\), got -1"):
+        layouts.model(-1)  # not silently the last layout
     env.reset(seed=0, options={"layout": 2})
     assert env.layout == 2
     with pytest.raises(ValueError, match=r"options\['layout'\] must lie in \[0, 4\)"):

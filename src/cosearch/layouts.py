@@ -19,6 +19,7 @@ from multiprocessing import get_context
 
 import numpy as np
 
+from cosearch._checks import as_index
 from cosearch.model import SearchModel
 from cosearch.region import random_office_layout
 from cosearch.scenario import SPLITS, Scenario, ScenarioError
@@ -69,7 +70,7 @@ class LayoutSet:
 
     def model(self, index: int) -> SearchModel:
         """The model of layout ``index`` (built now if it was not)."""
-        model = self._models[index]
+        model = self._models[as_index(index, len(self._models), "layout index")]
         if model is None:
             try:
                 model = SearchModel(layout_scenario(self.scenario, index))
