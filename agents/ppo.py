@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from cosearch.scenario import ScenarioError
+from cosearch.scenario import ScenarioError, read_yaml
 from cosearch.table_cache import write_atomic
 
 from .base import Policy
@@ -151,16 +151,7 @@ class TrainConfig:
         """A YAML file of fields (``defaults`` fill the missing ones); every mistake is a
         one-line ScenarioError naming the file."""
         path = Path(path)
-        try:
-            data = yaml.safe_load(path.read_bytes().decode()) or {}
-        except OSError as exc:
-            raise ScenarioError(f"cannot read training config {path}: {exc.strerror}") from None
-        except UnicodeDecodeError:
-            raise ScenarioError(f"training config {path} is not UTF-8 text") from None
-        except yaml.YAMLError as exc:
-            mark = getattr(exc, "problem_mark", None)
-            where = f"{path}:{mark.line + 1}" if mark else str(path)
-            raise ScenarioError(f"YAML error in {where}: {getattr(exc, 'problem', exc)}") from None
+        data = read_yaml(path, "training config") or {}  # an empty file: every default
         if not isinstance(data, dict):
             raise ScenarioError(f"training config {path} must hold a mapping")
         return cls.from_mapping((defaults or {}) | data, str(path))

@@ -38,6 +38,7 @@ __all__ = [
     "WallSpec",
     "load_scenario",
     "merge_mappings",
+    "read_yaml",
     "scenario_names",
 ]
 
@@ -753,19 +754,23 @@ class _BoundedLoader(yaml.SafeLoader):
 _BoundedLoader.add_constructor("tag:yaml.org,2002:int", _BoundedLoader.construct_yaml_int)
 
 
-def _read_yaml(path: Path, limits: Limits = LIMITS) -> dict:
+def read_yaml(path: Path, what: str = "scenario file", limits: Limits = LIMITS) -> Any:
+    """The parsed content of a YAML file within ``limits.yaml_bytes`` and
+    ``limits.yaml_depth`` (checked while reading); every failure is one ScenarioError naming
+    ``what`` and the file. The alias-expanded size is the validator's to check
+    (:meth:`Scenario.from_dict` does)."""
     try:
         with path.open("rb") as f:
             raw = f.read(limits.yaml_bytes + 1)
     except OSError as exc:
-        raise ScenarioError(f"cannot read scenario file {path}: {exc.strerror}") from None
+        raise ScenarioError(f"cannot read {what} {path}: {exc.strerror}") from None
     if len(raw) > limits.yaml_bytes:
-        raise ScenarioError(f"scenario file {path} is larger than {limits.yaml_bytes:,} bytes")
+        raise ScenarioError(f"{what} {path} is larger than {limits.yaml_bytes:,} bytes")
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ScenarioError(
-            f"scenario file {path} is not UTF-8 text (byte {exc.start} is "
+            f"{what} {path} is not UTF-8 text (byte {exc.start} is "
             f"{raw[exc.start : exc.start + 1]!r})"
         ) from None
     loader = _BoundedLoader(text)
@@ -773,7 +778,7 @@ def _read_yaml(path: Path, limits: Limits = LIMITS) -> dict:
     try:
         data = loader.get_single_data()
     except ScenarioError as exc:
-        raise ScenarioError(f"scenario file {path}: {exc}") from None
+        raise ScenarioError(f"{what} {path}: {exc}") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"{path}:{mark.line + 1}" if mark is not None else str(path)
@@ -781,6 +786,11 @@ def _read_yaml(path: Path, limits: Limits = LIMITS) -> dict:
         raise ScenarioError(f"YAML error in {where}: {problem}") from None
     finally:
         loader.dispose()
+    return data
+
+
+def _read_yaml(path: Path, limits: Limits = LIMITS) -> dict:
+    data = read_yaml(path, "scenario file", limits)
     if not isinstance(data, dict):
         raise ScenarioError(f"scenario file {path} must hold a mapping, got {type(data).__name__}")
     return data
