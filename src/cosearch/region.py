@@ -21,6 +21,7 @@ from cosearch.scenario import (
     RobotSpec,
     ScenarioError,
     WallSpec,
+    grid_shape,
 )
 
 __all__ = ["MOVES", "Region", "build_region", "random_office_layout"]
@@ -86,7 +87,7 @@ class Region:
 
 def _rasterise(spec: RegionSpec) -> tuple[np.ndarray, tuple[str, ...]]:
     cs = spec.cell_size
-    nx, ny, nz = (max(1, round(s / cs)) for s in spec.size)
+    nx, ny, nz = grid_shape(spec.size, cs)
     labels = np.zeros((nz, ny, nx), dtype=np.int16)
     x = (np.arange(nx) + 0.5) * cs
     y = (np.arange(ny) + 0.5) * cs

@@ -644,9 +644,15 @@ def _agents(s: _Section, limits: Limits) -> AgentsSpec:
     return AgentsSpec(count, tuple(priors), starts)
 
 
+def grid_shape(size: tuple[float, float, float], cell_size: float) -> tuple[int, int, int]:
+    """(nx, ny, nz): the cells along each axis of a region's grid."""
+    nx, ny, nz = (max(1, round(s / cell_size)) for s in size)
+    return nx, ny, nz
+
+
 def _check_sizes(region, robot, camera, recognizers, agents, budget, limits: Limits) -> None:
     """The sizes the model will allocate, from the spec alone (nothing is built yet)."""
-    nx, ny, nz = (math.ceil(x / region.cell_size - 1e-9) for x in region.size)
+    nx, ny, nz = grid_shape(region.size, region.cell_size)
     n = nx * ny * nz
     step = max(1, round(robot.viewpoint_spacing / region.cell_size))
     viewpoints = math.ceil(nx / step) * math.ceil(ny / step)  # lattice points on the grid
