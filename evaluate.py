@@ -142,10 +142,8 @@ def build(args: argparse.Namespace, names: list[str], extra: dict | None = None)
         else:
             specs[n] = (POLICIES[n], common)
     if isinstance(model, LayoutSet):  # every check passed: the tables now, in parallel
-        t0 = time.perf_counter()
-        model.build_tables()
         print(
-            f"look tables of {len(model)} layouts ready in {time.perf_counter() - t0:.0f} s",
+            f"look tables of {len(model)} layouts ready in {model.build_tables():.0f} s",
             file=sys.stderr,
         )
     return model, make_env, specs

@@ -246,10 +246,6 @@ def train(config: TrainConfig, log=print) -> Path:
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     model_data = search_models(load_scenario(config.scenario))
-    if isinstance(model_data, LayoutSet):  # ahead, in parallel, not lazily in rollouts
-        t0 = time.perf_counter()
-        model_data.build_tables()
-        log(f"look tables of {len(model_data)} layouts ready in {time.perf_counter() - t0:.0f} s")
     kwargs = env_kwargs(config)
     make = env_module(config.env_version).parallel_env
     Vec = DecisionVecEnv if config.env_version == "v1" else SharedParameterVecEnv
@@ -265,6 +261,8 @@ def train(config: TrainConfig, log=print) -> Path:
         raise ValueError(f"cannot create the run directory {run}: {exc.strerror}") from None
     config_text = yaml.safe_dump({k: _plain(v) for k, v in asdict(config).items()}, sort_keys=False)
     write_atomic(run / "config.yaml", config_text.encode())
+    if isinstance(model_data, LayoutSet):  # ahead, in parallel, not lazily in rollouts
+        log(f"look tables of {len(model_data)} layouts ready in {model_data.build_tables():.0f} s")
     stop: list[int] = []
     every = max(1, config.checkpoint_every // venv.num_envs)
 

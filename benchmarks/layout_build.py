@@ -27,9 +27,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as cache:
         os.environ["COSEARCH_CACHE"] = cache  # empty: every table is built
         scenario = load_scenario(args.scenario, layouts={"count": args.count})
-        t0 = time.perf_counter()
-        LayoutSet(scenario).build_tables(workers=args.workers)
-        cold = time.perf_counter() - t0
+        cold = LayoutSet(scenario).build_tables(workers=args.workers)
         files = [p for p in Path(cache).rglob("*") if p.is_file()]
         size = sum(p.stat().st_size for p in files)
         t0 = time.perf_counter()

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import time
 import warnings
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -79,16 +80,17 @@ class LayoutSet:
             self._models[index] = model
         return model
 
-    def build_tables(self, workers: int | None = None) -> None:
+    def build_tables(self, workers: int | None = None) -> float:
         """Build every look table of every layout into the disk cache (``workers``
         processes, default up to 2); later models read them from there. With a warm cache
-        this only reads them (64 office layouts: ~5 s)."""
+        this only reads them (64 office layouts: ~5 s). Returns the wall time (s)."""
+        t0 = time.perf_counter()
         workers = min(2, os.cpu_count() or 1) if workers is None else workers
         indices = range(len(self))
         if workers <= 1:
             for k in indices:
                 _build_tables(self.scenario, k)
-            return
+            return time.perf_counter() - t0
         try:  # spawn, not fork: the caller may hold torch's or numba's threads
             with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
                 list(pool.map(_build_tables, [self.scenario] * len(self), indices))
@@ -102,6 +104,7 @@ class LayoutSet:
             )
             for k in indices:
                 _build_tables(self.scenario, k)
+        return time.perf_counter() - t0
 
 
 def _build_tables(scenario: Scenario, index: int) -> None:
