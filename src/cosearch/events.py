@@ -125,9 +125,7 @@ class EventSearch(SearchBase):
         rows = 1 if self._shared else m
         self._fresh = np.ones((rows, n_vp + 1, det.n_looks), dtype=np.int8)
         self._executed: set[int] = set()  # vp * n_looks + look of executed operations
-        self._n_looks = det.n_looks
         self._parts = [det.look_components(f) for f in range(det.n_looks)]
-        self._n_moves = len(self._neighbours[0])
         self._n = n
         self._det = det
         self._no_repeats = self.repeat_looks == "none"

@@ -97,6 +97,7 @@ class SearchBase:
         self.fusion_weights = fusion_weights
         self.budget = model.scenario.budget
         self._neighbours = model.region.neighbours.tolist()
+        self._n_moves, self._n_looks = len(self._neighbours[0]), model.detection.n_looks
         self.episode: Episode | None = None
 
     # -- episode ---------------------------------------------------------------------------
@@ -164,7 +165,7 @@ class SearchBase:
         own = belief.position_probabilities()
         known = self.known_repeats(agent)
         weights = np.column_stack([own, own * (exam == 0)])
-        n_moves, L = len(self._neighbours[0]), det.n_looks
+        n_moves, L = self._n_moves, self._n_looks
         p = np.zeros((n_moves, L, 2))
         time = np.full((n_moves, L), np.inf)
         looks = cost.look_times(state)
@@ -262,13 +263,12 @@ class TeamSearch(SearchBase):
         done: list[Operation] = []
         out_of_time = []
         found: list[tuple[float, int]] = []
-        n_moves, n_looks = len(self._neighbours[0]), det.n_looks
         for i in sorted(ops):
             move, look = ops[i]
             # numpy would wrap a negative index to the last move or look silently
             as_index(i, self.model.m, "agent")
-            as_index(move, n_moves, f"move of agent {i}")
-            as_index(look, n_looks, f"look of agent {i}")
+            as_index(move, self._n_moves, f"move of agent {i}")
+            as_index(look, self._n_looks, f"look of agent {i}")
             if not self.live[i]:
                 raise ValueError(f"agent {i} is no longer searching")
             vp, invalid, start, end = self._timed_operation(i, move, look)
