@@ -138,6 +138,7 @@ class ObjectSearchEnv(ParallelEnv):
       and when (the earliest completion if several detect in one step).
     - Truncation: an agent whose operation does not fit in its remaining budget K is not
       executed and that agent is truncated; the episode ends when no agent is left.
+    - Actions of agents that already finished are ignored.
 
     ## Infos
 
@@ -446,12 +447,12 @@ class ObjectSearchEnv(ParallelEnv):
         for agent in actions:
             if agent not in self._index:
                 raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents}")
-            if agent not in self.agents:
-                raise ValueError(f"agent {agent} is done; drop its action {actions[agent]!r}")
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise ValueError(f"missing action for live agent {missing[0]} (live: {self.agents})")
-        ops = {self._index[a]: self._parse_action(a, act) for a, act in actions.items()}
+        # actions of agents that already finished are ignored, as PettingZoo's conversions
+        # and SuperSuit expect
+        ops = {self._index[a]: self._parse_action(a, actions[a]) for a in self.agents}
         result = self.search.step(ops, self.np_random)
         if self.reward_mode == "anytime":
             reward = result.delta_area

@@ -8,6 +8,7 @@ import numpy as np
 from pettingzoo import AECEnv
 
 from cosearch.envs.object_search import ObjectSearchEnv
+from cosearch.envs.wrappers import wrap
 from cosearch.events import EventSearch
 
 REWARDS_V1 = ("expected", "sparse", "p_detect")
@@ -371,9 +372,18 @@ class ObjectSearchV1AEC(AECEnv):
 
     metadata = ObjectSearchV1Env.metadata
 
-    def __init__(self, scenario: Any = "office", render_mode: str | None = None, **kwargs) -> None:
+    def __init__(
+        self,
+        scenario: Any = "office",
+        render_mode: str | None = None,
+        observation_layout: str = "dict",
+        finished: str = "leave",
+        **kwargs,
+    ) -> None:
         super().__init__()
-        self.par = ObjectSearchV1Env(scenario, render_mode, **kwargs)
+        self.par = wrap(
+            ObjectSearchV1Env(scenario, render_mode, **kwargs), observation_layout, finished
+        )
         self.possible_agents = list(self.par.possible_agents)
         self.render_mode = render_mode
         self.observation_spaces = {a: self.par.observation_space(a) for a in self.possible_agents}

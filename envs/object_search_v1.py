@@ -1,19 +1,28 @@
 """``object_search_v1``: the asynchronous collaborative object search environment (PettingZoo).
 
 One step is one decision of the agent due to decide, in simulated-time order; see
-:class:`ObjectSearchV1Env` for the spec.
+:class:`ObjectSearchV1Env` for the spec and :mod:`cosearch.envs.wrappers` for the
+``observation_layout`` and ``finished`` arguments.
 """
 
 from __future__ import annotations
 
 from cosearch.envs.object_search_async import ObjectSearchV1AEC, ObjectSearchV1Env
+from cosearch.envs.wrappers import wrap
 
 __all__ = ["ObjectSearchV1AEC", "ObjectSearchV1Env", "env", "parallel_env", "raw_env"]
 
 
-def parallel_env(scenario="office", render_mode=None, **kwargs) -> ObjectSearchV1Env:
+def parallel_env(
+    scenario="office",
+    render_mode=None,
+    observation_layout: str = "dict",
+    finished: str = "leave",
+    **kwargs,
+):
     """The native ParallelEnv (one decision per step); see :class:`ObjectSearchV1Env`."""
-    return ObjectSearchV1Env(scenario=scenario, render_mode=render_mode, **kwargs)
+    env = ObjectSearchV1Env(scenario=scenario, render_mode=render_mode, **kwargs)
+    return wrap(env, observation_layout, finished)
 
 
 def raw_env(scenario="office", render_mode=None, **kwargs) -> ObjectSearchV1AEC:

@@ -14,26 +14,32 @@ from cosearch.envs import object_search_v1
 torch = pytest.importorskip("torch")
 
 
-def test_torchrl_pettingzoo_wrapper_and_collector_with_masks():
+def _make_torchrl_env():
+    from torchrl.envs.libs.pettingzoo import PettingZooWrapper
+
+    # done_on_any=False: the team's episode ends when its last agent is done, not its
+    # first (an agent whose budget is spent is done while its teammates search on)
+    return PettingZooWrapper(
+        object_search_v1.parallel_env("tiny"),
+        use_mask=True,
+        categorical_actions=True,
+        done_on_any=False,
+        return_state=False,
+        seed=0,
+    )
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_torchrl_pettingzoo_wrapper_and_collector_with_masks(workers):
+    """TorchRL's PettingZooWrapper, a masked categorical actor and a collector; with
+    ``workers=2`` the env copies run in TorchRL's ``ParallelEnv`` (two processes)."""
     pytest.importorskip("torchrl")
     from tensordict.nn import TensorDictModule
     from torchrl.collectors import Collector
-    from torchrl.envs.libs.pettingzoo import PettingZooWrapper
+    from torchrl.envs import ParallelEnv
     from torchrl.modules import MaskedCategorical, ProbabilisticActor
 
-    def make():
-        # done_on_any=False: the team's episode ends when its last agent is done, not its
-        # first (an agent whose budget is spent is done while its teammates search on)
-        return PettingZooWrapper(
-            object_search_v1.parallel_env("tiny"),
-            use_mask=True,
-            categorical_actions=True,
-            done_on_any=False,
-            return_state=False,
-            seed=0,
-        )
-
-    env = make()
+    env = _make_torchrl_env()
     n_actions = env.full_action_spec["searcher", "action"].space.n
     n_vec = env.observation_spec["searcher", "observation", "vector"].shape[-1]
     net = TensorDictModule(
@@ -51,6 +57,13 @@ def test_torchrl_pettingzoo_wrapper_and_collector_with_masks():
         return_log_prob=True,
         spec=env.full_action_spec,
     )
+    if workers == 1:
+        make = _make_torchrl_env
+    else:
+
+        def make():
+            return ParallelEnv(workers, _make_torchrl_env, mp_start_method="fork")
+
     collector = Collector(make, actor, frames_per_batch=100, total_frames=300)
     episodes = 0
     for batch in collector:
@@ -125,3 +138,63 @@ def test_rllib_wrapper_steps_only_the_due_agent():
         done = {a: terms[a] or truncs[a] for a in obs}
     else:
         pytest.fail("episode did not end")
+
+
+@pytest.mark.parametrize("finished", ["wait", "leave"])
+def test_tianshou_dqn_collects_and_updates_with_masks(finished):
+    """Tianshou's own PettingZoo path (its PettingZooEnv over the AEC env, one DQN shared by
+    both agents) with the ``observation`` layout. Tianshou ends an episode at the first
+    agent that is done, so only ``finished="wait"`` gives it the team's episodes."""
+    pytest.importorskip("tianshou")
+    from tianshou.algorithm import DQN, MultiAgentOffPolicyAlgorithm
+    from tianshou.algorithm.modelfree.dqn import DiscreteQLearningPolicy
+    from tianshou.algorithm.optim import AdamOptimizerFactory
+    from tianshou.data import Collector, VectorReplayBuffer
+    from tianshou.env import DummyVectorEnv, PettingZooEnv
+    from tianshou.utils.net.common import Net
+    from tianshou.utils.torch_utils import policy_within_training_step
+
+    ends = []  # per episode Tianshou ended: was the team's episode over?
+
+    class Checked(PettingZooEnv):
+        def reset(self, *args, **kwargs):
+            if getattr(self, "stepped", False):
+                ends.append(not self.env.unwrapped.par.agents)
+            self.stepped = False
+            return super().reset(*args, **kwargs)
+
+        def step(self, action):
+            self.stepped = True
+            return super().step(action)
+
+    def make():
+        # budget 20 s: agents often run out of budget one at a time
+        aec = object_search_v1.env(
+            "tiny", budget=20.0, observation_layout="observation", finished=finished
+        )
+        return Checked(aec)
+
+    torch.manual_seed(0)
+    env = make()
+    obs_space = env.observation_space["observation"]
+    net = Net(state_shape=obs_space.shape, action_shape=env.action_space.n, hidden_sizes=[32])
+    policy = DiscreteQLearningPolicy(
+        model=net, action_space=env.action_space, observation_space=obs_space, eps_training=0.3
+    )
+    dqn = DQN(policy=policy, optim=AdamOptimizerFactory(lr=1e-3), target_update_freq=50)
+    algo = MultiAgentOffPolicyAlgorithm(algorithms=[dqn] * len(env.agents), env=env)
+    envs = DummyVectorEnv([make, make])
+    envs.seed(0)
+    buffer = VectorReplayBuffer(2000, len(envs))
+    collector = Collector(algo, envs, buffer, exploration_noise=True)
+    collector.reset()
+    stats = collector.collect(n_step=400)
+    batch = buffer.sample(0)[0]
+    assert batch.obs.mask[np.arange(len(batch.act)), batch.act].all()  # never a masked action
+    with policy_within_training_step(algo.policy):
+        algo.update(buffer=buffer, sample_size=64)
+    assert stats.n_collected_episodes >= 20 and len(ends) >= 20
+    if finished == "wait":
+        assert all(ends)
+    else:  # the failure "wait" exists for: most episodes cut at the first finished agent
+        assert sum(ends) < len(ends) / 2

@@ -1,0 +1,135 @@
+"""Observation layouts and the finished-agents-wait mode (cosearch.envs.wrappers)."""
+
+import itertools
+import warnings
+
+import numpy as np
+import pytest
+from pettingzoo import test as pzt
+
+from cosearch.envs import object_search_v0, object_search_v1
+from cosearch.envs.wrappers import LayoutWrapper, ObservationCodec
+
+MODULES = {"v0": object_search_v0, "v1": object_search_v1}
+LAYOUTS = ("observation", "observations", "flat")
+
+
+def layout_cases():
+    for version, layout, finished in itertools.product(MODULES, LAYOUTS, ("leave", "wait")):
+        yield pytest.param(version, layout, finished, id=f"{version}-{layout}-{finished}")
+    for version in MODULES:  # the mask stays in the infos
+        yield pytest.param(version, "flat", "wait", id=f"{version}-flat-wait-multidiscrete")
+
+
+@pytest.mark.parametrize(("version", "layout", "finished"), list(layout_cases()))
+def test_pettingzoo_suite_on_every_layout(request, version, layout, finished):
+    mod = MODULES[version]
+    encoding = "multidiscrete" if "multidiscrete" in request.node.name else "discrete"
+    kw = {"observation_layout": layout, "finished": finished, "action_encoding": encoding}
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*probably should be.*")
+        warnings.filterwarnings("ignore", message="reset option")
+        warnings.filterwarnings("ignore", message="Observation is not a NumPy array")
+        warnings.filterwarnings("ignore", message="Observation numpy array is all zeros")
+        pzt.parallel_api_test(mod.parallel_env("tiny", **kw), num_cycles=100)
+        pzt.parallel_seed_test(lambda: mod.parallel_env("tiny", **kw), num_cycles=100)
+        pzt.api_test(mod.env("tiny", **kw), num_cycles=100)
+        pzt.seed_test(lambda: mod.env("tiny", **kw), num_cycles=100)
+
+
+@pytest.mark.parametrize("version", list(MODULES))
+def test_flat_layouts_encode_the_dict_observation(version):
+    mod = MODULES[version]
+    plain = mod.parallel_env("tiny", action_features=True)
+    codec = ObservationCodec(plain.observation_space("searcher_0"))
+    # in the order of the Dict space (gymnasium sorts its keys)
+    assert codec.keys == ["action_features", "belief", "examined", "occupancy", "vector"]
+    for layout in LAYOUTS:
+        env = mod.parallel_env("tiny", action_features=True, observation_layout=layout)
+        obs, _ = env.reset(seed=4)
+        ref, _ = plain.reset(seed=4)
+        for a in obs:
+            flat = obs[a] if layout == "flat" else obs[a][layout]
+            assert env.observation_space(a).contains(obs[a])
+            decoded = env.codec.decode(flat)
+            for key in codec.keys:
+                np.testing.assert_array_equal(decoded[key], ref[a][key])
+            if layout != "flat":
+                np.testing.assert_array_equal(obs[a]["action_mask"], ref[a]["action_mask"])
+    with pytest.raises(ValueError, match=r"must end in \(\d+,\), got \(3,\)"):
+        codec.decode(np.zeros(3))
+
+
+def test_bad_layout_arguments_are_named():
+    with pytest.raises(ValueError, match="observation_layout must be one of .* got 'box'"):
+        object_search_v1.parallel_env("tiny", observation_layout="box")
+    with pytest.raises(ValueError, match="finished must be one of .* got 'stay'"):
+        object_search_v1.env("tiny", finished="stay")
+    with pytest.raises(ValueError, match="needs action_encoding='discrete'"):
+        object_search_v0.parallel_env(
+            "tiny", observation_layout="observation", action_encoding="multidiscrete"
+        )
+
+
+def _play(env, seed, rng_seed):
+    """One episode with random allowed actions (the same draws for the same seeds), every
+    agent sent an action in every step, finished or not."""
+    obs, _ = env.reset(seed=seed, options={"target": env.unwrapped.model.n})
+    rng = np.random.default_rng(rng_seed)
+    returns = dict.fromkeys(env.possible_agents, 0.0)
+    log = []
+    while env.agents:
+        actions = {}
+        for a in env.possible_agents:
+            o = obs.get(a)
+            mask = o["action_mask"] if isinstance(o, dict) else None
+            # a finished (or waiting) agent gets an out-of-range action: it must be ignored
+            actions[a] = 10**9 if mask is None else int(rng.choice(np.flatnonzero(mask)))
+        obs, rew, term, trunc, info = env.step(actions)
+        for a, r in rew.items():
+            returns[a] += r
+        log.append((dict(obs), term, trunc))
+    return returns, log
+
+
+@pytest.mark.parametrize("version", list(MODULES))
+def test_finished_agents_wait_for_the_team(version):
+    mod = MODULES[version]
+    # budget 12 s with the target outside: agents run out of budget one by one
+    leave = mod.parallel_env("tiny", budget=12.0)
+    wait = mod.parallel_env("tiny", budget=12.0, finished="wait")
+    early = 0
+    for seed in range(5):
+        r_leave, log_leave = _play(leave, seed, seed)
+        r_wait, log_wait = _play(wait, seed, seed)
+        assert r_wait == pytest.approx(r_leave)  # a waiting agent earns nothing
+        assert len(log_wait) == len(log_leave)
+        *running, (last_obs, last_term, last_trunc) = log_wait
+        for obs, term, trunc in running:  # nobody is done before the team
+            assert (
+                len(obs) == len(wait.possible_agents)
+                and not any(term.values())
+                and not any(trunc.values())
+            )
+        assert all(last_trunc.values()) and len(last_trunc) == len(wait.possible_agents)
+        done_at = {}
+        for t, (_, term, trunc) in enumerate(log_leave):
+            for a in term:
+                if term[a] or trunc[a]:
+                    done_at[a] = t
+        for a, t in done_at.items():
+            if t < len(log_leave) - 1:  # finished early: zeros, action 0 only, from then on
+                early += 1
+                for obs, _, _ in log_wait[t:-1]:
+                    assert not obs[a]["vector"].any() and not obs[a]["belief"].any()
+                    assert np.flatnonzero(obs[a]["action_mask"]).tolist() == [0]
+    assert early >= 2  # the property was exercised
+
+
+def test_wrapper_forwards_the_env_attributes():
+    env = object_search_v1.parallel_env("tiny", observation_layout="flat")
+    assert isinstance(env, LayoutWrapper) and env.metadata["name"] == "object_search_v1"
+    env.reset(seed=0)
+    assert env.deciding == ["searcher_0"] and env.model.m == 2
+    assert env.unwrapped is env.env and env.state().shape == env.state_space.shape
+    assert object_search_v1.parallel_env("tiny").__class__.__name__ == "ObjectSearchV1Env"
