@@ -17,9 +17,12 @@ their known faults (supersuit 3.11.0 with SB3 2.9.2):
   sb3-contrib's MaskablePPO.
 
 An agent that finishes before its teammates waits: until the copy's episode ends its slot
-returns a zero observation with reward 0 and an all-valid mask; when the copy resets, that
-waiting stretch ends with ``done=True`` (no ``"episode"`` info), so no transition ever
-crosses from one real episode into the next.
+returns a zero observation with reward 0 and a mask that allows action 0 only (so
+MaskablePPO's policy loss gets nothing from it); when the copy resets, the slot takes the
+new episode's first observation without a done. A slot has one done per episode, so SB3's
+``VecMonitor`` and ``evaluate_policy`` count each agent's episode once, and no real
+transition crosses from one episode into the next (only the waiting stretch, whose
+observations are zeros, is followed by the next episode).
 """
 
 from __future__ import annotations
@@ -125,8 +128,11 @@ class SharedParameterVecEnv(_CopiesVecEnv):
         self._zero = {k: np.zeros(s.shape, s.dtype) for k, s in obs_space.spaces.items()}
         if isinstance(act_space, spaces.Discrete):
             self._all_valid = np.ones(act_space.n, dtype=bool)
+            self._wait_mask = np.eye(1, act_space.n, dtype=bool).ravel()
         else:
             self._all_valid = np.ones(int(np.sum(act_space.nvec)), dtype=bool)
+            self._wait_mask = np.zeros(int(np.sum(act_space.nvec)), dtype=bool)
+            self._wait_mask[np.cumsum([0, *act_space.nvec[:-1]])] = True  # option 0 each
         self._obs = [dict(self._zero) for _ in range(self.num_envs)]
         self._masks = [self._all_valid for _ in range(self.num_envs)]
         self._waiting = np.zeros(self.num_envs, dtype=bool)
@@ -198,25 +204,14 @@ class SharedParameterVecEnv(_CopiesVecEnv):
                         "l": int(self._lengths[slot]),
                     }
                     self._obs[slot] = dict(self._zero)
-                    self._masks[slot] = self._all_valid
+                    self._masks[slot] = self._wait_mask
                     self._waiting[slot] = True
                 else:
                     self._obs[slot] = self._slot_obs(obs[a])
                     self._masks[slot] = self._slot_mask(obs[a], inf[a])
                 infos[slot] = info
             if not env.agents:
-                waited = [
-                    base + j
-                    for j, a in enumerate(self.agent_names)
-                    if a not in obs and self._waiting[base + j]
-                ]
-                for slot in waited:  # close the waiting stretch before the next episode
-                    dones[slot] = True
-                    infos[slot] = {
-                        "terminal_observation": dict(self._zero),
-                        "TimeLimit.truncated": False,
-                    }
-                self._reset_copy(k)
+                self._reset_copy(k)  # waiting slots go on into the next episode, no done
         return self._stack(), rewards, dones, infos
 
 

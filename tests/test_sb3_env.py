@@ -79,7 +79,7 @@ def test_done_comes_at_the_agents_last_real_step():
         pytest.fail("episode did not end")
 
 
-def test_waiting_slot_gets_zero_obs_then_closes_without_episode_info():
+def test_waiting_slot_gets_zero_obs_then_goes_on_without_a_done():
     model = SearchModel(load_scenario("tiny"))
     venv = SharedParameterVecEnv(lambda: object_search_v0.parallel_env(model), n_copies=1, seed=0)
     venv.set_options({"target": model.n})
@@ -88,20 +88,56 @@ def test_waiting_slot_gets_zero_obs_then_closes_without_episode_info():
     # runs out of budget first and waits while 1 goes on
     slow = venv.envs[0].encode_action(0, 2, 1, 1, 0)
     actions = np.array([slow, 0])
-    state = "running"
+    state, waited = "running", 0
     for _ in range(200):
         obs, rew, dones, infos = venv.step(actions)
         if state == "running" and dones[0] and not dones[1]:
             assert "episode" in infos[0]  # slot 0's real episode ends here
             state = "waiting"
-        elif state == "waiting" and not dones[0]:
-            assert not obs["belief"][0].any() and rew[0] == 0.0 and infos[0] == {}
-        elif state == "waiting" and dones[0]:
-            assert dones[1] and "episode" in infos[1]  # the copy's episode ended
-            assert "episode" not in infos[0] and not infos[0]["TimeLimit.truncated"]
+        elif state == "waiting" and not dones[1]:
+            assert not dones[0] and not obs["belief"][0].any() and rew[0] == 0.0
+            assert infos[0] == {} and np.flatnonzero(venv.action_masks()[0]).tolist() == [0]
+            waited += 1
+        elif state == "waiting" and dones[1]:
+            assert "episode" in infos[1]  # the copy's episode ended
+            assert not dones[0] and infos[0] == {}  # no second done for slot 0
             assert obs["belief"][0].any()  # both slots start the next episode
+            assert venv.action_masks()[0].sum() > 1
+            assert waited > 0
             return
-    pytest.fail(f"never saw a slot wait and close (state {state})")
+    pytest.fail(f"never saw a slot wait and go on (state {state})")
+
+
+def test_vec_monitor_and_evaluate_policy_count_each_agent_episode_once():
+    from stable_baselines3.common.evaluation import evaluate_policy
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    # a 12 s budget: agents often run out of it one at a time
+    inner = SharedParameterVecEnv(make(budget=12.0), 1, seed=0)
+    venv = VecMonitor(inner)
+    env, m = inner.envs[0], inner.m
+    resets = []
+    reset = env.reset
+    env.reset = lambda **kw: resets.append(1) or reset(**kw)
+    rng = np.random.default_rng(0)
+
+    class Random:  # valid random actions: agents finish at different times
+        def predict(self, obs, state=None, episode_start=None, deterministic=False):
+            return np.array([rng.choice(np.flatnonzero(k)) for k in inner.action_masks()]), None
+
+    venv.reset()
+    resets.clear()
+    waiting_steps = 0
+    while len(resets) < 10:  # ten team episodes, stopped right after the tenth
+        venv.step(Random().predict(None)[0])
+        waiting_steps += int(inner._waiting.any())
+    assert waiting_steps >= 5  # agents did wait
+    assert venv.episode_count == m * 10  # one episode per agent per team episode
+    rewards, lengths = evaluate_policy(
+        Random(), venv, n_eval_episodes=20, return_episode_rewards=True
+    )
+    # a waiting stretch counted as an episode would have return 0
+    assert len(rewards) == 20 and min(rewards) > 0 and min(lengths) >= 1
 
 
 def test_reset_infos_seed_env_method_and_masks():
