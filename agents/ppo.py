@@ -44,6 +44,9 @@ class TrainConfig:
     """seed of the env copies (copy k gets seed + k, v0: seed + k * m) and of torch"""
     n_copies: int = 4
     """independent env copies; each contributes one slot (v1) or m agent slots (v0)"""
+    workers: int = 1
+    """processes the env copies are split over (1: in the training process); the same
+    episodes either way"""
     map_view: str = "2d"
     """2d (Conv2d over (3, ny, nx)) or 3d (Conv3d over (3, nz, ny, nx))"""
     action_encoding: str = "discrete"
@@ -92,6 +95,7 @@ class TrainConfig:
             "env_version": self.env_version in REWARDS,
             "total_timesteps": self.total_timesteps > 0,
             "n_copies": self.n_copies >= 1,
+            "workers": 1 <= self.workers <= self.n_copies,
             "map_view": self.map_view in ("2d", "3d"),
             "action_encoding": self.action_encoding in ("discrete", "multidiscrete"),
             "reward": self.reward in REWARDS.get(self.env_version, ()),
@@ -240,7 +244,7 @@ def train(config: TrainConfig, log=print) -> Path:
     from cosearch.envs import env_module
     from cosearch.layouts import LayoutSet, search_models
 
-    from .sb3_env import DecisionVecEnv, SharedParameterVecEnv
+    from .sb3_env import DecisionVecEnv, ProcessVecEnv, SharedParameterVecEnv
 
     run = run_directory(config)
     torch.set_num_threads(config.threads)
@@ -249,7 +253,12 @@ def train(config: TrainConfig, log=print) -> Path:
     kwargs = env_kwargs(config)
     make = env_module(config.env_version).parallel_env
     Vec = DecisionVecEnv if config.env_version == "v1" else SharedParameterVecEnv
-    venv = Vec(lambda: make(model_data, **kwargs), config.n_copies, config.seed)
+    if config.workers > 1:
+        venv = ProcessVecEnv(
+            Vec, lambda: make(model_data, **kwargs), config.n_copies, config.workers, config.seed
+        )
+    else:
+        venv = Vec(lambda: make(model_data, **kwargs), config.n_copies, config.seed)
     if config.resume:
         model = load_model(config.resume, env=venv, config=config)
         model.tensorboard_log = str(run / "tb")

@@ -27,6 +27,8 @@ observations are zeros, is followed by the next episode).
 
 from __future__ import annotations
 
+import functools
+import itertools
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -294,3 +296,176 @@ class DecisionVecEnv(_CopiesVecEnv):
                 self._take(k, obs, inf)
             infos.append(info)
         return self._stack(), rewards, dones, infos
+
+
+def _copies_worker(remote, parent_remote, factory) -> None:
+    """One process of :class:`ProcessVecEnv`: serves commands on its own adapter."""
+    import signal
+
+    # Ctrl-C reaches the whole process group: the training process handles it (it saves
+    # the model and closes the workers), so a worker must not die of it first
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent_remote.close()
+    venv = factory.var()
+    while True:
+        try:
+            cmd, data = remote.recv()
+        except (EOFError, KeyboardInterrupt):
+            break
+        if cmd == "step":
+            venv.step_async(data)
+            remote.send((*venv.step_wait(), venv.action_masks()))
+        elif cmd == "reset":
+            venv._seeds, venv._options = data
+            obs = venv.reset()
+            remote.send((obs, venv.reset_infos, venv.action_masks()))
+        elif cmd == "get_attr":
+            remote.send(venv.get_attr(*data))
+        elif cmd == "set_attr":
+            remote.send(venv.set_attr(*data))
+        elif cmd == "env_method":
+            name, args, kwargs, indices = data
+            remote.send(venv.env_method(name, *args, indices=indices, **kwargs))
+        elif cmd == "has_attr":
+            remote.send(venv.has_attr(data))
+        elif cmd == "close":
+            venv.close()
+            remote.close()
+            break
+
+
+class ProcessVecEnv(VecEnv):
+    """One of the adapters above (``DecisionVecEnv`` or ``SharedParameterVecEnv``) with its
+    env copies split over ``n_workers`` processes, so training uses several cores.
+
+    ``ProcessVecEnv(DecisionVecEnv, make_env, n_copies=8, n_workers=2, seed=0)`` behaves
+    exactly like ``DecisionVecEnv(make_env, 8, seed=0)``: worker w runs copies
+    [a_w, b_w) seeded as they would be in one process, and every step returns the same
+    observations, rewards, dones, infos and masks (tests/test_sb3_env.py checks it bit for
+    bit). ``make_env`` is sent to the workers with cloudpickle (``forkserver`` start).
+    """
+
+    def __init__(
+        self,
+        adapter: type[_CopiesVecEnv],
+        make_env: Callable[[], Any],
+        n_copies: int,
+        n_workers: int,
+        seed: int | None = None,
+        start_method: str | None = None,
+    ) -> None:
+        import multiprocessing as mp
+
+        from stable_baselines3.common.vec_env.base_vec_env import CloudpickleWrapper
+
+        if not 1 <= n_workers <= n_copies:
+            raise ValueError(f"n_workers must lie in [1, n_copies={n_copies}], got {n_workers}")
+        probe = adapter(make_env, 1)  # the slot spaces, and the adapter's own checks
+        self.slots_per_copy = probe.num_envs
+        probe.close()
+        bounds = np.linspace(0, n_copies, n_workers + 1).round().astype(int)
+        self._counts = [int(b - a) * self.slots_per_copy for a, b in itertools.pairwise(bounds)]
+        self._starts = [int(a) * self.slots_per_copy for a in bounds[:-1]]
+        method = start_method or (
+            "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
+        )
+        ctx = mp.get_context(method)
+        self.remotes, self.processes = [], []
+        for count in self._counts:
+            n = count // self.slots_per_copy
+            factory = CloudpickleWrapper(functools.partial(adapter, make_env, n))
+            remote, work = ctx.Pipe()
+            proc = ctx.Process(target=_copies_worker, args=(work, remote, factory), daemon=True)
+            proc.start()
+            work.close()
+            self.remotes.append(remote)
+            self.processes.append(proc)
+        super().__init__(
+            n_copies * self.slots_per_copy, probe.observation_space, probe.action_space
+        )
+        self._masks = np.zeros((self.num_envs, 0), bool)
+        self._closed = False
+        if seed is not None:
+            self.seed(seed)
+
+    def _split(self, values: list) -> list[list]:
+        return [values[s : s + c] for s, c in zip(self._starts, self._counts, strict=True)]
+
+    def _join_obs(self, parts: list[dict]) -> dict[str, np.ndarray]:
+        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+    def reset(self):
+        # each worker's adapter seeds its copies from its first slot's seed, as in one process
+        for remote, seeds, options in zip(
+            self.remotes, self._split(self._seeds), self._split(self._options), strict=True
+        ):
+            remote.send(("reset", (seeds, options)))
+        results = [remote.recv() for remote in self.remotes]
+        self.reset_infos = [i for _, infos, _ in results for i in infos]
+        self._masks = np.concatenate([masks for _, _, masks in results])
+        self._reset_seeds()
+        self._reset_options()
+        return self._join_obs([obs for obs, _, _ in results])
+
+    def step_async(self, actions: np.ndarray) -> None:
+        actions = np.asarray(actions)
+        for remote, start, count in zip(self.remotes, self._starts, self._counts, strict=True):
+            remote.send(("step", actions[start : start + count]))
+
+    def step_wait(self):
+        results = [remote.recv() for remote in self.remotes]
+        obs = self._join_obs([r[0] for r in results])
+        rewards = np.concatenate([r[1] for r in results])
+        dones = np.concatenate([r[2] for r in results])
+        infos = [i for r in results for i in r[3]]
+        self._masks = np.concatenate([r[4] for r in results])
+        return obs, rewards, dones, infos
+
+    def action_masks(self) -> np.ndarray:
+        return self._masks
+
+    def _route(self, indices) -> dict[int, list[int]]:
+        """worker -> its local slot indices, for the global ``indices``."""
+        out: dict[int, list[int]] = {}
+        for i in self._get_indices(indices):
+            w = int(np.searchsorted(self._starts, i, side="right")) - 1
+            out.setdefault(w, []).append(i - self._starts[w])
+        return out
+
+    def _ask(self, cmd: str, make_data, indices) -> list:
+        routes = self._route(indices)
+        for w, local in routes.items():
+            self.remotes[w].send((cmd, make_data(local)))
+        return [x for w in routes for x in self.remotes[w].recv()]
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        return self._ask("get_attr", lambda local: (attr_name, local), indices)
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        for w, local in self._route(indices).items():
+            self.remotes[w].send(("set_attr", (attr_name, value, local)))
+            self.remotes[w].recv()
+
+    def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list[Any]:
+        if method_name == "action_masks":
+            return [self._masks[i] for i in self._get_indices(indices)]
+        return self._ask("env_method", lambda local: (method_name, args, kwargs, local), indices)
+
+    def has_attr(self, attr_name: str) -> bool:
+        self.remotes[0].send(("has_attr", attr_name))
+        return self.remotes[0].recv()
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+    def get_images(self) -> Sequence[np.ndarray | None]:
+        raise NotImplementedError("render the env in one process (n_workers=1)")
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        for remote in self.remotes:
+            remote.send(("close", None))
+        for proc in self.processes:
+            proc.join()
+        self._closed = True

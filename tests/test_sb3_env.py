@@ -232,3 +232,42 @@ def test_decision_vec_env_refuses_v0_and_runs_maskable_ppo():
     again = DecisionVecEnv(office, n_copies=2, seed=0).reset()
     np.testing.assert_array_equal(again["belief"], first["belief"])
     assert not np.array_equal(first["belief"][0], first["belief"][1])  # seeds 0 and 1
+
+
+@pytest.mark.parametrize("version", ["v0", "v1"])
+def test_process_vec_env_equals_one_process(version):
+    from cosearch.agents.sb3_env import ProcessVecEnv
+
+    if version == "v0":
+        adapter, make_env = SharedParameterVecEnv, make(budget=20.0)
+    else:
+        adapter, make_env = DecisionVecEnv, lambda: object_search_v1.parallel_env("tiny")
+    one = adapter(make_env, 3, seed=7)
+    two = ProcessVecEnv(adapter, make_env, 3, n_workers=2, seed=7)
+    try:
+        assert two.num_envs == one.num_envs and two.observation_space == one.observation_space
+        for a, b in ((one.reset(), two.reset()),):
+            for k in a:
+                np.testing.assert_array_equal(a[k], b[k])
+        assert two.reset_infos == one.reset_infos
+        rng = np.random.default_rng(0)
+        dones = 0
+        for _ in range(150):
+            np.testing.assert_array_equal(one.action_masks(), two.action_masks())
+            actions = np.array([rng.choice(np.flatnonzero(m)) for m in one.action_masks()])
+            o1, r1, d1, i1 = one.step(actions)
+            o2, r2, d2, i2 = two.step(actions)
+            for k in o1:
+                np.testing.assert_array_equal(o1[k], o2[k])
+            np.testing.assert_array_equal(r1, r2)
+            np.testing.assert_array_equal(d1, d2)
+            assert [sorted(i) for i in i1] == [sorted(i) for i in i2]
+            dones += int(d1.sum())
+        assert dones >= 5
+        assert two.get_attr("layout") == one.get_attr("layout")
+        assert two.env_method("encode_action", 0, 1, 0, 0, 0, indices=[2]) == [4]
+        with pytest.raises(ValueError, match=r"n_workers must lie in \[1, n_copies=3\], got 4"):
+            ProcessVecEnv(adapter, make_env, 3, n_workers=4)
+    finally:
+        two.close()
+        one.close()
