@@ -116,7 +116,9 @@ class ObjectSearchV1Env(ObjectSearchEnv):
     Per agent, numbers and bools only: ``time`` (its clock), ``elapsed``, ``due``,
     ``p_detect`` (team P[F]), ``found_by``, ``found_time``, ``executed`` / ``invalid_move`` /
     ``ev_cells`` / ``redundant_cells`` (its operation selected in this step; False / 0
-    otherwise), ``completed`` (team operations completed in this step), ``messages_sent``,
+    otherwise), ``masked_action`` (the decider's action was one its ``action_mask``
+    excluded: a learner that ignores the mask; ``"discrete"`` only), ``completed`` (team
+    operations completed in this step), ``messages_sent``,
     ``messages_delivered``, ``messages_dropped`` (per receiver, team totals so far), and
     with ``"multidiscrete"`` the ``action_mask`` tuple plus ``action_mask_flat``.
 
@@ -231,6 +233,8 @@ class ObjectSearchV1Env(ObjectSearchEnv):
         if name not in actions:
             raise ValueError(f"missing action for {name}, the agent due to decide")
         move, look = self._parse_action(name, actions[name])
+        shown = self._obs[i].get("action_mask")  # the mask the decider was shown
+        masked = shown is not None and not shown[move * self.model.detection.n_looks + look]
         out = s.decide(move, look, self.np_random)
         if self.reward_mode == "expected":
             reward = out.expected
@@ -259,6 +263,8 @@ class ObjectSearchV1Env(ObjectSearchEnv):
         truncated = not found and not out.decision.executed
         truncations[name] = truncated
         infos = self._infos(agents, i, out.decision, len(out.completions))
+        if name in infos:
+            infos[name]["masked_action"] = masked
         if found:
             self.agents = []
         elif truncated:
@@ -331,6 +337,7 @@ class ObjectSearchV1Env(ObjectSearchEnv):
             "invalid_move": False,
             "ev_cells": 0,
             "redundant_cells": 0,
+            "masked_action": False,
         }
         clocks = s.clocks.tolist()
         index = self._index

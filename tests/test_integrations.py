@@ -79,41 +79,51 @@ def test_torchrl_pettingzoo_wrapper_and_collector_with_masks(workers):
     assert episodes >= 10
 
 
-def test_rllib_ppo_trains_on_the_aec_env_with_a_remote_env_runner():
+@pytest.mark.parametrize("masking", [True, False])
+def test_rllib_ppo_with_a_remote_env_runner_never_picks_a_masked_action(masking):
+    """cosearch.integrations.rllib: PPO, RLlib's action-masking module, one shared policy,
+    1 remote env runner, 2 iterations on tiny: no action the mask excluded. Without the
+    masking module (RLlib's default one over the flattened Dict) masked actions do occur,
+    so the count is real."""
     pytest.importorskip("ray.rllib")
     import ray
-    from ray.rllib.algorithms.ppo import PPOConfig
     from ray.rllib.connectors.env_to_module import FlattenObservations
-    from ray.rllib.env.wrappers.pettingzoo_env import PettingZooEnv
-    from ray.tune.registry import register_env
 
-    # RLlib's PettingZooEnv asks only the agent whose turn it is: the AEC env's
-    # agent_selection is the agent due to decide, so busy agents never act
-    register_env("cosearch_tiny", lambda cfg: PettingZooEnv(object_search_v1.env("tiny")))
+    from cosearch.integrations import rllib
+
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
-        config = (
-            PPOConfig()
-            .environment("cosearch_tiny")
-            .env_runners(
-                num_env_runners=1,
+        config = rllib.ppo_config(
+            "tiny",
+            num_env_runners=1,
+            hidden=(32,),
+            train_batch_size_per_learner=256,
+            minibatch_size=64,
+            num_epochs=1,
+        ).debugging(seed=0)
+        if not masking:
+            config = config.rl_module(
+                rl_module_spec=None, model_config={"fcnet_hiddens": [32]}
+            ).env_runners(
                 env_to_module_connector=lambda env, spaces, device: FlattenObservations(
                     multi_agent=True
-                ),
+                )
             )
-            .multi_agent(policies={"shared"}, policy_mapping_fn=lambda aid, *a, **k: "shared")
-            .training(train_batch_size_per_learner=256, minibatch_size=64, num_epochs=1)
-            .rl_module(model_config={"fcnet_hiddens": [32]})
-        )
         algo = config.build_algo()
+        masked = 0
         for _ in range(2):
-            result = algo.train()
-        runners = result["env_runners"]
+            runners = algo.train()["env_runners"]
+            assert "masked_actions" in runners  # the callback ran on the remote runner
+            masked += runners["masked_actions"]
         assert runners["num_env_steps_sampled_lifetime"] >= 512
         assert runners["num_episodes"] > 0 and np.isfinite(runners["episode_return_mean"])
         algo.stop()
     finally:
         ray.shutdown()
+    if masking:
+        assert masked == 0
+    else:
+        assert masked > 0
 
 
 def test_rllib_wrapper_steps_only_the_due_agent():
@@ -198,3 +208,13 @@ def test_tianshou_dqn_collects_and_updates_with_masks(finished):
         assert all(ends)
     else:  # the failure "wait" exists for: most episodes cut at the first finished agent
         assert sum(ends) < len(ends) / 2
+
+
+def test_rllib_command_line_refuses_bad_counts(capsys):
+    pytest.importorskip("ray.rllib")
+    from cosearch.integrations import rllib
+
+    for flag, value, floor in (("--iterations", "0", 1), ("--env_runners", "-1", 0)):
+        with pytest.raises(SystemExit):
+            rllib.main([flag, value])
+        assert f"{flag} must be >= {floor}" in capsys.readouterr().err
