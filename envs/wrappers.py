@@ -9,7 +9,8 @@ plain env. Layouts, each tested with the library that wants it (tests/test_integ
   classic's convention, read by Tianshou, AgileRL and SuperSuit.
 - ``"observations"``: ``{"observations": flat Box, "action_mask": (N,) int8}``: RLlib's
   action-masking RLModule.
-- ``"flat"``: the flat Box alone, for libraries without Dict support (no mask).
+- ``"flat"``: the flat Box alone, for libraries without Dict support; the mask moves to
+  ``infos[agent]["action_mask"]`` (where AgileRL reads it, and PettingZoo's tests).
 
 The flat Box is :class:`ObservationCodec`'s: every field but the mask, raveled in the order
 of the Dict space (``codec.slices`` says where each one lies; ``codec.decode`` inverts it).
@@ -20,7 +21,8 @@ index one Discrete action); with ``"multidiscrete"`` the masks stay in the infos
 step) or ``"wait"``: an agent that finishes before the team stays in ``agents`` with a zero
 observation (mask: action 0 only), reward 0 and its actions ignored; every agent is done in
 the step the team's episode ends, with its own status (an agent whose budget ran out is
-truncated); while it waits its infos are those of its last step. For libraries that end
+truncated); while it waits its infos are those of its last step with the figures of its
+own step (``executed``, ``ev_cells``, ``due``, ...) at zero. For libraries that end
 the team's episode at its first finished agent (Tianshou, AgileRL, TorchRL's
 ``done_on_any``).
 
@@ -37,6 +39,17 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 MASK_KEY = "action_mask"
+# infos about the agent's own step, zero while it waits (the team's figures stay as they were)
+_STEP_INFOS = {
+    "executed": False,
+    "invalid_move": False,
+    "ev_cells": 0,
+    "redundant_cells": 0,
+    "masked_action": False,
+    "due": False,
+    "elapsed": 0.0,
+    "completed": 0,
+}
 OBSERVATION_LAYOUTS = ("dict", "observation", "observations", "flat")
 FINISHED_MODES = ("leave", "wait")
 
@@ -161,21 +174,27 @@ class LayoutWrapper(ParallelEnv):
 
     # -- layout ----------------------------------------------------------------------------
 
-    def _encode(self, obs: dict):
+    def _encode(self, obs: dict, info: dict):
         if self.layout == "dict":
             return obs
         flat = self.codec.encode(obs)
         if self.layout == "flat":
+            if MASK_KEY in obs:  # discrete: the mask goes to the infos
+                info[MASK_KEY] = obs[MASK_KEY]
             return flat
         return {self.layout: flat, MASK_KEY: obs[MASK_KEY]}
 
     def _waiting_info(self, last: dict) -> dict:
-        """A waiting agent's info: that of its last step, masks allowing action 0 only."""
+        """A waiting agent's info: that of its last step, its own step's figures at zero,
+        masks allowing action 0 only."""
         info = dict(last)
+        info.update((k, v) for k, v in _STEP_INFOS.items() if k in info)
         if self._waiting_parts is not None:
             info[MASK_KEY] = self._waiting_parts
             if "action_mask_flat" in info:
                 info["action_mask_flat"] = self._waiting_mask
+        elif MASK_KEY in info:  # flat layout
+            info[MASK_KEY] = self._waiting_mask
         return info
 
     def _waiting(self):
@@ -188,7 +207,7 @@ class LayoutWrapper(ParallelEnv):
         obs, infos = self.env.reset(seed=seed, options=options)
         self._status = {}
         self.agents = list(self.env.agents)
-        return {a: self._encode(obs[a]) for a in obs}, infos
+        return {a: self._encode(obs[a], infos[a]) for a in obs}, infos
 
     def step(self, actions: dict):
         if not self.env.agents:
@@ -196,7 +215,7 @@ class LayoutWrapper(ParallelEnv):
             self.agents = []
             return out
         obs, rewards, terms, truncs, infos = self.env.step(actions)  # ignores finished agents
-        out_obs = {a: self._encode(obs[a]) for a in obs}
+        out_obs = {a: self._encode(obs[a], infos[a]) for a in obs}
         if self.finished == "leave":
             self.agents = list(self.env.agents)
             return out_obs, rewards, terms, truncs, infos
@@ -205,6 +224,7 @@ class LayoutWrapper(ParallelEnv):
             if (terms[a] or truncs[a]) and not team_done:
                 self._status[a] = (bool(terms[a]), bool(truncs[a]), infos[a])
                 out_obs[a] = self._waiting()
+                infos[a] = self._waiting_info(infos[a])
                 terms[a] = truncs[a] = False
         for a, (term, trunc, info) in self._status.items():
             if a in obs:

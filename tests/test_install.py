@@ -65,7 +65,7 @@ def test_the_pettingzoo_floor_runs_pettingzoos_tests(tmp_path, wheel):
     """pyproject allows pettingzoo>=1.24: its oldest release (no registry yet) must import
     cosearch.envs and pass PettingZoo's own tests. (1.24's AEC api_test reads
     ``observation_space["observation"]`` of any Dict space with an action mask, the
-    classic-games layout, so it is left out here; 1.27's runs in test_env_v1.py.)"""
+    classic-games layout: it runs on ``observation_layout="observation"``.)"""
     py = fresh_venv(tmp_path / "venv", str(wheel), "pettingzoo==1.24.3")
     code = (
         "import warnings; warnings.simplefilter('ignore');"
@@ -75,6 +75,8 @@ def test_the_pettingzoo_floor_runs_pettingzoos_tests(tmp_path, wheel):
         "t.parallel_api_test(v0.parallel_env('tiny'), num_cycles=100);"
         "t.parallel_seed_test(lambda: v1.parallel_env('tiny'), num_cycles=100);"
         "t.seed_test(lambda: v1.env('tiny'), num_cycles=100);"
+        "t.api_test(v1.env('tiny', observation_layout='observation'), num_cycles=100);"
+        "t.api_test(v0.env('tiny', observation_layout='observation'), num_cycles=100);"
         "print(pettingzoo.__version__)"
     )
     out = run_outside(py, code, tmp_path)
@@ -98,3 +100,26 @@ def test_the_wheel_ships_the_layouts_and_the_pretrained_model(wheel):
         "cosearch/configs/pretrained/office_procgen_ppo/model.zip"
     )
     assert info.file_size <= 2 * 2**20  # issue 11: a shipped model of at most 2 MB
+
+
+@pytest.mark.slow
+def test_agilerl_ippo_recipe_in_its_own_venv(tmp_path, wheel):
+    """AgileRL pins pettingzoo 1.26.1 and tensordict 0.13 (the main venv's torchrl needs
+    0.15), so its recipe (tests/recipes/agilerl_ippo.py) runs in a venv of its own. AgileRL
+    2.58 imports peft without depending on it, hence peft here."""
+    py = fresh_venv(
+        tmp_path / "venv", "torch==2.13.0", "agilerl==2.58.0", "peft==0.21.0", str(wheel)
+    )
+    recipe = ROOT / "tests" / "recipes" / "agilerl_ippo.py"
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    out = subprocess.run(
+        [str(py), str(recipe), "64", "2"], cwd=tmp_path, env=env, capture_output=True, text=True
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    import json
+
+    figures = json.loads(out.stdout.strip().splitlines()[-1])
+    assert figures["loss_finite"] and figures["episodes"] >= 3
+    # AgileRL's own mask handling still fails; once it works, the recipe should use masks
+    assert figures["masks_fail"]
+    assert figures["masked"] > 0  # unmasked, it does pick excluded actions

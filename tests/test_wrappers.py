@@ -46,7 +46,7 @@ def test_flat_layouts_encode_the_dict_observation(version):
     assert codec.keys == ["action_features", "belief", "examined", "occupancy", "vector"]
     for layout in LAYOUTS:
         env = mod.parallel_env("tiny", action_features=True, observation_layout=layout)
-        obs, _ = env.reset(seed=4)
+        obs, infos = env.reset(seed=4)
         ref, _ = plain.reset(seed=4)
         for a in obs:
             flat = obs[a] if layout == "flat" else obs[a][layout]
@@ -54,8 +54,8 @@ def test_flat_layouts_encode_the_dict_observation(version):
             decoded = env.codec.decode(flat)
             for key in codec.keys:
                 np.testing.assert_array_equal(decoded[key], ref[a][key])
-            if layout != "flat":
-                np.testing.assert_array_equal(obs[a]["action_mask"], ref[a]["action_mask"])
+            mask = infos[a]["action_mask"] if layout == "flat" else obs[a]["action_mask"]
+            np.testing.assert_array_equal(mask, ref[a]["action_mask"])
     with pytest.raises(ValueError, match=r"must end in \(\d+,\), got \(3,\)"):
         codec.decode(np.zeros(3))
 
@@ -71,58 +71,60 @@ def test_bad_layout_arguments_are_named():
         )
 
 
+def _mask(obs, info):
+    return obs["action_mask"] if isinstance(obs, dict) else info["action_mask"]
+
+
 def _play(env, seed, rng_seed):
     """One episode with random allowed actions (the same draws for the same seeds), every
     agent sent an action in every step, finished or not."""
-    obs, _ = env.reset(seed=seed, options={"target": env.unwrapped.model.n})
+    obs, infos = env.reset(seed=seed, options={"target": env.unwrapped.model.n})
     rng = np.random.default_rng(rng_seed)
     returns = dict.fromkeys(env.possible_agents, 0.0)
     log = []
     while env.agents:
         actions = {}
         for a in env.possible_agents:
-            o = obs.get(a)
-            mask = o["action_mask"] if isinstance(o, dict) else None
-            # a finished (or waiting) agent gets an out-of-range action: it must be ignored
+            # a finished agent gets an out-of-range action: it must be ignored
+            mask = _mask(obs[a], infos[a]) if a in obs else None
             actions[a] = 10**9 if mask is None else int(rng.choice(np.flatnonzero(mask)))
-        obs, rew, term, trunc, info = env.step(actions)
+        obs, rew, term, trunc, infos = env.step(actions)
         for a, r in rew.items():
             returns[a] += r
-        log.append((dict(obs), term, trunc))
+        log.append((dict(obs), term, trunc, infos))
     return returns, log
 
 
-@pytest.mark.parametrize("version", list(MODULES))
-def test_finished_agents_wait_for_the_team(version):
+@pytest.mark.parametrize(("version", "layout"), itertools.product(MODULES, ("dict", "flat")))
+def test_finished_agents_wait_for_the_team(version, layout):
     mod = MODULES[version]
     # budget 12 s with the target outside: agents run out of budget one by one
-    leave = mod.parallel_env("tiny", budget=12.0)
-    wait = mod.parallel_env("tiny", budget=12.0, finished="wait")
+    leave = mod.parallel_env("tiny", budget=12.0, observation_layout=layout)
+    wait = mod.parallel_env("tiny", budget=12.0, observation_layout=layout, finished="wait")
+    n = len(wait.possible_agents)
     early = 0
     for seed in range(5):
         r_leave, log_leave = _play(leave, seed, seed)
         r_wait, log_wait = _play(wait, seed, seed)
         assert r_wait == pytest.approx(r_leave)  # a waiting agent earns nothing
         assert len(log_wait) == len(log_leave)
-        *running, (last_obs, last_term, last_trunc) = log_wait
-        for obs, term, trunc in running:  # nobody is done before the team
-            assert (
-                len(obs) == len(wait.possible_agents)
-                and not any(term.values())
-                and not any(trunc.values())
-            )
-        assert all(last_trunc.values()) and len(last_trunc) == len(wait.possible_agents)
+        *running, (_, last_term, last_trunc, _) = log_wait
+        for obs, term, trunc, _ in running:  # nobody is done before the team
+            assert len(obs) == n and not any(term.values()) and not any(trunc.values())
+        assert all(last_trunc.values()) and len(last_trunc) == n
         done_at = {}
-        for t, (_, term, trunc) in enumerate(log_leave):
+        for t, (_, term, trunc, _) in enumerate(log_leave):
             for a in term:
                 if term[a] or trunc[a]:
                     done_at[a] = t
         for a, t in done_at.items():
             if t < len(log_leave) - 1:  # finished early: zeros, action 0 only, from then on
                 early += 1
-                for obs, _, _ in log_wait[t:-1]:
-                    assert not obs[a]["vector"].any() and not obs[a]["belief"].any()
-                    assert np.flatnonzero(obs[a]["action_mask"]).tolist() == [0]
+                for obs, _, _, infos in log_wait[t:-1]:
+                    flat = obs[a] if layout == "flat" else obs[a]["vector"]
+                    assert not np.any(flat)
+                    assert np.flatnonzero(_mask(obs[a], infos[a])).tolist() == [0]
+                    assert not infos[a]["executed"] and infos[a]["ev_cells"] == 0
     assert early >= 2  # the property was exercised
 
 
