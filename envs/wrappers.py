@@ -10,7 +10,9 @@ plain env. Layouts, each tested with the library that wants it (tests/test_integ
 - ``"observations"``: ``{"observations": flat Box, "action_mask": (N,) int8}``: RLlib's
   action-masking RLModule.
 - ``"flat"``: the flat Box alone, for libraries without Dict support; the mask moves to
-  ``infos[agent]["action_mask"]`` (where AgileRL reads it, and PettingZoo's tests).
+  ``infos[agent]["action_mask"]`` (where AgileRL reads it, and PettingZoo's tests). With
+  ``"multidiscrete"`` the infos hold only ``action_mask_flat`` (the components' masks
+  concatenated), not the tuple of unequal lengths that tensor libraries cannot stack.
 
 The flat Box is :class:`ObservationCodec`'s: every field but the mask, raveled in the order
 of the Dict space (``codec.slices`` says where each one lies; ``codec.decode`` inverts it).
@@ -39,6 +41,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 MASK_KEY = "action_mask"
+FLAT_MASK_KEY = "action_mask_flat"
 # infos about the agent's own step, zero while it waits (the team's figures stay as they were)
 _STEP_INFOS = {
     "executed": False,
@@ -181,6 +184,9 @@ class LayoutWrapper(ParallelEnv):
         if self.layout == "flat":
             if MASK_KEY in obs:  # discrete: the mask goes to the infos
                 info[MASK_KEY] = obs[MASK_KEY]
+            elif MASK_KEY in info:  # multidiscrete: one flat vector instead of the tuple
+                parts = info.pop(MASK_KEY)
+                info.setdefault(FLAT_MASK_KEY, np.concatenate(parts).astype(np.int8))
             return flat
         return {self.layout: flat, MASK_KEY: obs[MASK_KEY]}
 
@@ -189,12 +195,11 @@ class LayoutWrapper(ParallelEnv):
         masks allowing action 0 only."""
         info = dict(last)
         info.update((k, v) for k, v in _STEP_INFOS.items() if k in info)
-        if self._waiting_parts is not None:
-            info[MASK_KEY] = self._waiting_parts
-            if "action_mask_flat" in info:
-                info["action_mask_flat"] = self._waiting_mask
-        elif MASK_KEY in info:  # flat layout
-            info[MASK_KEY] = self._waiting_mask
+        if FLAT_MASK_KEY in info:
+            info[FLAT_MASK_KEY] = self._waiting_mask
+        if MASK_KEY in info:
+            tuple_mask = isinstance(info[MASK_KEY], tuple)
+            info[MASK_KEY] = self._waiting_parts if tuple_mask else self._waiting_mask
         return info
 
     def _waiting(self):

@@ -218,3 +218,25 @@ def test_rllib_command_line_refuses_bad_counts(capsys):
         with pytest.raises(SystemExit):
             rllib.main([flag, value])
         assert f"{flag} must be >= {floor}" in capsys.readouterr().err
+
+
+def test_torchrl_takes_multidiscrete_on_the_flat_layout():
+    """v1's multidiscrete infos hold the mask tuple of unequal lengths PettingZoo's sampling
+    wants, which TorchRL cannot stack; the flat layout keeps only the concatenated int8
+    ``action_mask_flat``."""
+    pytest.importorskip("torchrl")
+    from torchrl.envs.libs.pettingzoo import PettingZooWrapper
+
+    def make(layout):
+        env = object_search_v1.parallel_env(
+            "tiny", action_encoding="multidiscrete", observation_layout=layout
+        )
+        return PettingZooWrapper(env, use_mask=True, done_on_any=False, return_state=False, seed=0)
+
+    with pytest.raises(ValueError, match="expected sequence of length"):
+        make("dict")
+    td = make("flat").rollout(100)
+    flat_mask = td["searcher", "info", "action_mask_flat"]
+    assert flat_mask.shape[-1] == 9 + 4 + 2 + 2 + 1  # moves, pans, tilts, zooms, recognizers
+    assert set(flat_mask.unique().tolist()) == {0.0, 1.0}
+    assert td.batch_size[0] >= 2
