@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 # CPU build on this machine's disk; installed only when torch is not importable yet.
 TORCH_SPEC ?= torch==2.13.0
 
-.PHONY: setup test run bench lint fuzz soak clean
+.PHONY: setup test run bench lint fuzz soak results clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -49,6 +49,10 @@ fuzz: setup
 SOAK_STEPS ?= 1000000
 soak: setup
 	$(PY) benchmarks/soak.py --steps $(SOAK_STEPS) --env both
+
+# The README's evaluation tables: every command rerun into docs/results/, then rendered.
+results: setup
+	$(PY) benchmarks/results.py run
 
 clean:
 	rm -rf $(VENV) build dist *.egg-info

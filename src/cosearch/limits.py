@@ -10,7 +10,6 @@ function of how often each action was used (Lemma 1): P[F] = sum_c p0(c) [1 - pr
 from __future__ import annotations
 
 import numpy as np
-from scipy.optimize import minimize
 
 from cosearch._checks import as_belief, as_detection, as_nonnegative
 
@@ -128,6 +127,8 @@ def relaxation_bound(
          "jac": (lambda x, i=i: -np.where(owner == i, t, 0.0))}
         for i in range(len(ts))
     ]  # fmt: skip
+    from scipy.optimize import minimize  # here: scipy.optimize costs ~0.1 s to import
+
     x0 = np.concatenate([budget / (len(x) * x) for x in ts])  # each agent spends K evenly
     res = minimize(
         negative, x0, jac=True, method="SLSQP", bounds=[(0, None)] * len(t),

@@ -15,7 +15,6 @@ from pathlib import Path
 from typing import Protocol
 
 import numpy as np
-from scipy.interpolate import RegularGridInterpolator
 
 from cosearch._checks import as_finite, as_nonnegative
 from cosearch.scenario import LIMITS
@@ -152,6 +151,9 @@ class TableDetection:
             raise ValueError(f"b0 must have shape {tuple(a.size for a in axes)}, got {b0.shape}")
         if b0.min() < 0.0 or b0.max() > 1.0:
             raise ValueError("b0 values must lie in [0, 1]")
+        # imported here: scipy.interpolate costs ~0.15 s, and only table recognizers need it
+        from scipy.interpolate import RegularGridInterpolator
+
         self._interp = RegularGridInterpolator(axes, b0, bounds_error=False, fill_value=0.0)
         self.peak = float(b0.max())
         self.max_range = float(axes[2][-1])

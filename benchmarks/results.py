@@ -1,0 +1,429 @@
+"""The README's result tables, generated from the data of the commands that produce them.
+
+``python benchmarks/results.py run`` (``make results``) runs every experiment below with
+evaluate.py, writing its data to ``docs/results/<name>/`` (``results.json`` / ``results.csv``
+/ ``detection_curves.png``, or ``sweep.csv`` / ``sweep.png``, and ``command.json`` with the
+command and its wall time), then renders the tables into the README. ``render`` only
+rewrites the README from the data; ``check`` (tests/test_results.py) fails when a README
+table is not the rendering of its data. Each README table sits between
+``<!-- results NAME -->`` and ``<!-- /results -->``, below the command that produced it.
+
+The PPO table trains its models first (``train.py``, into ``runs/``, two at a time; the
+models are not committed, the evaluation data is); ``run --reuse`` evaluates the models
+already in ``runs/`` instead. Not covered: the v0 legacy tables and the 500k-decision PPO
+run, whose commands stay documented beside them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import re
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "docs" / "results"
+README = ROOT / "README.md"
+TEST_LAYOUTS = ["--scenario", "office_procgen", "--override", "{layouts: {split: test}}"]
+PPO = "ppo:pretrained/office_procgen_ppo"
+
+
+@dataclass(frozen=True)
+class Run:
+    """One evaluate.py command; ``argv`` without ``--out`` (the runner adds it)."""
+
+    name: str
+    argv: list[str]
+
+    @property
+    def sweep(self) -> bool:
+        return self.argv[0] == "sweep"
+
+
+@dataclass(frozen=True)
+class TrainRun:
+    """One train.py command; its model is ``runs/<name>/model.zip``."""
+
+    name: str
+    argv: list[str]
+
+    @property
+    def model(self) -> str:
+        return f"ppo:runs/{self.name}/model.zip"
+
+    def command(self) -> str:
+        return "python train.py " + " ".join([*self.argv, "--run_name", self.name])
+
+
+@dataclass(frozen=True)
+class Column:
+    """A table column: ``metric`` of the summary (mean [CI]) or, with ``baseline``, the
+    paired difference policy − baseline; ``ci=False`` prints the mean alone."""
+
+    header: str
+    metric: str
+    baseline: str | None = None
+    ci: bool = True
+    digits: int = 3
+
+
+@dataclass(frozen=True)
+class Table:
+    """``rows`` are (run name, policy, leading cells); a sweep table has one column per
+    (run name, value) in ``sweep_columns`` and reads ``metric``."""
+
+    name: str
+    runs: list[Run]
+    columns: list[Column] = field(default_factory=list)
+    rows: list[tuple[str, str, list[str]]] = field(default_factory=list)
+    lead: list[str] = field(default_factory=lambda: ["policy"])
+    sweep_columns: list[tuple[str, str, str]] = field(default_factory=list)  # run, value, head
+    metric: str = "j"
+    labels: dict[str, str] = field(default_factory=dict)
+    trains: list[TrainRun] = field(default_factory=list)
+    seeds: list[str] = field(default_factory=list)  # policies that are one method's seeds
+
+
+def _policies(argv: list[str]) -> list[str]:
+    return argv[argv.index("--policies") + 1].split(",")
+
+
+HEURISTICS = "random,sweep,greedy,independent,paper,central"
+TUNED = "greedy,greedy_tuned,paper,paper_tuned,independent,central"
+_test = Run(
+    "procgen_test",
+    [*TEST_LAYOUTS, "--policies", HEURISTICS, "--episodes", "200", "--seed", "0"]
+    + ["--baseline", "paper"],
+)
+_tuned = Run(
+    "procgen_tuned",
+    [*TEST_LAYOUTS, "--policies", TUNED, "--episodes", "200", "--seed", "0"]
+    + ["--baseline", "paper_tuned,greedy_tuned"],
+)
+_sweep_common = [*TEST_LAYOUTS, "--episodes", "100", "--seed", "0"]
+_agents = Run(
+    "sweep_agents_procgen",
+    ["sweep", "--param", "agents", "--values", "2,4,8", *_sweep_common]
+    + ["--policies", "paper,paper_tuned,paper_norm_tuned,greedy_tuned"],
+)
+_with_ppo = f"greedy_tuned,paper_tuned,independent,central,{PPO}"
+_budget = Run(
+    "sweep_budget_procgen",
+    ["sweep", "--param", "budget", "--values", "30,60,120", *_sweep_common]
+    + ["--policies", _with_ppo],
+)
+_loss = Run(
+    "sweep_loss_procgen",
+    ["sweep", "--param", "loss", "--values", "0,0.5,1", *_sweep_common] + ["--policies", _with_ppo],
+)
+_office_loss = [
+    Run(
+        f"office_v1_loss{loss}",
+        ["--scenario", "office", "--policies", "greedy,paper,independent", "--episodes", "200"]
+        + ["--seed", "0", "--override", f"{{communication: {{loss: {loss}}}}}"]
+        + ["--baseline", "independent"],
+    )
+    for loss in ("0", "0.5", "1.0")
+]
+
+
+_procgen_config = ["--config", "configs/train/office_procgen_ppo.yaml"]
+_seed_runs = [TrainRun(f"procgen_s{k}", [*_procgen_config, "--seed", str(k)]) for k in range(3)]
+_office_run = TrainRun(
+    "v1_100k", ["--config", "configs/train/office_ppo.yaml", "--total_timesteps", "100000"]
+)
+_ppo_policies = ["greedy_tuned", "paper_tuned", *(t.model for t in [*_seed_runs, _office_run])]
+_ppo = Run(
+    "procgen_ppo",
+    [*TEST_LAYOUTS, "--policies", ",".join(_ppo_policies), "--episodes", "200", "--seed", "0"]
+    + ["--baseline", "paper_tuned,greedy_tuned"],
+)
+
+
+def _ci(metric: str, header: str) -> Column:
+    return Column(header, metric, digits=1 if metric in ("time_to_detection",) else 3)
+
+
+TABLES = [
+    Table(
+        "procgen_test",
+        [_test],
+        [
+            _ci("j", "J (exact)"),
+            _ci("success", "success"),
+            _ci("time_to_detection", "time (s)"),
+            Column("J (exact) − paper", "j", "paper"),
+        ],
+        [("procgen_test", p, []) for p in HEURISTICS.split(",")],
+    ),
+    Table(
+        "procgen_tuned",
+        [_tuned],
+        [
+            _ci("j", "J (exact)"),
+            Column("success", "success", ci=False),
+            Column("− paper_tuned", "j", "paper_tuned"),
+            Column("− greedy_tuned", "j", "greedy_tuned"),
+        ],
+        [("procgen_tuned", p, []) for p in TUNED.split(",")],
+    ),
+    Table(
+        "sweep_agents_procgen",
+        [_agents],
+        rows=[("sweep_agents_procgen", v, []) for v in ("2", "4", "8")],
+        lead=["m"],
+        sweep_columns=[("sweep_agents_procgen", p, p) for p in _policies(_agents.argv)],
+    ),
+    Table(
+        "budget_loss_procgen",
+        [_budget, _loss],
+        rows=[("", p, []) for p in (PPO, "greedy_tuned", "paper_tuned", "central", "independent")],
+        lead=[""],
+        sweep_columns=[("sweep_budget_procgen", v, f"K = {v}") for v in ("30", "60", "120")]
+        + [("sweep_loss_procgen", v, f"loss {v}") for v in ("0.5", "1")],
+        labels={PPO: "ppo:pretrained"},
+    ),
+    Table(
+        "procgen_ppo",
+        [_ppo],
+        [
+            _ci("j", "J (exact)"),
+            Column("success", "success", ci=False),
+            Column("− paper_tuned", "j", "paper_tuned"),
+            Column("− greedy_tuned", "j", "greedy_tuned"),
+        ],
+        [("procgen_ppo", p, []) for p in [*(t.model for t in _seed_runs), _office_run.model]]
+        + [("procgen_ppo", "greedy_tuned", []), ("procgen_ppo", "paper_tuned", [])],
+        lead=["policy (test layouts, 200 paired episodes)"],
+        labels={
+            **{t.model: f"ppo seed {k}" for k, t in enumerate(_seed_runs)},
+            _office_run.model: "ppo trained on office only (`v1_100k`, 1 seed)",
+        },
+        trains=[*_seed_runs, _office_run],
+        seeds=[t.model for t in _seed_runs],
+    ),
+    Table(
+        "office_v1_loss",
+        _office_loss,
+        [
+            _ci("j", "J (exact)"),
+            _ci("success", "success"),
+            _ci("time_to_detection", "time (s)"),
+            _ci("expected", "J (sampled)"),
+            _ci("redundant", "redundant"),
+            Column("messages", "messages", ci=False, digits=1),
+            Column("J (exact) − independent", "j", "independent"),
+        ],
+        [
+            (r.name, p, [r.name.removeprefix("office_v1_loss")])
+            for r in _office_loss
+            for p in ("greedy", "paper", "independent")
+        ],
+        lead=["loss", "policy"],
+    ),
+]
+
+
+# -- formatting --------------------------------------------------------------------------
+
+
+def _num(x: float, digits: int, signed: bool = False) -> str:
+    text = f"{x:+.{digits}f}" if signed else f"{x:.{digits}f}"
+    if text.lstrip("+-").strip("0.") == "":  # no "−0.000"
+        text = f"{abs(x):+.{digits}f}" if signed else f"{abs(x):.{digits}f}"
+    return text.replace("-", "−")
+
+
+def _cell(stats: list[float], digits: int, ci: bool, signed: bool = False) -> str:
+    mean = _num(stats[0], digits, signed)
+    if not ci:
+        return mean
+    return f"{mean} [{_num(stats[1], digits)}, {_num(stats[2], digits)}]"
+
+
+def _load(name: str) -> dict:
+    """results.json of a run, or its sweep.csv as {value: {policy: {metric: [m, lo, hi]}}}."""
+    path = DATA / name
+    if (path / "results.json").exists():
+        return json.loads((path / "results.json").read_text())
+    out: dict = {}
+    with open(path / "sweep.csv", newline="") as f:
+        for row in csv.DictReader(f):
+            value = row[next(iter(row))]
+            stats = [float(row[k]) for k in ("mean", "ci_low", "ci_high")]
+            out.setdefault(value, {}).setdefault(row["policy"], {})[row["metric"]] = stats
+    return out
+
+
+def _value_key(data: dict, value: str) -> str:
+    """The sweep's own spelling of ``value`` (1 vs 1.0)."""
+    for key in data:
+        if float(key) == float(value):
+            return key
+    raise KeyError(f"value {value} not in the sweep ({sorted(data)})")
+
+
+def command_text(run: Run) -> str:
+    quoted = [f'"{a}"' if " " in a else a for a in run.argv]
+    return "python evaluate.py " + " ".join(quoted) + f" --out docs/results/{run.name}"
+
+
+def render(table: Table) -> str:
+    """The markdown of ``table`` from its data: the commands, then the table."""
+    lines = []
+    for train in table.trains:
+        meta = json.loads((DATA / table.name / f"train_{train.name}.json").read_text())
+        lines.append(f"`{train.command()}` ({meta['seconds'] / 60:.1f} min)")
+    for run in table.runs:
+        meta = json.loads((DATA / run.name / "command.json").read_text())
+        lines.append(f"`{command_text(run)}` ({meta['seconds'] / 60:.1f} min)")
+    lines.append("")
+    if table.sweep_columns:
+        heads = [h for _, _, h in table.sweep_columns]
+        lines.append("| " + " | ".join([*table.lead, *heads]) + " |")
+        lines.append("|" + " --- |" * (len(table.lead) + len(heads)))
+        for run_name, key, lead in table.rows:
+            cells = []
+            for col_run, col_key, _ in table.sweep_columns:
+                data = _load(run_name or col_run)
+                # rows are values (columns policies) or policies (columns values)
+                value, policy = (key, col_key) if run_name else (col_key, key)
+                cells.append(_cell(data[_value_key(data, value)][policy][table.metric], 3, True))
+            label = table.labels.get(key, key)
+            lines.append("| " + " | ".join([*lead, label, *cells]) + " |")
+        return "\n".join(lines)
+    lines.append("| " + " | ".join([*table.lead, *(c.header for c in table.columns)]) + " |")
+    lines.append("|" + " --- |" * (len(table.lead) + len(table.columns)))
+    for run_name, policy, lead in table.rows:
+        data = _load(run_name)
+        cells = []
+        for c in table.columns:
+            if c.baseline is None:
+                cells.append(_cell(data["summary"][policy][c.metric], c.digits, c.ci))
+            elif policy == c.baseline:
+                cells.append("—")
+            else:
+                stats = data["paired_differences"][c.baseline][policy][c.metric]
+                cells.append(_cell(stats, c.digits, c.ci, signed=True))
+        lines.append("| " + " | ".join([*lead, table.labels.get(policy, policy), *cells]) + " |")
+        if table.seeds and policy == table.seeds[-1]:
+            lines.append(_across_seeds(table, run_name))
+    return "\n".join(lines)
+
+
+def _across_seeds(table: Table, run_name: str) -> str:
+    """The row of the mean over the training seeds, with a 95 % t-interval over the seeds
+    (the seeds are the unit of replication) for J and each paired difference."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from across_seeds import t_interval
+
+    by: dict[str, dict[int, float]] = {}
+    with open(DATA / run_name / "results.csv", newline="") as f:
+        for row in csv.DictReader(f):
+            by.setdefault(row["policy"], {})[int(row["episode"])] = float(row["j"])
+    episodes = sorted(by[table.seeds[0]])
+
+    def mean(policy: str, minus: str | None = None) -> float:
+        return sum(by[policy][e] - (by[minus][e] if minus else 0.0) for e in episodes) / len(
+            episodes
+        )
+
+    cells = []
+    for c in table.columns:
+        if not c.ci:
+            cells.append("")
+            continue
+        stats = t_interval([mean(s, c.baseline) for s in table.seeds])
+        cells.append(f"**{_cell(list(stats), c.digits, True, signed=c.baseline is not None)}**")
+    label = f"**ppo, mean of {len(table.seeds)} seeds** (95 % t over seeds)"
+    return "| " + " | ".join([label, *cells]) + " |"
+
+
+BLOCK = re.compile(r"(<!-- results (\S+) -->\n)(.*?)(\n<!-- /results -->)", re.S)
+
+
+def rendered_readme(text: str) -> str:
+    """``text`` with every results block replaced by its rendering."""
+    tables = {t.name: t for t in TABLES}
+
+    def replace(m: re.Match) -> str:
+        if m.group(2) not in tables:
+            raise KeyError(f"README block {m.group(2)!r} has no table in benchmarks/results.py")
+        return m.group(1) + render(tables[m.group(2)]) + m.group(4)
+
+    return BLOCK.sub(replace, text)
+
+
+def train_all(trains: list[TrainRun], data: Path) -> None:
+    """Run the train.py commands two at a time (this machine has two cores)."""
+    import subprocess
+
+    data.mkdir(parents=True, exist_ok=True)
+    for k in range(0, len(trains), 2):
+        started = time.perf_counter()
+        procs = [
+            (
+                t,
+                subprocess.Popen(
+                    [sys.executable, "train.py", *t.argv, "--run_name", t.name],
+                    cwd=ROOT,
+                    stdout=subprocess.DEVNULL,
+                ),
+            )
+            for t in trains[k : k + 2]
+        ]
+        for train, proc in procs:
+            if proc.wait() != 0:
+                raise SystemExit(f"{train.name}: train.py exited with {proc.returncode}")
+            meta = {"command": train.command(), "seconds": round(time.perf_counter() - started, 1)}
+            (data / f"train_{train.name}.json").write_text(json.dumps(meta, indent=1) + "\n")
+            print(f"{train.name}: trained in {meta['seconds']:.0f} s")
+
+
+def run_all(only: set[str] | None = None, reuse: bool = False) -> None:
+    sys.path.insert(0, str(ROOT))
+    import evaluate
+
+    for table in TABLES:
+        if table.trains and not reuse and (not only or table.name in only):
+            train_all(table.trains, DATA / table.name)
+    runs = {r.name: r for t in TABLES for r in t.runs}
+    for name, run in runs.items():
+        if only and name not in only:
+            continue
+        out = DATA / name
+        t = time.perf_counter()
+        code = evaluate.main([*run.argv, "--out", str(out)])
+        if code != 0:
+            raise SystemExit(f"{name}: evaluate.py exited with {code}")
+        meta = {"command": command_text(run), "seconds": round(time.perf_counter() - t, 1)}
+        (out / "command.json").write_text(json.dumps(meta, indent=1) + "\n")
+        print(f"{name}: {meta['seconds']:.0f} s")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("action", choices=("run", "render", "check"))
+    parser.add_argument("--only", default="", help="comma-separated run names (run only)")
+    parser.add_argument("--reuse", action="store_true", help="evaluate the models in runs/")
+    args = parser.parse_args(argv)
+    if args.action == "run":
+        run_all({n for n in args.only.split(",") if n} or None, args.reuse)
+    text = README.read_text()
+    new = rendered_readme(text)
+    if args.action == "check":
+        if new != text:
+            print("README tables differ from their data: python benchmarks/results.py render")
+            return 1
+        return 0
+    README.write_text(new)
+    print(f"rendered {len(BLOCK.findall(new))} tables into {README.name}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,42 @@
+"""The README's generated tables are the rendering of the committed data of their commands
+(benchmarks/results.py; `make results` reruns the commands)."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+spec = importlib.util.spec_from_file_location("results", ROOT / "benchmarks" / "results.py")
+results = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(results)
+
+
+def test_readme_tables_are_the_rendering_of_their_data():
+    text = results.README.read_text()
+    names = [m.group(2) for m in results.BLOCK.finditer(text)]
+    assert sorted(names) == sorted(t.name for t in results.TABLES)  # every table, once
+    assert results.rendered_readme(text) == text, "run: python benchmarks/results.py render"
+
+
+def test_a_table_edited_by_hand_is_caught():
+    text = results.README.read_text()
+    edited = text.replace("| greedy_tuned | 0.", "| greedy_tuned | 9.", 1)
+    assert edited != text and results.rendered_readme(edited) != edited
+
+
+@pytest.mark.parametrize("run", [r for t in results.TABLES for r in t.runs], ids=lambda r: r.name)
+def test_the_data_came_from_the_stated_command(run):
+    path = results.DATA / run.name
+    meta = json.loads((path / "command.json").read_text())
+    assert meta["command"] == results.command_text(run) and meta["seconds"] > 0
+    if run.sweep:
+        assert (path / "sweep.csv").exists() and (path / "sweep.png").exists()
+        return
+    args = json.loads((path / "results.json").read_text())["meta"]
+    flags = dict(zip(run.argv[::2], run.argv[1::2], strict=True))
+    assert args["scenario"] == flags["--scenario"] and args["policies"] == flags["--policies"]
+    assert args["episodes"] == int(flags["--episodes"]) and args["seed"] == int(flags["--seed"])
+    assert args["baseline"] == flags["--baseline"]
+    assert args.get("override") == flags.get("--override")
