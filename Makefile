@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 # CPU build on this machine's disk; installed only when torch is not importable yet.
 TORCH_SPEC ?= torch==2.13.0
 
-.PHONY: setup test run bench lint fuzz soak results clean
+.PHONY: setup test test-fast run bench lint fuzz soak results clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -18,9 +18,14 @@ setup: $(PY)
 lint: setup
 	$(PY) -m ruff check .
 	$(PY) -m ruff format --check .
+	$(PY) -m mypy
 
 test: lint
 	$(PY) -m pytest -q
+
+# For development: the suite without the slow tests (wheel installs, throwaway venvs).
+test-fast: setup
+	$(PY) -m pytest -q -m "not slow"
 
 # The main job: a short default training on office, then the evaluation table with PPO
 # beside the heuristics.

@@ -113,6 +113,7 @@ class Belief:
 
     def cell_probabilities(self, dtype: type = np.float64) -> np.ndarray:
         """The normalised belief over the n cells (c_out left out), as a new ``dtype`` array."""
+        out: np.ndarray
         if self._cells is None:
             out = self._w[:-1].astype(dtype)
             out *= out.dtype.type(1.0 / self._total)

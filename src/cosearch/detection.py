@@ -188,7 +188,9 @@ class DetectionModel:
         self.recognizers = tuple(recognizers)
         self.cache_bytes = int(cache_bytes)
         self.support = None if support is None else np.asarray(support, dtype=bool)
-        self._parts = [tuple(int(v) for v in p) for p in np.ndindex(*self.shape)]
+        self._parts: list[tuple[int, int, int, int]] = [
+            (int(p), int(t), int(z), int(r)) for p, t, z, r in np.ndindex(*self.shape)
+        ]
         # the LRU cache of tables; the lock keeps it and its byte count consistent when
         # threads share one model (envs of a vector env in threads)
         self._tables: OrderedDict[int, LookTable] = OrderedDict()

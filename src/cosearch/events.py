@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import bisect
 import heapq
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -108,10 +108,12 @@ class EventSearch(SearchBase):
         # to every teammate at its send time, so all agents know the same: one shared copy
         # of that knowledge replaces the per-receiver copies (tests check both agree).
         self._shared = comm == CommunicationSpec() if shared is None else shared
+        self._delivered: DeliveredExamination | None = None
+        self._maps: ExaminationMaps | None = None
         if self._shared:
-            self.exam = ExaminationMaps(m, n)  # E_i = total - own row: what i heard
+            self.exam = self._maps = ExaminationMaps(m, n)  # E_i = total - own row
         else:
-            self.exam = DeliveredExamination(m, n)
+            self.exam = self._delivered = DeliveredExamination(m, n)
             # the truth of who selected which EV cells, for the redundancy metric
             self._selected = np.zeros((m, n), dtype=np.int32)
             self._selected_total = np.zeros(n, dtype=np.int32)
@@ -159,7 +161,7 @@ class EventSearch(SearchBase):
         self._fresh[:, -1] = 0
         self._executed.clear()
         # plain lists: a few scalar reads and writes per message
-        starts = [int(v) for v in self.episode.starts]
+        starts = [int(v) for v in self._ep.starts]
         rows = len(self._fresh)
         # row r: where the agent(s) of knowledge row r think every agent is
         self._known_viewpoints = [list(starts) for _ in range(rows)]
@@ -175,7 +177,9 @@ class EventSearch(SearchBase):
         self.messages_sent = self.messages_delivered = self.messages_dropped = 0
         self.messages_unsent = 0  # in transit when a detection ended the search
         self.future_decisions = 0  # decisions holding a message sent after them (must stay 0)
-        self._events: list[tuple] = [(0.0, _DECIDE, i, i, None) for i in range(m)]
+        self._events: list[tuple[float, int, int, Any, Any]] = [
+            (0.0, _DECIDE, i, i, None) for i in range(m)
+        ]
         self._seq = m
         self._completed: list[Completion] = []
         self._next(rng)
@@ -233,8 +237,8 @@ class EventSearch(SearchBase):
             ev = table.ev_cells(look)
             op = self._seq
             self._seq += 1
-            if self._shared:  # the intention reaches every teammate now
-                redundant = self.exam._receive(agent, ev)
+            if self._maps is not None:  # shared: the intention reaches every teammate now
+                redundant = self._maps._receive(agent, ev)
                 self._fresh[0, vp, look] = 0
                 self._known_viewpoints[0][agent] = vp
                 self._broadcast_all(start)
@@ -258,7 +262,8 @@ class EventSearch(SearchBase):
             t, kind, agent, op, data = heapq.heappop(events)
             self.now = t
             if kind == _COMPLETE:
-                self._complete(agent, op, *data, t, rng)
+                vp, look, start, ev, table = data
+                self._complete(agent, op, vp, look, start, ev, table, t, rng)
             elif kind == _DELIVER:
                 self._deliver(agent, op, *data)
             else:
@@ -280,7 +285,7 @@ class EventSearch(SearchBase):
             self._executed.add(key)
             idx, val, miss = table.update_args(look)
             team = self.team
-            target = self.episode.target
+            target = self._ep.target
             if target < self._n:
                 cells, b = table.row(look)  # the full row: a fixed target may be anywhere
                 k = bisect.bisect_left(cells, target)  # a scalar search: cheaper than numpy's
@@ -348,7 +353,7 @@ class EventSearch(SearchBase):
                 j for j in receivers if ((xy[states[j].viewpoint] - here) ** 2).sum() <= reach2
             ]
         loss = self.communication.loss
-        if loss > 0.0 and receivers:
+        if loss > 0.0 and receivers and self._channel_rng is not None:
             keep = (self._channel_rng.random(len(receivers)) >= loss).tolist()
             receivers = [j for j, k in zip(receivers, keep, strict=True) if k]
         self.messages_dropped += self._m1 - len(receivers)
@@ -375,7 +380,8 @@ class EventSearch(SearchBase):
                 heard |= 1 << j
                 fresh[j, vp, look] = 0
             self._heard[op] = heard
-            self.exam._deliver(self._others_array[sender] if full else new, ev)
+            assert self._delivered is not None  # deliveries run on per-receiver knowledge only
+            self._delivered._deliver(self._others_array[sender] if full else new, ev)
         since, newest, where = self._known_since, self._newest_heard, self._known_viewpoints
         for j in receivers:
             if sent >= since[j][sender]:
@@ -400,4 +406,6 @@ class EventSearch(SearchBase):
 
     def examined_by_team(self) -> np.ndarray:
         """How often each cell was in the EV(f) of a selected operation (all agents)."""
-        return self.exam.total.copy() if self._shared else self._selected_total.copy()
+        if self._maps is not None:
+            return self._maps.total.copy()
+        return self._selected_total.copy()

@@ -16,7 +16,7 @@ from cosearch.distributions import (
 )
 from cosearch.region import Region, build_region
 from cosearch.scenario import Scenario, ScenarioError
-from cosearch.sensing import AnalyticDetection, TableDetection
+from cosearch.sensing import AnalyticDetection, StandardDetection, TableDetection
 
 __all__ = ["Episode", "SearchModel"]
 
@@ -79,6 +79,7 @@ class SearchModel:
     @staticmethod
     def _recognizer(scenario: Scenario, spec) -> Recognizer:
         w0, h0 = scenario.camera.reference_zoom
+        b0: StandardDetection
         if spec.kind == "analytic":
             b0 = AnalyticDetection(spec.peak, spec.near, spec.far, w0, h0, spec.border_falloff)
         else:

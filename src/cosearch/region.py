@@ -260,4 +260,5 @@ def random_office_layout(
                 continue
             tx = rng.uniform(x0, x1 - w)
             furniture.append(FurnitureSpec("shelf", (tx, sy - 0.5, 0.0), (tx + w, sy, 1.2)))
-    return RegionSpec(tuple(size), cell_size, tuple(walls), tuple(furniture))
+    sz = float(size[2])
+    return RegionSpec((float(sx), float(sy), sz), cell_size, tuple(walls), tuple(furniture))

@@ -474,7 +474,8 @@ def _camera(s: _Section, limits: Limits) -> CameraSpec:
     def zoom(value, key) -> tuple[float, float]:
         if not isinstance(value, list | tuple) or len(value) != 2:
             raise ScenarioError(f"{key} must be [width_deg, height_deg], got {_preview(value)}")
-        return tuple(_angle_deg(v, f"{key}[{i}]", lo=0.0, hi=180.0) for i, v in enumerate(value))
+        w, h = (_angle_deg(v, f"{key}[{i}]", lo=0.0, hi=180.0) for i, v in enumerate(value))
+        return w, h
 
     pans_value = s.get("pans_deg")
     if isinstance(pans_value, int) and not isinstance(pans_value, bool):

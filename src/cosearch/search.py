@@ -21,7 +21,7 @@ from cosearch._checks import as_finite, as_index
 from cosearch.belief import Belief, CertainDetection
 from cosearch.cost import CameraState
 from cosearch.model import Episode, SearchModel
-from cosearch.team import ExaminationMaps, fuse_checked
+from cosearch.team import DeliveredExamination, ExaminationMaps, fuse_checked
 
 __all__ = ["ActionValues", "Operation", "SearchBase", "StepResult", "TeamSearch"]
 
@@ -76,6 +76,8 @@ class SearchBase:
     v0) and :class:`cosearch.events.EventSearch` (the paper's asynchronous team, v1) add the
     dynamics."""
 
+    exam: ExaminationMaps | DeliveredExamination  # what each agent heard; set by subclasses
+
     def __init__(
         self,
         model: SearchModel,
@@ -126,8 +128,15 @@ class SearchBase:
         self.messages = 0
 
     @property
+    def _ep(self) -> Episode:
+        """The current episode (a RuntimeError before the first reset)."""
+        if self.episode is None:
+            raise RuntimeError(f"{type(self).__name__}: call reset() first")
+        return self.episode
+
+    @property
     def target(self) -> int:
-        return self.episode.target
+        return self._ep.target
 
     @property
     def detection_probability(self) -> float:
@@ -228,9 +237,15 @@ class TeamSearch(SearchBase):
     has passed it), so sum_f dP_f (1 - t_f / K) over committed operations telescopes to A.
     """
 
+    exam: ExaminationMaps  # every broadcast reaches every teammate at once
+
     def __init__(self, model: SearchModel, fusion_weights: np.ndarray | None = None) -> None:
         super().__init__(model, fusion_weights)
         self.exam = ExaminationMaps(model.m, model.n)
+
+    def examined_by_team(self) -> np.ndarray:
+        """How often each cell was in a broadcast EV(f) (all agents)."""
+        return self.exam.total.copy()
 
     def reset(self, rng: np.random.Generator, target: int | None = None) -> None:
         """Draw priors, starts and the hidden target (``target`` fixes it: n = outside)."""
@@ -242,23 +257,19 @@ class TeamSearch(SearchBase):
         self._seq = 0
         self.exam.reset()
         # teammates' last broadcast positions; the starts are announced at reset
-        self.broadcast_viewpoints = np.array(self.episode.starts, dtype=np.int64)
+        self.broadcast_viewpoints = np.array(self._ep.starts, dtype=np.int64)
 
     @property
     def detection_probability(self) -> float:
         """Team P[F] of all executed operations, formula (4)."""
         return 1.0 if self._certain else _probability(1.0 - self.team.mass)
 
-    def examined_by_team(self) -> np.ndarray:
-        """How often each cell was in a broadcast EV(f) (all agents)."""
-        return self.exam.total.copy()
-
     # -- dynamics --------------------------------------------------------------------------
 
     def step(self, ops: dict[int, tuple[int, int]], rng: np.random.Generator) -> StepResult:
         """Execute ``{agent: (move, look)}`` for live agents; see the module docstring."""
         det, exam, team = self.model.detection, self.exam, self.team
-        target, n, budget = self.episode.target, self.model.n, self.budget
+        target, n, budget = self._ep.target, self.model.n, self.budget
         before = team.mass
         done: list[Operation] = []
         out_of_time = []

@@ -81,8 +81,14 @@ def zoom_transform_tan(
 class StandardDetection(Protocol):
     """b0((theta0, delta0, l0)) at the reference viewing angle <w0, h0> of a recognizer."""
 
-    peak: float
-    max_range: float
+    @property
+    def peak(self) -> float: ...
+
+    @property
+    def max_range(self) -> float: ...
+
+    @property
+    def fingerprint(self) -> str: ...
 
     def __call__(self, theta0: np.ndarray, delta0: np.ndarray, l0: np.ndarray) -> np.ndarray: ...
 
