@@ -343,7 +343,7 @@ def _across_seeds(table: Table, run_name: str) -> str:
     return "| " + " | ".join([label, *cells]) + " |"
 
 
-BLOCK = re.compile(r"(<!-- results (\S+) -->\n)(.*?)(\n<!-- /results -->)", re.S)
+BLOCK = re.compile(r"(<!-- results (\S+) -->\n)(.*?)(<!-- /results -->)", re.S)
 
 
 def rendered_readme(text: str) -> str:
@@ -353,7 +353,7 @@ def rendered_readme(text: str) -> str:
     def replace(m: re.Match) -> str:
         if m.group(2) not in tables:
             raise KeyError(f"README block {m.group(2)!r} has no table in benchmarks/results.py")
-        return m.group(1) + render(tables[m.group(2)]) + m.group(4)
+        return m.group(1) + render(tables[m.group(2)]) + "\n" + m.group(4)
 
     return BLOCK.sub(replace, text)
 

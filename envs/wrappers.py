@@ -6,7 +6,7 @@ plain env. Layouts, each tested with the library that wants it (tests/test_integ
 
 - ``"dict"``: the env's own ``Dict(belief, examined, occupancy, vector[, action_mask]...)``.
 - ``"observation"``: ``{"observation": flat Box, "action_mask": (N,) int8}``: PettingZoo
-  classic's convention, read by Tianshou, AgileRL and SuperSuit.
+  classic's convention, read by Tianshou (and PettingZoo 1.24's AEC api_test).
 - ``"observations"``: ``{"observations": flat Box, "action_mask": (N,) int8}``: RLlib's
   action-masking RLModule.
 - ``"flat"``: the flat Box alone, for libraries without Dict support; the mask moves to
