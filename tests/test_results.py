@@ -3,6 +3,7 @@
 
 import importlib.util
 import json
+import sys
 from pathlib import Path
 
 import pytest
@@ -10,6 +11,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 spec = importlib.util.spec_from_file_location("results", ROOT / "benchmarks" / "results.py")
 results = importlib.util.module_from_spec(spec)
+sys.modules["results"] = results  # dataclasses look their module up there
 spec.loader.exec_module(results)
 
 
