@@ -11,7 +11,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
@@ -142,6 +141,8 @@ def build_region(spec: RegionSpec, robot: RobotSpec) -> Region:
     # Distance from a free cell centre to the nearest blocked cell's face; outside the grid
     # counts as blocked.
     padded = np.pad(column_free, 1, constant_values=False)
+    from scipy import ndimage  # here: ~0.12 s to import, needed only to build a region
+
     clearance = (ndimage.distance_transform_edt(padded)[1:-1, 1:-1] - 0.5) * cs
     navigable = column_free & (clearance >= robot.clearance)
     if not navigable.any():
