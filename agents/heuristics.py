@@ -359,6 +359,8 @@ class PaperPolicy(GreedyPolicy):
         return score
 
     def goal(self, agent: str, view: AgentView, best_here: float) -> int | None:
+        """``best_here`` (the best look *value*, w1 P - w2 ES) is not what the trigger
+        needs: it compares the best P(f) here with the best S_prob, both probabilities."""
         v = view.state.viewpoint
         goal = self._goals.get(agent)
         if goal is not None and goal != v:

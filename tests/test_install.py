@@ -89,7 +89,7 @@ def test_the_wheel_ships_the_layouts_and_the_pretrained_model(wheel):
 
     names = set(zipfile.ZipFile(wheel).namelist())
     for member in (
-        "cosearch/configs/office_procgen.yaml",
+        "cosearch/configs/scenarios/office_procgen.yaml",
         "cosearch/configs/train/office_procgen_ppo.yaml",
         "cosearch/configs/pretrained/office_procgen_ppo/model.zip",
         "cosearch/configs/pretrained/office_procgen_ppo/config.yaml",

@@ -6,8 +6,17 @@ import pytest
 from cosearch import Scenario, ScenarioError, SearchModel, load_scenario, scenario_names
 
 
+def test_scenario_names_are_exactly_the_shipped_scenarios():
+    # heuristics.yaml and the training configs live beside the scenarios, not among them
+    shipped = ["office", "office_mixed", "office_procgen", "tiny", "tiny_dp", "tiny_dp_shared"]
+    assert scenario_names() == [*shipped, "warehouse"]
+    for name in scenario_names():
+        load_scenario(name)  # each one loads by its name
+    with pytest.raises(ScenarioError, match=r"not a shipped name \['office'.*'warehouse'\]"):
+        load_scenario("heuristics")
+
+
 def test_shipped_scenarios_load_and_build():
-    assert {"tiny", "office", "warehouse"} <= set(scenario_names())
     office = load_scenario("office")
     assert office.agents.count == 4
     assert len(office.camera.zooms) == 3 and len(office.camera.pans) >= 8

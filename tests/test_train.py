@@ -232,7 +232,7 @@ def test_policy_refuses_a_model_of_other_spaces(tmp_path):
 
 
 def test_fusion_weights_rank_reliable_above_unreliable(tmp_path):
-    data = yaml.safe_load((ROOT / "configs" / "office.yaml").read_text())
+    data = yaml.safe_load((ROOT / "configs" / "scenarios" / "office.yaml").read_text())
     data["agents"] = {
         "count": 2,
         "priors": [{"reliability": 1.0, "p_out": 0.1}, {"reliability": 0.0, "p_out": 0.1}],

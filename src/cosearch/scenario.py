@@ -804,11 +804,12 @@ def _read_yaml(path: Path, limits: Limits = LIMITS) -> dict:
 
 
 def _configs_dir() -> Path:
-    return Path(str(resources.files("cosearch.configs")))
+    """The shipped scenarios (configs/scenarios/; the other configs live beside it)."""
+    return Path(str(resources.files("cosearch.configs"))) / "scenarios"
 
 
 def scenario_names() -> list[str]:
-    """Names of the scenarios shipped in configs/."""
+    """Names of the scenarios shipped in configs/scenarios/."""
     return sorted(p.stem for p in _configs_dir().glob("*.yaml"))
 
 

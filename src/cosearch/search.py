@@ -21,7 +21,7 @@ from cosearch._checks import as_finite, as_index
 from cosearch.belief import Belief, CertainDetection
 from cosearch.cost import CameraState
 from cosearch.model import Episode, SearchModel
-from cosearch.team import DeliveredExamination, ExaminationMaps, fuse_checked
+from cosearch.team import DeliveredExamination, ExaminationMaps, fuse_unchecked
 
 __all__ = ["ActionValues", "Operation", "SearchBase", "StepResult", "TeamSearch"]
 
@@ -112,7 +112,7 @@ class SearchBase:
             ep = Episode(ep.priors, ep.starts, as_index(target, model.n + 1, "target"))
         self.episode = ep
         # the model's priors are distributions by construction; the weights were checked above
-        self.p0 = fuse_checked(ep.priors, self.fusion_weights)
+        self.p0 = fuse_unchecked(ep.priors, self.fusion_weights)
         # Belief refuses a prior with mass off the support (the rows skip those cells)
         self.team = Belief(self.p0, self.model.detection.support_cells)
         self.beliefs = [self.team.copy() for _ in range(model.m)]

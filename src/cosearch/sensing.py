@@ -24,7 +24,6 @@ __all__ = [
     "StandardDetection",
     "TableDetection",
     "camera_basis",
-    "camera_coordinates",
     "zoom_transform",
 ]
 
@@ -230,8 +229,3 @@ def camera_basis(pan: float, tilt: float) -> np.ndarray:
     right = np.array([sp, -cp, 0.0])
     up = np.cross(right, forward)
     return np.stack([right, up, forward])
-
-
-def camera_coordinates(offsets: np.ndarray, pan: float, tilt: float) -> np.ndarray:
-    """World offsets (k, 3) from the camera centre -> camera coordinates (k, 3) = (x, y, z)."""
-    return offsets @ camera_basis(pan, tilt).T

@@ -227,10 +227,10 @@ def fuse_priors(priors: np.ndarray, weights: np.ndarray) -> np.ndarray:
         raise ValueError(f"weights must sum to 1, got {weights.sum()!r}")
     for k, row in enumerate(priors):
         as_belief(row, f"priors[{k}]")
-    return fuse_checked(priors, weights)
+    return fuse_unchecked(priors, weights)
 
 
-def fuse_checked(priors: np.ndarray, weights: np.ndarray) -> np.ndarray:
-    """:func:`fuse_priors` without the argument checks, for priors and weights already
-    validated (the environment's reset path)."""
+def fuse_unchecked(priors: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """:func:`fuse_priors` without its argument checks, for priors and weights validated
+    already (the environment's reset path)."""
     return weights @ priors
