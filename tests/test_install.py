@@ -123,3 +123,12 @@ def test_agilerl_ippo_recipe_in_its_own_venv(tmp_path, wheel):
     # AgileRL's own mask handling still fails; once it works, the recipe should use masks
     assert figures["masks_fail"]
     assert figures["masked"] > 0  # unmasked, it does pick excluded actions
+
+
+def test_import_of_the_envs_loads_no_heavy_module():
+    """``import cosearch.envs`` stays cheap: numba and the scipy modules used only to build
+    a model or by the limits load where they are used (cold start, issue 14)."""
+    heavy = ("numba", "scipy.optimize", "scipy.interpolate", "scipy.ndimage", "torch")
+    code = f"import sys, cosearch.envs; print([m for m in {heavy!r} if m in sys.modules])"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"

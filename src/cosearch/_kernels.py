@@ -100,12 +100,29 @@ def _compile():
     return update, broadcast, deliver, update3
 
 
-_NUMBA = (None, None, None, None) if os.environ.get("COSEARCH_NUMPY_KERNELS") else _compile()
-HAVE_NUMBA = _NUMBA[0] is not None
-# Index dtype of the detection rows: numba loops read int32 as fast as int64 (half the
-# bytes), numpy's fancy indexing is ~2x slower on int32 (it converts to intp first).
-INDEX = np.int32 if HAVE_NUMBA else np.intp
-update = _NUMBA[0] or update_numpy
-broadcast = _NUMBA[1] or broadcast_numpy
-deliver = _NUMBA[2] or deliver_numpy
-update3 = _NUMBA[3] or update3_numpy
+_LAZY = ("HAVE_NUMBA", "INDEX", "update", "broadcast", "deliver", "update3")
+
+
+def _load() -> None:
+    """Pick the kernels on first use: importing numba costs ~0.16 s, which
+    ``import cosearch.envs`` should not pay."""
+    off = os.environ.get("COSEARCH_NUMPY_KERNELS")
+    update, broadcast, deliver, update3 = (None, None, None, None) if off else _compile()
+    have = update is not None
+    globals().update(
+        HAVE_NUMBA=have,
+        # Index dtype of the detection rows: numba loops read int32 as fast as int64 (half
+        # the bytes), numpy's fancy indexing is ~2x slower on int32 (it converts to intp).
+        INDEX=np.int32 if have else np.intp,
+        update=update or update_numpy,
+        broadcast=broadcast or broadcast_numpy,
+        deliver=deliver or deliver_numpy,
+        update3=update3 or update3_numpy,
+    )
+
+
+def __getattr__(name: str):
+    if name in _LAZY:  # the first read loads them all; later reads are plain globals
+        _load()
+        return globals()[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
