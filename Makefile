@@ -43,6 +43,7 @@ bench: setup
 	$(PY) benchmarks/bench_env.py
 	$(PY) benchmarks/cold_start.py
 	$(PY) benchmarks/v1_invariants.py
+	$(PY) benchmarks/workers.py
 
 # The scenario mutation fuzz of the suite with more cases (the suite runs 300).
 FUZZ_EXAMPLES ?= 20000
