@@ -73,7 +73,8 @@ class ModelTools:
         if env.map_view != "3d":
             raise ValueError(f"heuristic policies read the 3d maps; got map_view={env.map_view!r}")
         # the env's own encoding tables, so decoding matches what it wrote exactly
-        self._pans, self._tilts, self._zooms = env._pan_cs, env._tilt_norm, env._zoom_frac
+        self._pans, self._tilts, self._zooms = env.pan_codes, env.tilt_codes, env.zoom_codes
+        self._fields = env.vector_layout
         # region-derived lookups, one set per model: a layout family switches models
         self._caches: dict[SearchModel, dict[str, Any]] = {}
 
@@ -109,7 +110,7 @@ class ModelTools:
         return self.per_model("routes", self._lattice_routes)[1]
 
     def _xy_index(self) -> dict[tuple, int]:
-        xy = self.env._vp_xy.astype(np.float64)
+        xy = self.env.viewpoint_xy.astype(np.float64)
         return {tuple(np.float32(v) for v in row): k for k, row in enumerate(xy)}
 
     def _lattice_routes(self) -> tuple[np.ndarray, np.ndarray]:
@@ -152,18 +153,19 @@ class ModelTools:
 
     def view(self, obs: dict[str, np.ndarray]) -> AgentView:
         vec = obs["vector"].astype(np.float64)
-        v = self.viewpoint_of(vec[0:2])
-        pan = int(np.argmin(np.abs(self._pans - vec[2:4]).sum(axis=1)))
-        tilt = int(np.argmin(np.abs(self._tilts - vec[4])))
-        zoom = int(np.argmin(np.abs(self._zooms - vec[5])))
+        f = {name: vec[s] for name, s in self._fields.items()}
+        v = self.viewpoint_of(np.concatenate([f["x"], f["y"]]))
+        pan_cs = np.concatenate([f["cos_pan"], f["sin_pan"]])
+        pan = int(np.argmin(np.abs(self._pans - pan_cs).sum(axis=1)))
+        tilt = int(np.argmin(np.abs(self._tilts - f["tilt"][0])))
+        zoom = int(np.argmin(np.abs(self._zooms - f["zoom"][0])))
         cells = obs["belief"].astype(np.float64).ravel()
-        belief = np.append(cells, vec[7])
+        belief = np.append(cells, f["p_out"])
         belief /= belief.sum()
         x = obs["examined"].astype(np.float64).ravel()
         examined = np.rint(x / np.maximum(1.0 - x, 1e-12))
-        mates_xy = vec[8 : 8 + 2 * (self.model.m - 1)].reshape(-1, 2)
-        mates = np.array([self.viewpoint_of(p) for p in mates_xy], dtype=np.int64)
-        budget_left = float(vec[6]) * self.model.scenario.budget
+        mates = np.array([self.viewpoint_of(p) for p in f["mates"].reshape(-1, 2)], np.int64)
+        budget_left = float(f["budget_left"][0]) * self.model.scenario.budget
         mask = obs.get("action_mask")
         allowed = None if mask is None else mask.reshape(-1, self.n_looks).astype(bool)
         state = CameraState(v, pan, tilt, zoom)

@@ -448,7 +448,7 @@ class CentralPolicy(GreedyPolicy):
             move = self.step_towards(view, self.goal(agent, view, here))
             action = self.act(view, move, lambda d, v=view: self.look_scores(d, v.belief))
             actions[agent] = action
-            move, look = self.env._parse_action(agent, action)
+            move, look = self.env.parse_action(agent, action)
             dest = int(self.model.region.neighbours[view.state.viewpoint, move])
             dest = view.state.viewpoint if dest < 0 else dest
             idx, val = self.model.detection.table(dest).row(look)

@@ -8,6 +8,8 @@ from stable_baselines3.common.policies import MultiInputActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
+from cosearch.envs.object_search import vector_slices
+
 try:  # sb3-contrib is part of the train extra; plain PPO does not need it
     from sb3_contrib.common.maskable.policies import MaskableMultiInputActorCriticPolicy
 except ImportError:  # pragma: no cover
@@ -54,9 +56,12 @@ class MapFeatures(BaseFeaturesExtractor):
         with torch.no_grad():
             n_cnn = self.cnn(torch.zeros(1, len(MAPS) + 2, *shape)).shape[1]
         n_vec = observation_space["vector"].shape[0]
-        # ``vector``: own pose, budget, c_out (8 values), then x, y of each teammate (and in
-        # object_search_v1 the ``due`` flag); None: v0's layout, teammates fill the rest
-        self._mates = slice(8, 8 + 2 * teammates) if teammates is not None else slice(8, None)
+        # ``vector`` by name (cosearch.envs.object_search.vector_slices); teammates None:
+        # v0's layout of an old run, teammates fill the rest
+        fields = vector_slices(1 + (teammates or 0), due=False)
+        self._own_xy = slice(fields["x"].start, fields["y"].stop)
+        mates = fields["mates"]
+        self._mates = mates if teammates is not None else slice(mates.start, None)
         self.vector = nn.Sequential(nn.Linear(n_vec, vector_hidden), nn.ReLU())
         self.head = nn.Sequential(nn.Linear(n_cnn + vector_hidden, features_dim), nn.ReLU())
         self._map_dims = tuple(range(1, len(shape) + 1))
@@ -76,7 +81,7 @@ class MapFeatures(BaseFeaturesExtractor):
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         belief, vec = obs["belief"], obs["vector"]
         peak = belief.amax(dim=self._map_dims, keepdim=True).clamp_min(1e-12)
-        own = self._positions(vec[:, None, 0:2], belief)
+        own = self._positions(vec[:, None, self._own_xy], belief)
         mates = self._positions(vec[:, self._mates].reshape(vec.shape[0], -1, 2), belief)
         maps = torch.stack([belief / peak, obs["examined"], obs["occupancy"], own, mates], dim=1)
         return self.head(torch.cat([self.cnn(maps), self.vector(vec)], dim=1))

@@ -33,6 +33,22 @@ ACTION_FEATURES = (
 )
 N_ACTION_FEATURES = len(ACTION_FEATURES)
 MAP_VIEWS = ("3d", "2d")
+# The ``vector`` observation, by name: the agent's own fields first, then x, y of each
+# teammate (``mates``), then (object_search_v1 only) ``due``.
+VECTOR_FIELDS = ("x", "y", "cos_pan", "sin_pan", "tilt", "zoom", "budget_left", "p_out")
+
+
+def vector_slices(m: int, due: bool) -> dict[str, slice]:
+    """Where each field of the ``vector`` observation lies for a team of ``m`` agents
+    (``due``: object_search_v1's flag at the end)."""
+    out = {name: slice(k, k + 1) for k, name in enumerate(VECTOR_FIELDS)}
+    own = len(VECTOR_FIELDS)
+    out["mates"] = slice(own, own + 2 * (m - 1))
+    if due:
+        out["due"] = slice(own + 2 * (m - 1), own + 2 * (m - 1) + 1)
+    return out
+
+
 RESET_OPTIONS = ("target", "layout")
 REWARDS = ("anytime", "p_detect", "sparse")
 
@@ -93,9 +109,20 @@ class ObjectSearchEnv(ParallelEnv):
       j of E(a_j, c) (``2d``: max over z).
     - ``occupancy``: same shape, float32 {0, 1}: solid cells (``2d``: max over z); static,
       one read-only array shared by all observations.
-    - ``vector``: (8 + 2 (m - 1),) float32 in [-1, 1]: x / X, y / Y, cos pan, sin pan,
-      tilt / 90 deg, zoom level / (Z - 1), remaining budget fraction, own p(a_i, c_out), then
-      each teammate's last broadcast x / X, y / Y (teammates in index order).
+    - ``vector``: (8 + 2 (m - 1),) float32 in [-1, 1], by name (``env.vector_layout``
+      gives the slices; the decoding tables are ``viewpoint_xy``, ``pan_codes``,
+      ``tilt_codes``, ``zoom_codes``):
+
+      | index | name | value |
+      | --- | --- | --- |
+      | 0, 1 | ``x``, ``y`` | the agent's viewpoint x / X, y / Y, in [0, 1] |
+      | 2, 3 | ``cos_pan``, ``sin_pan`` | cos and sin of the pan, in [-1, 1] |
+      | 4 | ``tilt`` | tilt / 90 deg, in [-1, 1] |
+      | 5 | ``zoom`` | zoom level / (Z - 1), in [0, 1] |
+      | 6 | ``budget_left`` | remaining budget / K, in [0, 1] |
+      | 7 | ``p_out`` | own p(a_i, c_out), in [0, 1] |
+      | 8 ... 7 + 2 (m - 1) | ``mates`` | x / X, y / Y of each teammate (index order) |
+      | (v1) last | ``due`` | 1 if the agent decides in this step, else 0 |
     - ``action_mask``: (N,) int8, ``"discrete"`` only, see above.
     - ``action_features`` (only with ``action_features=True``): (N, 8) float32 in [-1, 1],
       one row per action in the order of the Discrete index, computed from what the agent
@@ -306,11 +333,39 @@ class ObjectSearchEnv(ParallelEnv):
             )
         return TeamSearch(self.model, fusion_weights)
 
+    has_due = False  # object_search_v1 ends ``vector`` with the ``due`` flag
+
+    @property
+    def vector_layout(self) -> dict[str, slice]:
+        """Where each named field lies in ``vector`` (:func:`vector_slices`)."""
+        return vector_slices(self.model.m, self.has_due)
+
     @property
     def vector_size(self) -> int:
         """Length of the ``vector`` observation: the own pose, budget and c_out (8), then
-        x, y of each of the m - 1 teammates."""
-        return 8 + 2 * (self.model.m - 1)
+        x, y of each of the m - 1 teammates (and v1's ``due``)."""
+        return len(VECTOR_FIELDS) + 2 * (self.model.m - 1) + int(self.has_due)
+
+    # the encodings ``vector`` uses, for decoding it (the heuristics do)
+    @property
+    def viewpoint_xy(self) -> np.ndarray:
+        """(V, 2) float32: each viewpoint's x / X, y / Y, as ``vector`` writes them."""
+        return self._vp_xy
+
+    @property
+    def pan_codes(self) -> np.ndarray:
+        """(P, 2) float32: cos and sin of each pan."""
+        return self._pan_cs
+
+    @property
+    def tilt_codes(self) -> np.ndarray:
+        """(T,) float32: each tilt / 90 deg."""
+        return self._tilt_norm
+
+    @property
+    def zoom_codes(self) -> np.ndarray:
+        """(Z,) float32: each zoom level / (Z - 1)."""
+        return self._zoom_frac
 
     # -- spaces ----------------------------------------------------------------------------
 
@@ -362,7 +417,7 @@ class ObjectSearchEnv(ParallelEnv):
             raise ValueError(f"action must lie in [0, {self.n_actions}), got {action!r}")
         return tuple(int(v) for v in np.unravel_index(int(action), self.action_nvec))
 
-    def _parse_action(self, agent: str, action: Any) -> tuple[int, int]:
+    def parse_action(self, agent: str, action: Any) -> tuple[int, int]:
         """(move, look index) of a raw action, or a ValueError naming agent and value."""
         if self.action_encoding == "discrete":
             if isinstance(action, np.ndarray) and action.shape == ():
@@ -452,7 +507,7 @@ class ObjectSearchEnv(ParallelEnv):
             raise ValueError(f"missing action for live agent {missing[0]} (live: {self.agents})")
         # actions of agents that already finished are ignored, as PettingZoo's conversions
         # and SuperSuit expect
-        ops = {self._index[a]: self._parse_action(a, actions[a]) for a in self.agents}
+        ops = {self._index[a]: self.parse_action(a, actions[a]) for a in self.agents}
         result = self.search.step(ops, self.np_random)
         if self.reward_mode == "anytime":
             reward = result.delta_area

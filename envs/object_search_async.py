@@ -189,10 +189,7 @@ class ObjectSearchV1Env(ObjectSearchEnv):
     def _make_search(self, fusion_weights: Any) -> EventSearch:
         return EventSearch(self.model, fusion_weights)
 
-    @property
-    def vector_size(self) -> int:
-        """Length of ``vector``: v0's fields, then ``due``."""
-        return 9 + 2 * (self.model.m - 1)
+    has_due = True
 
     @property
     def repeat_looks(self) -> str:
@@ -232,7 +229,7 @@ class ObjectSearchV1Env(ObjectSearchEnv):
         name = self.possible_agents[i]
         if name not in actions:
             raise ValueError(f"missing action for {name}, the agent due to decide")
-        move, look = self._parse_action(name, actions[name])
+        move, look = self.parse_action(name, actions[name])
         shown = self._obs[i].get("action_mask")  # the mask the decider was shown
         masked = shown is not None and not shown[move * self.model.detection.n_looks + look]
         out = s.decide(move, look, self.np_random)

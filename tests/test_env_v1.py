@@ -576,3 +576,29 @@ def test_v0_certain_detections_never_crash(tmp_path):
         assert ret == pytest.approx(env.search.area, abs=1e-12)
         assert 0.0 <= env.search.area <= 1.0
     assert found >= 150 and certain > 0, (found, certain)
+
+
+@pytest.mark.parametrize("version", ["v0", "v1"])
+def test_vector_layout_names_what_the_env_writes(version):
+    from cosearch.envs import env_module
+
+    env = env_module(version).parallel_env("tiny")
+    obs, _ = env.reset(seed=3)
+    layout = env.vector_layout
+    assert max(s.stop for s in layout.values()) == env.vector_size
+    assert ("due" in layout) == (version == "v1")
+    s = env.search
+    for i, agent in enumerate(env.possible_agents):
+        vec = obs[agent]["vector"]
+        state = s.states[i]
+        xy = env.viewpoint_xy[state.viewpoint]
+        np.testing.assert_array_equal(vec[layout["x"]], xy[:1])
+        np.testing.assert_array_equal(vec[layout["y"]], xy[1:])
+        cs = np.concatenate([vec[layout["cos_pan"]], vec[layout["sin_pan"]]])
+        np.testing.assert_array_equal(cs, env.pan_codes[state.pan])
+        assert vec[layout["tilt"]][0] == env.tilt_codes[state.tilt]
+        assert vec[layout["zoom"]][0] == env.zoom_codes[state.zoom]
+        assert vec[layout["budget_left"]][0] == pytest.approx(1.0)  # nothing spent at reset
+        mates = [j for j in range(env.model.m) if j != i]
+        expected = env.viewpoint_xy[[s.states[j].viewpoint for j in mates]].ravel()
+        np.testing.assert_array_equal(vec[layout["mates"]], expected)
