@@ -32,11 +32,24 @@ def play(env, policy, seed, target=None):
 @pytest.mark.parametrize("encoding", ["discrete", "multidiscrete"])
 @pytest.mark.parametrize("name", sorted(POLICIES))
 def test_every_policy_plays_valid_episodes(name, encoding):
+    """Every policy acts only within the masks: never an invalid move (the env would take
+    one without complaint, staying put), always an action of the space, to the end."""
     env = object_search_v0.parallel_env("tiny", action_encoding=encoding)
     policy = make_policy(name, env)
-    for seed in range(2):
-        s = play(env, policy, seed)
-        assert s.found_by is not None or np.all(s.clocks <= s.budget)
+    for seed in range(3):
+        obs, infos = env.reset(seed=seed)
+        policy.seed(seed)
+        start, steps = True, 0
+        while env.agents:
+            actions, _ = policy.predict({a: obs[a] for a in env.agents}, episode_start=start)
+            start = False
+            assert set(actions) == set(env.agents)
+            assert all(env.action_space(a).contains(np.asarray(v)) for a, v in actions.items())
+            obs, _, _, _, infos = env.step(actions)
+            assert not any(i["invalid_move"] for i in infos.values()), (name, seed, steps)
+            steps += 1
+        policy.episode_end(obs, infos)
+        assert steps >= 1
 
 
 def test_unknown_policy_is_named():

@@ -166,8 +166,12 @@ def test_maskable_ppo_and_ppo_run_on_the_adapter():
         venv = SharedParameterVecEnv(make(action_encoding=enc), n_copies=2, seed=0)
         model = Algo("MultiInputPolicy", venv, n_steps=32, batch_size=32, n_epochs=1,
                      policy_kwargs=kwargs, seed=0)  # fmt: skip
+        before = {k: v.clone() for k, v in model.policy.state_dict().items()}
         model.learn(128)
-        assert model.num_timesteps >= 128
+        # 2 copies x 2 agents x 32 steps: one rollout, then one update that moved the weights
+        assert model.num_timesteps == 128
+        after = model.policy.state_dict()
+        assert any(not (before[k] == after[k]).all() for k in before)
 
 
 # -- object_search_v1: one slot per copy ----------------------------------------------------
