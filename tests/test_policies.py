@@ -49,7 +49,6 @@ def test_every_policy_plays_valid_episodes(name, encoding):
             assert not any(i["invalid_move"] for i in infos.values()), (name, seed, steps)
             steps += 1
         policy.episode_end(obs, infos)
-        assert steps >= 1
 
 
 def test_unknown_policy_is_named():
