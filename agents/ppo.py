@@ -33,6 +33,9 @@ class TrainConfig:
 
     scenario: str = "office"
     """shipped scenario name or YAML path"""
+    override: str = ""
+    """YAML mapping of scenario keys merged over the scenario, as evaluate.py's --override
+    (e.g. "{agents: {count: 2, starts: random}}"); empty: none"""
     env_version: str = "v1"
     """v1 (the paper's asynchronous team, one slot per env copy) or v0 (lockstep legacy,
     one slot per agent)"""
@@ -121,6 +124,25 @@ class TrainConfig:
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
             raise ScenarioError(f"bad training config value {bad[0]}={getattr(self, bad[0])!r}")
+        self.scenario_overrides()  # a malformed override is an error here, not mid-run
+
+    def scenario_overrides(self) -> dict[str, Any]:
+        """``override`` as a mapping (a ScenarioError unless it is one)."""
+        if not self.override:
+            return {}
+        try:
+            value = yaml.safe_load(self.override)
+        except yaml.YAMLError as exc:
+            raise ScenarioError(f"override is not YAML: {' '.join(str(exc).split())}") from None
+        if not isinstance(value, dict):
+            raise ScenarioError(f"override must be a YAML mapping, got {self.override!r}")
+        return value
+
+    def load_scenario(self):
+        """The run's scenario: ``scenario`` with ``override`` merged in, validated."""
+        from cosearch import load_scenario
+
+        return load_scenario(self.scenario, **self.scenario_overrides())
 
     @classmethod
     def from_mapping(cls, data: dict, source: str = "config") -> TrainConfig:
@@ -240,7 +262,6 @@ def train(config: TrainConfig, log=print) -> Path:
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
 
-    from cosearch import load_scenario
     from cosearch.envs import env_module
     from cosearch.layouts import LayoutSet, search_models
 
@@ -249,7 +270,7 @@ def train(config: TrainConfig, log=print) -> Path:
     run = run_directory(config)
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
-    model_data = search_models(load_scenario(config.scenario))
+    model_data = search_models(config.load_scenario())
     kwargs = env_kwargs(config)
     make = env_module(config.env_version).parallel_env
     Vec = DecisionVecEnv if config.env_version == "v1" else SharedParameterVecEnv
@@ -420,9 +441,7 @@ def load_model(path: str | Path, env=None, config: TrainConfig | None = None):
             if "data" in names:  # plain JSON; its ":serialized:" entries are never decoded
                 value = json.loads(archive.read("data")).get("num_timesteps", 0)
                 steps = value if isinstance(value, int) and value >= 0 else 0
-        from cosearch import load_scenario
-
-        scenario = load_scenario(config.scenario)
+        scenario = config.load_scenario()
         if env is None:
             env = _config_vec_env(config, scenario)
         model = build_model(config, env, scenario.agents.count - 1)
@@ -438,13 +457,12 @@ def load_model(path: str | Path, env=None, config: TrainConfig | None = None):
 def _config_vec_env(config: TrainConfig, scenario=None):
     """One env copy of a run's config behind its SB3 adapter: the model's spaces
     (``scenario``: the config's, already loaded)."""
-    from cosearch import load_scenario
     from cosearch.envs import env_module
     from cosearch.layouts import search_models
 
     from .sb3_env import DecisionVecEnv, SharedParameterVecEnv
 
-    data = search_models(scenario or load_scenario(config.scenario))
+    data = search_models(scenario or config.load_scenario())
     make = env_module(config.env_version).parallel_env
     Vec = DecisionVecEnv if config.env_version == "v1" else SharedParameterVecEnv
     return Vec(lambda: make(data, **env_kwargs(config)), 1, config.seed)

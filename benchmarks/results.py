@@ -56,7 +56,7 @@ class TrainRun:
         return f"ppo:runs/{self.name}/model.zip"
 
     def command(self) -> str:
-        return "python train.py " + " ".join([*self.argv, "--run_name", self.name])
+        return "python train.py " + _quoted([*self.argv, "--run_name", self.name])
 
 
 @dataclass(frozen=True)
@@ -86,6 +86,9 @@ class Table:
     labels: dict[str, str] = field(default_factory=dict)
     trains: list[TrainRun] = field(default_factory=list)
     seeds: list[str] = field(default_factory=list)  # policies that are one method's seeds
+    # a grid: one row per run (its label), one column per policy (header), of ``metric``
+    grid_rows: list[tuple[str, str]] = field(default_factory=list)
+    grid_columns: list[tuple[str, str]] = field(default_factory=list)
 
 
 def _policies(argv: list[str]) -> list[str]:
@@ -142,6 +145,32 @@ _ppo = Run(
     [*TEST_LAYOUTS, "--policies", ",".join(_ppo_policies), "--episodes", "200", "--seed", "0"]
     + ["--baseline", "paper_tuned,greedy_tuned"],
 )
+
+
+_team_trains = [
+    TrainRun(
+        f"procgen_m{m}",
+        [
+            *_procgen_config,
+            "--seed",
+            "0",
+            "--override",
+            f"{{agents: {{count: {m}, starts: random}}}}",
+        ],
+    )
+    for m in (2, 8)
+]
+_team_models = {2: _team_trains[0].model, 4: _seed_runs[0].model, 8: _team_trains[1].model}
+_team_runs = [
+    Run(
+        f"team_m{m}",
+        ["--scenario", "office_procgen", "--override"]
+        + [f"{{layouts: {{split: test}}, agents: {{count: {m}, starts: random}}}}"]
+        + ["--policies", f"greedy_tuned,paper_tuned,independent,central,{model}"]
+        + ["--episodes", "100", "--seed", "0"],
+    )
+    for m, model in _team_models.items()
+]
 
 
 def _ci(metric: str, header: str) -> Column:
@@ -207,6 +236,15 @@ TABLES = [
         seeds=[t.model for t in _seed_runs],
     ),
     Table(
+        "ppo_team_size",
+        _team_runs,
+        lead=["m"],
+        trains=_team_trains,
+        grid_rows=[(r.name, r.name.removeprefix("team_m")) for r in _team_runs],
+        grid_columns=[("ppo", "ppo (1 seed per m)")]
+        + [(p, p) for p in ("greedy_tuned", "paper_tuned", "central", "independent")],
+    ),
+    Table(
         "office_v1_loss",
         _office_loss,
         [
@@ -267,9 +305,12 @@ def _value_key(data: dict, value: str) -> str:
     raise KeyError(f"value {value} not in the sweep ({sorted(data)})")
 
 
+def _quoted(argv: list[str]) -> str:
+    return " ".join(f'"{a}"' if " " in a else a for a in argv)
+
+
 def command_text(run: Run) -> str:
-    quoted = [f'"{a}"' if " " in a else a for a in run.argv]
-    return "python evaluate.py " + " ".join(quoted) + f" --out docs/results/{run.name}"
+    return f"python evaluate.py {_quoted(run.argv)} --out docs/results/{run.name}"
 
 
 def render(table: Table) -> str:
@@ -282,6 +323,18 @@ def render(table: Table) -> str:
         meta = json.loads((DATA / run.name / "command.json").read_text())
         lines.append(f"`{command_text(run)}` ({meta['seconds'] / 60:.1f} min)")
     lines.append("")
+    if table.grid_rows:
+        heads = [h for _, h in table.grid_columns]
+        lines.append("| " + " | ".join([*table.lead, *heads]) + " |")
+        lines.append("|" + " --- |" * (len(table.lead) + len(heads)))
+        for run_name, label in table.grid_rows:
+            summary = _load(run_name)["summary"]
+            cells = []
+            for key, _ in table.grid_columns:
+                policy = next(p for p in summary if p == key or p.startswith(f"{key}:"))
+                cells.append(_cell(summary[policy][table.metric], 3, True))
+            lines.append("| " + " | ".join([label, *cells]) + " |")
+        return "\n".join(lines)
     if table.sweep_columns:
         heads = [h for _, _, h in table.sweep_columns]
         lines.append("| " + " | ".join([*table.lead, *heads]) + " |")
@@ -391,10 +444,9 @@ def run_all(only: set[str] | None = None, reuse: bool = False) -> None:
     for table in TABLES:
         if table.trains and not reuse and (not only or table.name in only):
             train_all(table.trains, DATA / table.name)
-    runs = {r.name: r for t in TABLES for r in t.runs}
+    # --only takes run names or table names
+    runs = {r.name: r for t in TABLES for r in t.runs if not only or {r.name, t.name} & only}
     for name, run in runs.items():
-        if only and name not in only:
-            continue
         out = DATA / name
         t = time.perf_counter()
         code = evaluate.main([*run.argv, "--out", str(out)])

@@ -40,5 +40,5 @@ def test_the_data_came_from_the_stated_command(run):
     flags = dict(zip(run.argv[::2], run.argv[1::2], strict=True))
     assert args["scenario"] == flags["--scenario"] and args["policies"] == flags["--policies"]
     assert args["episodes"] == int(flags["--episodes"]) and args["seed"] == int(flags["--seed"])
-    assert args["baseline"] == flags["--baseline"]
+    assert args["baseline"] == flags.get("--baseline")
     assert args.get("override") == flags.get("--override")

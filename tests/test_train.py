@@ -282,3 +282,19 @@ def test_action_scoring_ppo_learns_on_v1(tmp_path):
     assert mean >= 0.3 and lo > 0, (mean, lo)
     with pytest.raises(ScenarioError, match="reward"):
         TrainConfig(reward="anytime")  # a v0 reward on v1
+
+
+def test_a_scenario_override_trains_and_loads_with_its_run(tmp_path):
+    """``override`` changes the team size; the run's config keeps it, so loading the model
+    rebuilds the same spaces (a loader that ignored it would refuse the weights)."""
+    config = TrainConfig(
+        scenario="tiny", override="{agents: {count: 3, starts: random}}", total_timesteps=64,
+        n_steps=32, batch_size=32, map_view="2d", run_dir=str(tmp_path), n_copies=1,
+    )  # fmt: skip
+    run = train(config, log=lambda *_: None)
+    saved = yaml.safe_load((run / "config.yaml").read_text())
+    assert saved["override"] == "{agents: {count: 3, starts: random}}"
+    model = load_model(run / "model.zip")
+    assert model.observation_space["vector"].shape == (8 + 2 * 2 + 1,)  # 3 agents, v1's due
+    with pytest.raises(ScenarioError, match="override must be a YAML mapping"):
+        TrainConfig(override="[1, 2]")
