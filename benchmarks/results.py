@@ -8,10 +8,11 @@ rewrites the README from the data; ``check`` (tests/test_results.py) fails when 
 table is not the rendering of its data. Each README table sits between
 ``<!-- results NAME -->`` and ``<!-- /results -->``, below the command that produced it.
 
-The PPO table trains its models first (``train.py``, into ``runs/``, two at a time; the
+The PPO tables train their models first (``train.py``, into ``runs/``, two at a time; the
 models are not committed, the evaluation data is); ``run --reuse`` evaluates the models
-already in ``runs/`` instead. Not covered: the v0 legacy tables and the 500k-decision PPO
-run, whose commands stay documented beside them.
+already in ``runs/`` instead; ``run --only NAME,...`` runs some tables or runs. Not
+covered: the v0 legacy tables and the 500k-decision PPO run, whose commands stay
+documented beside them.
 """
 
 from __future__ import annotations
@@ -86,9 +87,10 @@ class Table:
     labels: dict[str, str] = field(default_factory=dict)
     trains: list[TrainRun] = field(default_factory=list)
     seeds: list[str] = field(default_factory=list)  # policies that are one method's seeds
-    # a grid: one row per run (its label), one column per policy (header), of ``metric``
+    # a grid: one row per run (its label), one column per (policy, header, baseline) of
+    # ``metric``, or with a baseline the paired difference policy - baseline
     grid_rows: list[tuple[str, str]] = field(default_factory=list)
-    grid_columns: list[tuple[str, str]] = field(default_factory=list)
+    grid_columns: list[tuple[str, str, str | None]] = field(default_factory=list)
 
 
 def _policies(argv: list[str]) -> list[str]:
@@ -167,7 +169,7 @@ _team_runs = [
         ["--scenario", "office_procgen", "--override"]
         + [f"{{layouts: {{split: test}}, agents: {{count: {m}, starts: random}}}}"]
         + ["--policies", f"greedy_tuned,paper_tuned,independent,central,{model}"]
-        + ["--episodes", "100", "--seed", "0"],
+        + ["--episodes", "100", "--seed", "0", "--baseline", "greedy_tuned"],
     )
     for m, model in _team_models.items()
 ]
@@ -241,8 +243,9 @@ TABLES = [
         lead=["m"],
         trains=_team_trains,
         grid_rows=[(r.name, r.name.removeprefix("team_m")) for r in _team_runs],
-        grid_columns=[("ppo", "ppo (1 seed per m)")]
-        + [(p, p) for p in ("greedy_tuned", "paper_tuned", "central", "independent")],
+        grid_columns=[("ppo", "ppo (1 seed per m)", None)]
+        + [(p, p, None) for p in ("greedy_tuned", "paper_tuned", "central", "independent")]
+        + [("ppo", "ppo − greedy_tuned (paired)", "greedy_tuned")],
     ),
     Table(
         "office_v1_loss",
@@ -324,15 +327,20 @@ def render(table: Table) -> str:
         lines.append(f"`{command_text(run)}` ({meta['seconds'] / 60:.1f} min)")
     lines.append("")
     if table.grid_rows:
-        heads = [h for _, h in table.grid_columns]
+        heads = [h for _, h, _ in table.grid_columns]
         lines.append("| " + " | ".join([*table.lead, *heads]) + " |")
         lines.append("|" + " --- |" * (len(table.lead) + len(heads)))
         for run_name, label in table.grid_rows:
-            summary = _load(run_name)["summary"]
+            data = _load(run_name)
+            summary = data["summary"]
             cells = []
-            for key, _ in table.grid_columns:
+            for key, _, baseline in table.grid_columns:
                 policy = next(p for p in summary if p == key or p.startswith(f"{key}:"))
-                cells.append(_cell(summary[policy][table.metric], 3, True))
+                if baseline is None:
+                    cells.append(_cell(summary[policy][table.metric], 3, True))
+                else:
+                    stats = data["paired_differences"][baseline][policy][table.metric]
+                    cells.append(_cell(stats, 3, True, signed=True))
             lines.append("| " + " | ".join([label, *cells]) + " |")
         return "\n".join(lines)
     if table.sweep_columns:
