@@ -198,13 +198,14 @@ class ObjectSearchEnv(ParallelEnv):
       default spaces are unchanged).
     """
 
-    metadata = {
+    metadata: dict[str, Any] = {
         "name": "object_search_v0",
         "render_modes": ["human", "rgb_array"],
         "is_parallelizable": True,
         "render_fps": 4,
     }
     reward_modes = REWARDS
+    agents: list[str]
 
     def __init__(
         self,
@@ -238,6 +239,7 @@ class ObjectSearchEnv(ParallelEnv):
                 "scenario must be a shipped scenario name, a YAML path, a SearchModel or a "
                 f"LayoutSet, got {scenario!r} of type {type(scenario).__name__}"
             )
+        source: SearchModel | LayoutSet
         if isinstance(scenario, SearchModel | LayoutSet):
             if overrides:
                 raise ValueError(
@@ -247,9 +249,9 @@ class ObjectSearchEnv(ParallelEnv):
         else:
             source = search_models(load_scenario(scenario, **overrides))
         # a layout family: every reset draws one of its layouts (``layout`` says which)
-        self.layouts = source if isinstance(source, LayoutSet) else None
+        self.layouts: LayoutSet | None = source if isinstance(source, LayoutSet) else None
         self.layout = 0 if self.layouts is not None else None
-        self.model = source if self.layouts is None else source.model(0)
+        self.model: SearchModel = source.model(0) if isinstance(source, LayoutSet) else source
         self._fusion_weights = fusion_weights
         self.search = self._make_search(fusion_weights)
         m = self.model.m
@@ -277,6 +279,7 @@ class ObjectSearchEnv(ParallelEnv):
         self._layouts_seen: dict[int | None, tuple] = {}
         self._set_region(self._region_arrays())
         self._observation_space = self._make_observation_space()
+        self._action_space: spaces.Space
         if action_encoding == "discrete":
             self._action_space = spaces.Discrete(self.n_actions)
         else:
@@ -316,6 +319,7 @@ class ObjectSearchEnv(ParallelEnv):
         if index in self._layouts_seen:
             self.model, self.search, arrays = self._layouts_seen[index]
         else:
+            assert self.layouts is not None  # only a layout family switches layouts
             self.model = self.layouts.model(index)
             self.search = self._make_search(self._fusion_weights)
             arrays = self._region_arrays()
@@ -371,7 +375,7 @@ class ObjectSearchEnv(ParallelEnv):
 
     def _make_observation_space(self) -> spaces.Dict:
         box = functools.partial(spaces.Box, shape=self.map_shape, dtype=np.float32)
-        fields = {
+        fields: dict[str, spaces.Space] = {
             "belief": box(0.0, 1.0),
             "examined": box(0.0, 1.0),
             "occupancy": box(0.0, 1.0),
@@ -415,7 +419,9 @@ class ObjectSearchEnv(ParallelEnv):
         """(move, pan, tilt, zoom, recognizer) of a Discrete index."""
         if not 0 <= int(action) < self.n_actions:
             raise ValueError(f"action must lie in [0, {self.n_actions}), got {action!r}")
-        return tuple(int(v) for v in np.unravel_index(int(action), self.action_nvec))
+        parts = np.unravel_index(int(action), self.action_nvec)
+        move, pan, tilt, zoom, rec = (int(v) for v in parts)
+        return move, pan, tilt, zoom, rec
 
     def parse_action(self, agent: str, action: Any) -> tuple[int, int]:
         """(move, look index) of a raw action, or a ValueError naming agent and value."""

@@ -149,13 +149,14 @@ class ObjectSearchV1Env(ObjectSearchEnv):
       repeats as independent trials, the ``"anytime"`` reward; kept unchanged.
     """
 
-    metadata = {
+    metadata: dict[str, Any] = {
         "name": "object_search_v1",
         "render_modes": ["human", "rgb_array"],
         "is_parallelizable": True,
         "render_fps": 4,
     }
     reward_modes = REWARDS_V1
+    agents: list[str]
 
     def __init__(
         self,
@@ -393,7 +394,7 @@ class ObjectSearchV1AEC(AECEnv):
         self.observation_spaces = {a: self.par.observation_space(a) for a in self.possible_agents}
         self.action_spaces = {a: self.par.action_space(a) for a in self.possible_agents}
         self.state_space = self.par.state_space
-        self.agents = []
+        self.agents: list[str] = []
 
     def observation_space(self, agent: str):
         return self.observation_spaces[agent]

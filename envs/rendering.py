@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from gymnasium.error import DependencyNotInstalled
@@ -26,8 +27,8 @@ class Renderer:
         self.env = env
         self.mode = mode
         self._static(env.model.region)
-        self.window = None
-        self.clock = None
+        self.window: Any = None  # pygame's Surface and Clock, once a window is open
+        self.clock: Any = None
 
     def frame(self) -> np.ndarray:
         env, s = self.env, self.env.search

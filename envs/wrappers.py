@@ -65,7 +65,13 @@ class ObservationCodec:
         if not isinstance(space, spaces.Dict):
             raise ValueError(f"ObservationCodec needs a Dict space, got {space!r}")
         self.keys = [k for k in space.spaces if k != MASK_KEY]
-        self.shapes = {k: space[k].shape for k in self.keys}
+        boxes: dict[str, spaces.Box] = {}
+        for k in self.keys:
+            box = space[k]
+            if not isinstance(box, spaces.Box):
+                raise ValueError(f"ObservationCodec needs Box fields, {k!r} is {box!r}")
+            boxes[k] = box
+        self.shapes = {k: tuple(box.shape) for k, box in boxes.items()}
         self.slices: dict[str, slice] = {}
         start = 0
         for k in self.keys:
@@ -73,8 +79,8 @@ class ObservationCodec:
             self.slices[k] = slice(start, start + size)
             start += size
         self.size = start
-        low = np.concatenate([np.ravel(space[k].low) for k in self.keys]).astype(np.float32)
-        high = np.concatenate([np.ravel(space[k].high) for k in self.keys]).astype(np.float32)
+        low = np.concatenate([np.ravel(b.low) for b in boxes.values()]).astype(np.float32)
+        high = np.concatenate([np.ravel(b.high) for b in boxes.values()]).astype(np.float32)
         self.space = spaces.Box(low, high, (self.size,), np.float32)
 
     def encode(self, obs: dict[str, np.ndarray]) -> np.ndarray:
@@ -136,6 +142,7 @@ class LayoutWrapper(ParallelEnv):
             self._waiting_parts = tuple(
                 np.eye(1, k, dtype=np.int8).ravel() for k in action_space.nvec
             )
+        zero: Any  # the layout's observation of a waiting agent
         if layout == "dict":
             zero = {k: np.zeros(s.shape, s.dtype) for k, s in inner.spaces.items()}
             if MASK_KEY in zero:
