@@ -112,7 +112,7 @@ class _ModelPolicy(Policy):
         """P(f) of every look at ``viewpoint`` (eq 1), one sparse product."""
         return self.model.detection.table(viewpoint).b @ belief[:-1]
 
-    def feasible(self, view: AgentView, viewpoint: int) -> np.ndarray:
+    def feasible(self, view: AgentView, viewpoint: int) -> tuple[np.ndarray, np.ndarray]:
         """Time t(f) of every look at ``viewpoint`` from the agent's state, and whether it
         fits in the remaining budget."""
         cost = self.model.cost

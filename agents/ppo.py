@@ -274,6 +274,7 @@ def train(config: TrainConfig, log=print) -> Path:
     kwargs = env_kwargs(config)
     make = env_module(config.env_version).parallel_env
     Vec = DecisionVecEnv if config.env_version == "v1" else SharedParameterVecEnv
+    venv: ProcessVecEnv | DecisionVecEnv | SharedParameterVecEnv
     if config.workers > 1:
         venv = ProcessVecEnv(
             Vec, lambda: make(model_data, **kwargs), config.n_copies, config.workers, config.seed

@@ -43,11 +43,11 @@ SPACES: dict[str, dict[str, tuple[float, float, bool]]] = {
 
 def _factory(policy: str, values: dict[str, float]):
     if policy == "greedy":
-        params = GreedyParams(**values)
-        return lambda env: GreedyPolicy(env, params=params)
-    params = PaperParams(**values)
+        greedy = GreedyParams(**values)
+        return lambda env: GreedyPolicy(env, params=greedy)
+    paper = PaperParams(**values)
     normalised = policy == "paper_norm"
-    return lambda env: PaperPolicy(env, params=params, normalised_es=normalised)
+    return lambda env: PaperPolicy(env, params=paper, normalised_es=normalised)
 
 
 def tune(
