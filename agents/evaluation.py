@@ -13,6 +13,7 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -153,7 +154,7 @@ def run_episode(
 
 
 def evaluate(
-    make_env: Callable[..., object],
+    make_env: Callable[..., Any],
     policies: dict[str, Callable[[object], Policy] | tuple[Callable, dict]],
     episodes: int,
     seed: int = 0,

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import torch
 from gymnasium import spaces
 from stable_baselines3.common.policies import MultiInputActorCriticPolicy
@@ -12,10 +14,20 @@ from cosearch.envs.object_search import vector_slices
 
 try:  # sb3-contrib is part of the train extra; plain PPO does not need it
     from sb3_contrib.common.maskable.policies import MaskableMultiInputActorCriticPolicy
+
+    HAVE_SB3_CONTRIB = True
 except ImportError:  # pragma: no cover
-    MaskableMultiInputActorCriticPolicy = None
+    HAVE_SB3_CONTRIB = False
 
 MAPS = ("belief", "examined", "occupancy")
+
+
+def _shape(space: spaces.Dict, key: str) -> tuple[int, ...]:
+    """The shape of a Box field of the observation space."""
+    shape = space[key].shape
+    if shape is None:
+        raise ValueError(f"observation field {key!r} has no shape: {space[key]!r}")
+    return tuple(shape)
 
 
 class MapFeatures(BaseFeaturesExtractor):
@@ -38,7 +50,7 @@ class MapFeatures(BaseFeaturesExtractor):
         teammates: int | None = None,
     ) -> None:
         super().__init__(observation_space, features_dim)
-        shape = observation_space["belief"].shape
+        shape = _shape(observation_space, "belief")
         if len(shape) not in (2, 3):
             raise ValueError(f"maps must be 2-D or 3-D, got shape {shape}")
         conv = nn.Conv2d if len(shape) == 2 else nn.Conv3d
@@ -55,7 +67,7 @@ class MapFeatures(BaseFeaturesExtractor):
         self.cnn = nn.Sequential(*layers)
         with torch.no_grad():
             n_cnn = self.cnn(torch.zeros(1, len(MAPS) + 2, *shape)).shape[1]
-        n_vec = observation_space["vector"].shape[0]
+        n_vec = _shape(observation_space, "vector")[0]
         # ``vector`` by name (cosearch.envs.object_search.vector_slices); teammates None:
         # v0's layout of an old run, teammates fill the rest
         fields = vector_slices(1 + (teammates or 0), due=False)
@@ -94,7 +106,7 @@ class ActionScoringFeatures(MapFeatures):
     def __init__(self, observation_space: spaces.Dict, features_dim: int = 128, **kwargs) -> None:
         if "action_features" not in observation_space.spaces:
             raise ValueError("ActionScoringFeatures needs the env option action_features=True")
-        rows = observation_space["action_features"].shape
+        rows = _shape(observation_space, "action_features")
         super().__init__(observation_space, features_dim, **kwargs)
         self.context_dim = features_dim
         self.action_shape = rows
@@ -143,12 +155,18 @@ class _ActionScoring:
     """Mixin for SB3 actor-critic policies: the ActionScoringHead as mlp_extractor, no
     action_net, and a near-uniform initial policy."""
 
+    # provided by the SB3 policy class it is mixed into
+    features_extractor: Any
+    optimizer_class: Any
+    optimizer_kwargs: dict[str, Any]
+    parameters: Any
+
     def _build_mlp_extractor(self) -> None:
         fe = self.features_extractor
         self.mlp_extractor = ActionScoringHead(fe.context_dim, fe.action_shape)
 
     def _build(self, lr_schedule) -> None:
-        super()._build(lr_schedule)
+        super()._build(lr_schedule)  # type: ignore[misc]  # the SB3 base's, after the mixin
         self.action_net = nn.Identity()
         nn.init.orthogonal_(self.mlp_extractor.weights.weight, gain=0.01)
         nn.init.zeros_(self.mlp_extractor.weights.bias)
@@ -162,11 +180,11 @@ def scoring_policy(algo: str) -> type:
     return ScoringMaskablePolicy if algo == "maskable_ppo" else ScoringPolicy
 
 
-class ScoringPolicy(_ActionScoring, MultiInputActorCriticPolicy):
+class ScoringPolicy(_ActionScoring, MultiInputActorCriticPolicy):  # type: ignore[misc]
     """PPO policy over ActionScoringFeatures."""
 
 
-if MaskableMultiInputActorCriticPolicy is not None:
+if HAVE_SB3_CONTRIB:
 
-    class ScoringMaskablePolicy(_ActionScoring, MaskableMultiInputActorCriticPolicy):
+    class ScoringMaskablePolicy(_ActionScoring, MaskableMultiInputActorCriticPolicy):  # type: ignore[misc]
         """MaskablePPO policy over ActionScoringFeatures."""

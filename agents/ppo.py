@@ -186,12 +186,16 @@ class TrainConfig:
 def field_docs(cls=TrainConfig) -> dict[str, str]:
     """The attribute docstrings of a dataclass (the string right after each field)."""
     tree = ast.parse(inspect.getsource(cls))
-    body = tree.body[0].body
+    node = tree.body[0]
+    if not isinstance(node, ast.ClassDef):
+        raise TypeError(f"field_docs needs a class, got {cls!r}")
+    body = node.body
     docs = {}
     for a, b in zip(body, body[1:], strict=False):
-        if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr):
-            if isinstance(b.value, ast.Constant) and isinstance(b.value.value, str):
-                docs[a.target.id] = b.value.value
+        if isinstance(a, ast.AnnAssign) and isinstance(a.target, ast.Name):
+            if isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant):
+                if isinstance(b.value.value, str):
+                    docs[a.target.id] = b.value.value
     return docs
 
 

@@ -46,6 +46,7 @@ class _CopiesVecEnv(VecEnv):
 
     envs: list
     _masks: list[np.ndarray]
+    _actions: np.ndarray  # of the step under way (step_async)
 
     slots_per_copy = 1
 
@@ -129,8 +130,9 @@ class SharedParameterVecEnv(_CopiesVecEnv):
         super().__init__(n_copies * self.m, obs_space, act_space)
         self._zero = {k: np.zeros(s.shape, s.dtype) for k, s in obs_space.spaces.items()}
         if isinstance(act_space, spaces.Discrete):
-            self._all_valid = np.ones(act_space.n, dtype=bool)
-            self._wait_mask = np.eye(1, act_space.n, dtype=bool).ravel()
+            n = int(act_space.n)
+            self._all_valid = np.ones(n, dtype=bool)
+            self._wait_mask = np.eye(1, n, dtype=bool).ravel()
         else:
             self._all_valid = np.ones(int(np.sum(act_space.nvec)), dtype=bool)
             self._wait_mask = np.zeros(int(np.sum(act_space.nvec)), dtype=bool)
@@ -140,7 +142,7 @@ class SharedParameterVecEnv(_CopiesVecEnv):
         self._waiting = np.zeros(self.num_envs, dtype=bool)
         self._returns = np.zeros(self.num_envs)
         self._lengths = np.zeros(self.num_envs, dtype=np.int64)
-        self._actions: np.ndarray | None = None
+        self._actions = np.zeros(0, np.int64)
         if seed is not None:
             self.seed(seed)
 
@@ -174,7 +176,7 @@ class SharedParameterVecEnv(_CopiesVecEnv):
 
     # -- VecEnv API ------------------------------------------------------------------------
 
-    def step_wait(self):
+    def step_wait(self) -> tuple[Any, np.ndarray, np.ndarray, list[dict]]:
         rewards = np.zeros(self.num_envs, dtype=np.float32)
         dones = np.zeros(self.num_envs, dtype=bool)
         infos: list[dict] = [{} for _ in range(self.num_envs)]
@@ -245,7 +247,7 @@ class DecisionVecEnv(_CopiesVecEnv):
         self._masks: list[np.ndarray] = [np.zeros(0, bool) for _ in range(n_copies)]
         self._returns = np.zeros(n_copies)
         self._lengths = np.zeros(n_copies, dtype=np.int64)
-        self._actions: np.ndarray | None = None
+        self._actions = np.zeros(0, np.int64)
         if seed is not None:
             self.seed(seed)
 
@@ -270,7 +272,7 @@ class DecisionVecEnv(_CopiesVecEnv):
     def _stack(self) -> dict[str, np.ndarray]:
         return {key: np.stack([o[key] for o in self._obs]) for key in self._keys}
 
-    def step_wait(self):
+    def step_wait(self) -> tuple[Any, np.ndarray, np.ndarray, list[dict]]:
         rewards = np.zeros(self.num_envs, dtype=np.float32)
         dones = np.zeros(self.num_envs, dtype=bool)
         infos: list[dict] = []
@@ -347,7 +349,7 @@ class ProcessVecEnv(VecEnv):
 
     def __init__(
         self,
-        adapter: type[_CopiesVecEnv],
+        adapter: Callable[..., _CopiesVecEnv],
         make_env: Callable[[], Any],
         n_copies: int,
         n_workers: int,
@@ -369,7 +371,7 @@ class ProcessVecEnv(VecEnv):
         method = start_method or (
             "forkserver" if "forkserver" in mp.get_all_start_methods() else "spawn"
         )
-        ctx = mp.get_context(method)
+        ctx: Any = mp.get_context(method)  # typeshed's BaseContext lacks Process
         self.remotes, self.processes = [], []
         for count in self._counts:
             n = count // self.slots_per_copy
@@ -412,7 +414,7 @@ class ProcessVecEnv(VecEnv):
         for remote, start, count in zip(self.remotes, self._starts, self._counts, strict=True):
             remote.send(("step", actions[start : start + count]))
 
-    def step_wait(self):
+    def step_wait(self) -> tuple[Any, np.ndarray, np.ndarray, list[dict]]:
         results = [remote.recv() for remote in self.remotes]
         obs = self._join_obs([r[0] for r in results])
         rewards = np.concatenate([r[1] for r in results])
