@@ -117,11 +117,9 @@ def build(args: argparse.Namespace, names: list[str], extra: dict | None = None)
     from cosearch.agents.heuristics import POLICIES
     from cosearch.envs import env_module
     from cosearch.layouts import LayoutSet, search_models
-    from cosearch.scenario import merge_mappings
+    from cosearch.scenario import merge_mappings, parse_overrides
 
-    override = yaml.safe_load(args.override) if args.override else {}
-    if not isinstance(override, dict):
-        raise ValueError(f"--override must be a YAML mapping, got {args.override!r}")
+    override = parse_overrides(args.override or "", "--override")
     model = search_models(load_scenario(args.scenario, **merge_mappings(override, extra or {})))
     make = env_module(args.env).parallel_env
 

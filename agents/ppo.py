@@ -128,15 +128,9 @@ class TrainConfig:
 
     def scenario_overrides(self) -> dict[str, Any]:
         """``override`` as a mapping (a ScenarioError unless it is one)."""
-        if not self.override:
-            return {}
-        try:
-            value = yaml.safe_load(self.override)
-        except yaml.YAMLError as exc:
-            raise ScenarioError(f"override is not YAML: {' '.join(str(exc).split())}") from None
-        if not isinstance(value, dict):
-            raise ScenarioError(f"override must be a YAML mapping, got {self.override!r}")
-        return value
+        from cosearch.scenario import parse_overrides
+
+        return parse_overrides(self.override, "override")
 
     def load_scenario(self):
         """The run's scenario: ``scenario`` with ``override`` merged in, validated."""

@@ -25,7 +25,9 @@ def run(*args):
         (["--policies", "greedy", "--baseline", "paper"], "error: --baseline 'paper' is not in"),
         (["--override", "[1, 2]"], "error: --override must be a YAML mapping"),
         (["--override", "{communication: {loss: 2}}"], "error: communication.loss must be <= 1"),
-        (["--override", "{a: [}"], "error: "),
+        (["--override", "{a: [}"], "error: --override is not YAML"),
+        # parsed as scenario files are: bounded depth, not a RecursionError
+        (["--override", "{a: " * 5000 + "1" + "}" * 5000], "error: --override: line 1: nests"),
         (["--env", "v0", "--override", "{communication: {loss: 0.5}}"], "error: object_search_v0"),
     ],
 )

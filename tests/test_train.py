@@ -298,3 +298,5 @@ def test_a_scenario_override_trains_and_loads_with_its_run(tmp_path):
     assert model.observation_space["vector"].shape == (8 + 2 * 2 + 1,)  # 3 agents, v1's due
     with pytest.raises(ScenarioError, match="override must be a YAML mapping"):
         TrainConfig(override="[1, 2]")
+    with pytest.raises(ScenarioError, match="override: line 1: nests deeper than 32 levels"):
+        TrainConfig(override="{a: " * 5000 + "1" + "}" * 5000)

@@ -780,10 +780,8 @@ def read_yaml(path: Path, what: str = "scenario file", limits: Limits = LIMITS) 
             f"{what} {path} is not UTF-8 text (byte {exc.start} is "
             f"{raw[exc.start : exc.start + 1]!r})"
         ) from None
-    loader = _BoundedLoader(text)
-    loader.max_depth = limits.yaml_depth
     try:
-        data = loader.get_single_data()
+        return _load_bounded(text, limits)
     except ScenarioError as exc:
         raise ScenarioError(f"{what} {path}: {exc}") from None
     except yaml.YAMLError as exc:
@@ -791,8 +789,36 @@ def read_yaml(path: Path, what: str = "scenario file", limits: Limits = LIMITS) 
         where = f"{path}:{mark.line + 1}" if mark is not None else str(path)
         problem = getattr(exc, "problem", None) or str(exc)
         raise ScenarioError(f"YAML error in {where}: {problem}") from None
+
+
+def _load_bounded(text: str, limits: Limits) -> Any:
+    """YAML ``text`` parsed within ``limits.yaml_depth`` (huge ints refused too); raises
+    ScenarioError or yaml.YAMLError for the caller to name its source."""
+    loader = _BoundedLoader(text)
+    loader.max_depth = limits.yaml_depth
+    try:
+        return loader.get_single_data()
     finally:
         loader.dispose()
+
+
+def parse_overrides(text: str, what: str = "override", limits: Limits = LIMITS) -> dict:
+    """Scenario overrides written as YAML text (evaluate.py's ``--override``,
+    ``TrainConfig.override``): a mapping, parsed within ``limits`` as scenario files are;
+    an empty text is no override. Every failure is one ScenarioError naming ``what``."""
+    if not text:
+        return {}
+    if len(text.encode()) > limits.yaml_bytes:
+        raise ScenarioError(f"{what} is larger than {limits.yaml_bytes:,} bytes")
+    try:
+        data = _load_bounded(text, limits)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{what}: {exc}") from None
+    except yaml.YAMLError as exc:
+        problem = getattr(exc, "problem", None) or str(exc)
+        raise ScenarioError(f"{what} is not YAML: {' '.join(str(problem).split())}") from None
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{what} must be a YAML mapping, got {_preview(text)}")
     return data
 
 
