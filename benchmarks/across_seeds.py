@@ -27,6 +27,25 @@ def t_interval(values: list[float]) -> tuple[float, float, float]:
     return float(x.mean()), float(x.mean() - half), float(x.mean() + half)
 
 
+def read_episodes(path, metric: str = "j") -> dict[str, dict[int, float]]:
+    """policy -> episode -> ``metric`` from the results.csv that evaluate.py writes."""
+    by: dict[str, dict[int, float]] = defaultdict(dict)
+    with open(path, newline="") as f:
+        for row in csv.DictReader(f):
+            by[row["policy"]][int(row["episode"])] = float(row[metric])
+    return by
+
+
+def seed_means(
+    by: dict[str, dict[int, float]], seeds: list[str], baseline: str | None = None
+) -> list[float]:
+    """Each seed's mean over the paired episodes (those of the first seed), or its mean
+    paired difference to ``baseline``."""
+    episodes = sorted(by[seeds[0]])
+    base = np.array([by[baseline][e] for e in episodes]) if baseline else 0.0
+    return [float(np.mean(np.array([by[s][e] for e in episodes]) - base)) for s in seeds]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("csv")
@@ -34,10 +53,7 @@ def main() -> None:
     parser.add_argument("--baselines", default="", help="policies to difference against")
     parser.add_argument("--metric", default="j")
     args = parser.parse_args()
-    by = defaultdict(dict)
-    with open(args.csv) as f:
-        for row in csv.DictReader(f):
-            by[row["policy"]][int(row["episode"])] = float(row[args.metric])
+    by = read_episodes(args.csv, args.metric)
     seeds = [p.strip() for p in args.policies.split(",") if p.strip()]
     baselines = [b.strip() for b in args.baselines.split(",") if b.strip()]
     for name in seeds + baselines:
@@ -45,16 +61,14 @@ def main() -> None:
             raise SystemExit(f"error: {name!r} is not in {args.csv} (has {sorted(by)})")
     episodes = sorted(by[seeds[0]])
     print(f"{args.metric} over {len(episodes)} paired episodes, {len(seeds)} training seeds")
-    means = []
-    for s in seeds:
-        v = np.array([by[s][e] for e in episodes])
-        means.append(float(v.mean()))
-        print(f"  {s}: {v.mean():.3f}")
+    means = seed_means(by, seeds)
+    for s, mean in zip(seeds, means, strict=True):
+        print(f"  {s}: {mean:.3f}")
     m, lo, hi = t_interval(means)
     print(f"  mean across seeds: {m:.3f} [{lo:.3f}, {hi:.3f}] (95 % t over seeds)")
     for b in baselines:
         base = np.array([by[b][e] for e in episodes])
-        diffs = [float(np.mean([by[s][e] for e in episodes] - base)) for s in seeds]
+        diffs = seed_means(by, seeds, b)
         m, lo, hi = t_interval(diffs)
         per = ", ".join(f"{d:+.3f}" for d in diffs)
         print(

@@ -380,25 +380,15 @@ def _across_seeds(table: Table, run_name: str) -> str:
     """The row of the mean over the training seeds, with a 95 % t-interval over the seeds
     (the seeds are the unit of replication) for J and each paired difference."""
     sys.path.insert(0, str(ROOT / "benchmarks"))
-    from across_seeds import t_interval
+    from across_seeds import read_episodes, seed_means, t_interval
 
-    by: dict[str, dict[int, float]] = {}
-    with open(DATA / run_name / "results.csv", newline="") as f:
-        for row in csv.DictReader(f):
-            by.setdefault(row["policy"], {})[int(row["episode"])] = float(row["j"])
-    episodes = sorted(by[table.seeds[0]])
-
-    def mean(policy: str, minus: str | None = None) -> float:
-        return sum(by[policy][e] - (by[minus][e] if minus else 0.0) for e in episodes) / len(
-            episodes
-        )
-
+    by = read_episodes(DATA / run_name / "results.csv", table.metric)
     cells = []
     for c in table.columns:
         if not c.ci:
             cells.append("")
             continue
-        stats = t_interval([mean(s, c.baseline) for s in table.seeds])
+        stats = t_interval(seed_means(by, table.seeds, c.baseline))
         cells.append(f"**{_cell(list(stats), c.digits, True, signed=c.baseline is not None)}**")
     label = f"**ppo, mean of {len(table.seeds)} seeds** (95 % t over seeds)"
     return "| " + " | ".join([label, *cells]) + " |"
