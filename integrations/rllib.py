@@ -97,9 +97,9 @@ def main(argv: list[str] | None = None) -> int:
         "--address", default=None, help="Ray cluster to join (auto, or host:port); none: local"
     )
     args = parser.parse_args(argv)
-    for flag in ("env_runners", "iterations", "batch"):
-        if getattr(args, flag) < (0 if flag == "env_runners" else 1):
-            parser.error(f"--{flag} must be >= {0 if flag == 'env_runners' else 1}")
+    for flag, floor in (("env_runners", 0), ("iterations", 1), ("batch", 1)):
+        if getattr(args, flag) < floor:
+            parser.error(f"--{flag} must be >= {floor}")
     import ray
 
     ray.init(address=args.address, include_dashboard=False)
