@@ -13,7 +13,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from cosearch._checks import as_index
+from cosearch._checks import BOOLS, INTEGERS, as_index
 from cosearch.layouts import LayoutSet, search_models
 from cosearch.model import SearchModel
 from cosearch.region import MOVES
@@ -428,7 +428,7 @@ class ObjectSearchEnv(ParallelEnv):
         if self.action_encoding == "discrete":
             if isinstance(action, np.ndarray) and action.shape == ():
                 action = action[()]
-            if isinstance(action, bool | np.bool_) or not isinstance(action, int | np.integer):
+            if isinstance(action, BOOLS) or not isinstance(action, INTEGERS):
                 raise ValueError(
                     f"action for {agent} must be an integer index, got {action!r} "
                     f"of type {type(action).__name__}"
@@ -457,7 +457,7 @@ class ObjectSearchEnv(ParallelEnv):
     def _reset_search(self, seed: int | None, options: dict | None) -> None:
         """Check reset's arguments, seed the env and reset the search."""
         if seed is not None:
-            if isinstance(seed, bool | np.bool_) or not isinstance(seed, int | np.integer):
+            if isinstance(seed, BOOLS) or not isinstance(seed, INTEGERS):
                 raise ValueError(f"seed must be None or an integer, got {seed!r}")
             if seed < 0:
                 raise ValueError(f"seed must be >= 0, got {seed!r}")

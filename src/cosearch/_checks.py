@@ -83,9 +83,13 @@ def as_indices(x: object, size: int, name: str, *, distinct: bool = False) -> np
     return arr
 
 
+BOOLS = (bool, np.bool_)
+INTEGERS = (int, np.integer)  # a tuple, not ``int | np.integer``: that builds a union per call
+
+
 def as_index(x: object, size: int, name: str) -> int:
     """One integer index in [0, size) (a bool or a float is refused, not truncated)."""
-    if isinstance(x, bool | np.bool_) or not isinstance(x, int | np.integer):
+    if isinstance(x, BOOLS) or not isinstance(x, INTEGERS):
         raise ValueError(f"{name} must be an integer, got {x!r} of type {type(x).__name__}")
     if not 0 <= x < size:
         raise ValueError(f"{name} must lie in [0, {size}), got {x!r}")

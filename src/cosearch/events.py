@@ -27,6 +27,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from cosearch import _kernels
+from cosearch._checks import INTEGERS
 from cosearch.belief import Belief
 from cosearch.cost import CameraState
 from cosearch.model import SearchModel
@@ -126,6 +127,7 @@ class EventSearch(SearchBase):
         # for the invalid moves, so one gather gives an action mask
         rows = 1 if self._shared else m
         self._fresh = np.ones((rows, n_vp + 1, det.n_looks), dtype=np.int8)
+        self._fresh_rows = list(self._fresh)  # views, read at every decision
         self._executed: set[int] = set()  # vp * n_looks + look of executed operations
         self._parts = [det.look_components(f) for f in range(det.n_looks)]
         self._n = n
@@ -133,6 +135,7 @@ class EventSearch(SearchBase):
         self._no_repeats = self.repeat_looks == "none"
         nb = model.region.neighbours
         self._dests = np.where(nb >= 0, nb, n_vp)  # (V, moves): invalid -> the zero row
+        self._dest_rows = list(self._dests)
         self._valid = (nb >= 0)[:, :, None]
         # (V, moves, looks) int8: every look of the valid moves, the mask without repeats
         self._valid_looks = np.repeat(self._valid.astype(np.int8), det.n_looks, axis=2)
@@ -162,6 +165,7 @@ class EventSearch(SearchBase):
         self._executed.clear()
         # plain lists: a few scalar reads and writes per message
         starts = [int(v) for v in self._ep.starts]
+        self._target = self._ep.target  # read at every completion
         rows = len(self._fresh)
         # row r: where the agent(s) of knowledge row r think every agent is
         self._known_viewpoints = [list(starts) for _ in range(rows)]
@@ -174,7 +178,7 @@ class EventSearch(SearchBase):
         self.now = 0.0
         self.expected_return = 0.0  # sum of q (1 - t / K): its expectation is J
         self.operations = self.repeats = 0
-        self.messages_sent = self.messages_delivered = self.messages_dropped = 0
+        self._messages_delivered = self.messages_dropped = 0
         self.messages_unsent = 0  # in transit when a detection ended the search
         self.future_decisions = 0  # decisions holding a message sent after them (must stay 0)
         self._events: list[tuple[float, int, int, Any, Any]] = [
@@ -205,7 +209,7 @@ class EventSearch(SearchBase):
 
     def _fresh_from(self, agent: int, v: int) -> np.ndarray:
         # whole rows gathered: a memcpy each, not an element-wise fancy index
-        return self._fresh[self._row[agent]].take(self._dests[v], axis=0)
+        return self._fresh_rows[self._row[agent]].take(self._dest_rows[v], axis=0)
 
     # -- dynamics --------------------------------------------------------------------------
 
@@ -215,7 +219,7 @@ class EventSearch(SearchBase):
         if agent is None:
             raise ValueError("the search is over; reset it")
         if not (0 <= move < self._n_moves and 0 <= look < self._n_looks) or not (
-            isinstance(move, int | np.integer) and isinstance(look, int | np.integer)
+            isinstance(move, INTEGERS) and isinstance(look, INTEGERS)
         ):
             raise ValueError(
                 f"(move, look) must be integers in [0, {self._n_moves}) x [0, {self._n_looks}), "
@@ -241,7 +245,8 @@ class EventSearch(SearchBase):
                 redundant = self._maps._receive(agent, ev)
                 self._fresh[0, vp, look] = 0
                 self._known_viewpoints[0][agent] = vp
-                self._broadcast_all(start)
+                self.messages += 1  # delivered to every teammate now
+                self._newest_heard[0] = start
             else:
                 redundant = _kernels.broadcast(self._selected[agent], self._selected_total, ev)
                 self._fresh[agent, vp, look] = 0
@@ -285,7 +290,7 @@ class EventSearch(SearchBase):
             self._executed.add(key)
             idx, val, miss = table.update_args(look)
             team = self.team
-            target = self._ep.target
+            target = self._target
             if target < self._n:
                 cells, b = table.row(look)  # the full row: a fixed target may be anywhere
                 k = bisect.bisect_left(cells, target)  # a scalar search: cheaper than numpy's
@@ -322,7 +327,8 @@ class EventSearch(SearchBase):
         if hit:
             return
         if self._shared:  # the failure message: nothing in it is news to anyone
-            self._broadcast_all(end)
+            self.messages += 1
+            self._newest_heard[0] = end
         else:
             self._send(agent, op, vp, look, ev, end)
         heapq.heappush(self._events, (end, _DECIDE, agent, self._seq, None))
@@ -333,19 +339,20 @@ class EventSearch(SearchBase):
         """Team P[F] of the operations that completed, formula (4)."""
         return _probability(1.0 - (self.team.mass if self.found_by is None else self._found_mass))
 
-    def _broadcast_all(self, t: float) -> None:
-        """Count one message delivered to every teammate at ``t`` (the shared knowledge is
-        updated by the caller)."""
-        self.messages += 1
-        self.messages_sent += self._m1
-        self.messages_delivered += self._m1
-        self._newest_heard[0] = t
+    @property
+    def messages_sent(self) -> int:
+        """Messages sent, counted per receiver: every message goes to the m - 1 teammates."""
+        return self.messages * self._m1
+
+    @property
+    def messages_delivered(self) -> int:
+        """Messages delivered, per receiver (on the perfect channel, every one sent)."""
+        return self.messages * self._m1 if self._shared else self._messages_delivered
 
     def _send(self, sender, op, vp, look, ev, t) -> None:
         """Broadcast an operation (pose, EV) to every teammate through the channel."""
         receivers = self._others[sender]
         self.messages += 1
-        self.messages_sent += self._m1
         if self._range2 is not None:
             xy, states, reach2 = self._vp_xy, self.states, self._range2
             here = xy[states[sender].viewpoint]
@@ -389,7 +396,7 @@ class EventSearch(SearchBase):
                 where[j][sender] = vp
             if sent > newest[j]:
                 newest[j] = sent
-        self.messages_delivered += len(receivers)
+        self._messages_delivered += len(receivers)
 
     @property
     def newest_heard(self) -> np.ndarray:
