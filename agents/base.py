@@ -60,6 +60,7 @@ class AgentView:
     examined: np.ndarray  # (n,) sum over teammates of E(a_j, c), decoded from E / (1 + E)
     budget_left: float  # seconds
     mates: np.ndarray  # teammates' last broadcast viewpoints (index order of the others)
+    agent: int  # its index: a heterogeneous team's agents move at their own speeds
     allowed: np.ndarray | None = None  # (moves, looks) bool from the action mask, if given
 
 
@@ -151,7 +152,8 @@ class ModelTools:
             raise ValueError(f"observation position {tuple(xy)} is not a viewpoint")
         return index[key]
 
-    def view(self, obs: dict[str, np.ndarray]) -> AgentView:
+    def view(self, obs: dict[str, np.ndarray], agent: str) -> AgentView:
+        """The observation of ``agent`` (a name of the env's) decoded."""
         vec = obs["vector"].astype(np.float64)
         f = {name: vec[s] for name, s in self._fields.items()}
         v = self.viewpoint_of(np.concatenate([f["x"], f["y"]]))
@@ -169,7 +171,8 @@ class ModelTools:
         mask = obs.get("action_mask")
         allowed = None if mask is None else mask.reshape(-1, self.n_looks).astype(bool)
         state = CameraState(v, pan, tilt, zoom)
-        return AgentView(state, belief, examined, budget_left, mates, allowed)
+        index = self.env.possible_agents.index(agent)
+        return AgentView(state, belief, examined, budget_left, mates, index, allowed)
 
     def operation(self, view: AgentView, action: Any) -> tuple[int, int]:
         """(destination viewpoint, look) of an env action taken from ``view``'s state."""

@@ -115,7 +115,7 @@ class _ModelPolicy(Policy):
     def feasible(self, view: AgentView, viewpoint: int) -> tuple[np.ndarray, np.ndarray]:
         """Time t(f) of every look at ``viewpoint`` from the agent's state, and whether it
         fits in the remaining budget."""
-        cost = self.model.cost
+        cost = self.model.costs[view.agent]
         times = cost.look_times(view.state) + cost.travel_time(view.state.viewpoint, viewpoint)
         return times, times <= view.budget_left + 1e-9
 
@@ -204,7 +204,7 @@ class SweepPolicy(_ModelPolicy):
             self._progress = {}
         actions = {}
         for agent, obs in observation.items():
-            view = self.tools.view(obs)
+            view = self.tools.view(obs, agent)
             v = view.state.viewpoint
             if agent not in self._progress:
                 self._progress[agent] = [int(np.flatnonzero(self.tour == v)[0]), 0]
@@ -276,7 +276,7 @@ class GreedyPolicy(_ModelPolicy):
             self._own = {}
         actions = {}
         for agent, obs in observation.items():
-            view = self.tools.view(obs)
+            view = self.tools.view(obs, agent)
             if not self.use_broadcasts:
                 # the mask also leaves out teammates' operations it heard of: use only what
                 # the agent did itself (where repeats are worth nothing)
@@ -382,7 +382,7 @@ class PaperPolicy(GreedyPolicy):
         if not found or self.model.m < 2:
             return
         for agent, obs in observation.items():
-            view = self.tools.view(obs)
+            view = self.tools.view(obs, agent)
             here = self.tools.xy[view.state.viewpoint]
             dist = np.linalg.norm(self.tools.xy[view.mates] - here, axis=1)
             self.weights[agent] = update_distance_weights(
@@ -440,9 +440,10 @@ class CentralPolicy(GreedyPolicy):
         team /= team.sum()
         actions = {}
         for agent in sorted(observation):
-            view = self.tools.view(observation[agent])
+            view = self.tools.view(observation[agent], agent)
             view = AgentView(
-                view.state, team, np.zeros(n), view.budget_left, view.mates, view.allowed
+                view.state, team, np.zeros(n), view.budget_left, view.mates, view.agent,
+                view.allowed,
             )
             here = self.best_here(view, self.look_scores(view.state.viewpoint, team))
             move = self.step_towards(view, self.goal(agent, view, here))
@@ -473,7 +474,7 @@ class OraclePolicy(_ModelPolicy):
         det, n = self.model.detection, self.model.n
         actions = {}
         for agent, obs in observation.items():
-            view = self.tools.view(obs)
+            view = self.tools.view(obs, agent)
             v = view.state.viewpoint
             if target >= n:
                 actions[agent] = self.tools.action(0, 0)

@@ -1,4 +1,5 @@
 import math
+import re
 
 import numpy as np
 import pytest
@@ -109,3 +110,39 @@ def test_update_rows_are_the_rows_on_the_support(tiny):
     # every distribution the model draws has no mass off the support
     ep = tiny.sample_episode(np.random.default_rng(0))
     assert not ep.priors[:, :-1][:, ~support].any() and not tiny.truth[:-1][~support].any()
+
+
+def test_heterogeneous_speeds_scale_travel_only(box_dict):
+    """agents.speeds gives each agent its own t(f): travel 1.0 m at 0.25, 0.5 and 2 m/s
+    (hand-computed), the look time the same for all; equal speeds share one cost model."""
+    box_dict["region"]["walls"] = []
+    box_dict["agents"]["count"] = 3
+    box_dict["agents"]["speeds"] = [0.25, 0.5, 2.0]
+    m = SearchModel(Scenario.from_dict(box_dict))
+    a = int(np.flatnonzero((m.region.viewpoints == [2, 1]).all(axis=1))[0])
+    b = int(np.flatnonzero((m.region.viewpoints == [2, 3]).all(axis=1))[0])
+    state = CameraState(viewpoint=a, pan=0, tilt=0, zoom=0)
+    look = m.detection.look_index(0, 0, 0, 0)
+    times = [cost.action_time(state, b, look) for cost in m.costs]
+    assert times == pytest.approx([4.0 + 1.3, 2.0 + 1.3, 0.5 + 1.3])
+    assert m.costs[1] is m.cost  # robot.speed 0.5: the scenario's own cost model
+    box_dict["agents"]["speeds"] = None
+    same = SearchModel(Scenario.from_dict(box_dict))
+    assert len(same.costs) == 3 and all(c is same.cost for c in same.costs)
+
+
+@pytest.mark.parametrize(
+    ("speeds", "message"),
+    [
+        ([0.5, 0.5], "agents.speeds must be null (robot.speed for all) or 3 speeds in m/s"),
+        ([0.5, 0.0, 1.0], "agents.speeds[1] must be > 0.0, got 0.0"),
+        ([0.5, "fast", 1.0], "agents.speeds[1] must be a number"),
+        (0.5, "agents.speeds must be null"),
+    ],
+)
+def test_bad_speeds_are_named(box_dict, speeds, message):
+    from cosearch.scenario import ScenarioError
+
+    box_dict["agents"].update(count=3, speeds=speeds)
+    with pytest.raises(ScenarioError, match=re.escape(message)):
+        Scenario.from_dict(box_dict)

@@ -602,3 +602,38 @@ def test_vector_layout_names_what_the_env_writes(version):
         mates = [j for j in range(env.model.m) if j != i]
         expected = env.viewpoint_xy[[s.states[j].viewpoint for j in mates]].ravel()
         np.testing.assert_array_equal(vec[layout["mates"]], expected)
+
+
+def test_a_heterogeneous_team_moves_at_its_own_speeds():
+    """With agents.speeds every operation of agent i takes agent i's t(f) (its travel at its
+    speed), the env's action values use it, and greedy's times agree with the env's for
+    every action of every agent."""
+    speeds = [0.25, 2.0]
+    env = object_search_v1.parallel_env("tiny", agents={"count": 2, "speeds": speeds})
+    model, s = env.model, env.search
+    assert [c.speed for c in model.costs] == speeds
+    greedy = GreedyPolicy(env)
+    obs, infos = env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    moved = [0, 0]
+    while env.agents:
+        i = s.due
+        name = env.possible_agents[i]
+        state, clock = s.states[i], float(s.clocks[i])
+        values = s.action_values(i)
+        view = greedy.tools.view(obs[name], name)
+        for move, dest in enumerate(model.region.neighbours[state.viewpoint]):
+            if dest >= 0:
+                times, _ = greedy.feasible(view, int(dest))
+                np.testing.assert_allclose(times, values.time[move], rtol=1e-12)
+        action = random_actions(env, obs, infos, rng)[name]
+        move, look = env.parse_action(name, action)
+        obs, _, _, _, infos = env.step({name: action})
+        if s.found_by is None and s.states[i] is not state and s.clocks[i] > clock:
+            dest = s.states[i].viewpoint
+            moved[i] += dest != state.viewpoint
+            t = model.costs[i].action_time(state, dest, look)
+            assert s.clocks[i] - clock == pytest.approx(t)
+            other = model.costs[1 - i].action_time(state, dest, look)
+            assert (other != pytest.approx(t)) == (dest != state.viewpoint)
+    assert min(moved) > 0  # both agents travelled at least once

@@ -132,3 +132,20 @@ def test_import_of_the_envs_loads_no_heavy_module():
     code = f"import sys, cosearch.envs; print([m for m in {heavy!r} if m in sys.modules])"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_mypy_checks_every_core_module_strictly():
+    """pyproject's strict mypy section lists exactly the modules of src/cosearch, so a new
+    core module cannot slip out of the strict check."""
+    import tomllib
+
+    root = Path(__file__).resolve().parents[1]
+    config = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["mypy"]
+    (strict,) = [o for o in config["overrides"] if o.get("disallow_untyped_defs")]
+    core = {"cosearch"} | {
+        f"cosearch.{p.stem}"
+        for p in (root / "src" / "cosearch").glob("*.py")
+        if p.stem != "__init__"
+    }
+    assert set(strict["module"]) == core
+    assert strict["disallow_any_generics"] and strict["disallow_untyped_calls"]

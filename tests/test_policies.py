@@ -88,7 +88,7 @@ def test_paper_distance_weights_follow_the_rule(tmp_path):
     obs, _ = env.reset(seed=0)
     infos = {a: {"found_by": "searcher_1"} for a in env.agents}
     paper.episode_end(obs, infos)
-    view = paper.tools.view(obs["searcher_0"])
+    view = paper.tools.view(obs["searcher_0"], "searcher_0")
     dist = np.linalg.norm(paper.tools.xy[view.mates] - paper.tools.xy[view.state.viewpoint], axis=1)
     delta = paper.paper.delta
     expected = delta * before["searcher_0"] + (1 - delta) * dist / dist.sum()

@@ -8,6 +8,8 @@ variable COSEARCH_NUMPY_KERNELS=1 to force the numpy path.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -29,7 +31,17 @@ def update_numpy(
     return removed
 
 
-def update3_numpy(w0, w1, w2, idx, vals, miss, t0, t1, t2) -> tuple[float, float, float]:
+def update3_numpy(
+    w0: np.ndarray,
+    w1: np.ndarray,
+    w2: np.ndarray,
+    idx: np.ndarray,
+    vals: np.ndarray,
+    miss: np.ndarray,
+    t0: float,
+    t1: float,
+    t2: float,
+) -> tuple[float, float, float]:
     """:func:`update_numpy` of one look on three weight vectors (one dispatch, not three)."""
     return (
         update_numpy(w0, idx, vals, miss, t0),
@@ -53,14 +65,17 @@ def deliver_numpy(counts: np.ndarray, receivers: np.ndarray, ev: np.ndarray) -> 
         counts[j, ev] += 1
 
 
-def _compile():
+Kernel = Callable[..., Any]
+
+
+def _compile() -> tuple[Kernel, Kernel, Kernel, Kernel] | tuple[None, None, None, None]:
     try:
         import numba
     except ImportError:
         return None, None, None, None
 
     @numba.njit(cache=True, nogil=True)
-    def update(w, idx, vals, miss, total):  # pragma: no cover - compiled
+    def update(w, idx, vals, miss, total):  # type: ignore[no-untyped-def]  # pragma: no cover
         removed = 0.0
         for k in range(idx.size):
             removed += w[idx[k]] * vals[k]
@@ -73,7 +88,7 @@ def _compile():
         return removed
 
     @numba.njit(cache=True, nogil=True)
-    def update3(w0, w1, w2, idx, vals, miss, t0, t1, t2):  # pragma: no cover - compiled
+    def update3(w0, w1, w2, idx, vals, miss, t0, t1, t2):  # type: ignore[no-untyped-def]  # pragma: no cover
         return (
             update(w0, idx, vals, miss, t0),
             update(w1, idx, vals, miss, t1),
@@ -81,7 +96,7 @@ def _compile():
         )
 
     @numba.njit(cache=True, nogil=True)
-    def broadcast(row, total, ev):  # pragma: no cover - compiled
+    def broadcast(row, total, ev):  # type: ignore[no-untyped-def]  # pragma: no cover
         redundant = 0
         for k in range(ev.size):
             c = ev[k]
@@ -92,7 +107,7 @@ def _compile():
         return redundant
 
     @numba.njit(cache=True, nogil=True)
-    def deliver(counts, receivers, ev):  # pragma: no cover - compiled
+    def deliver(counts, receivers, ev):  # type: ignore[no-untyped-def]  # pragma: no cover
         for j in receivers:
             for k in range(ev.size):
                 counts[j, ev[k]] += 1
@@ -121,7 +136,7 @@ def _load() -> None:
     )
 
 
-def __getattr__(name: str):
+def __getattr__(name: str) -> Any:
     if name in _LAZY:  # the first read loads them all; later reads are plain globals
         _load()
         return globals()[name]

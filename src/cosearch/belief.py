@@ -7,8 +7,12 @@ being outside the region. Detection vectors ``b`` have length n (c_out is never 
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from scipy import sparse
 
 from cosearch import _kernels
 from cosearch._checks import as_belief, as_detection, as_indices, check_cells
@@ -136,7 +140,7 @@ class Belief:
         idx, vals = self._checked(idx, vals)
         return float(self._w[idx] @ vals) / self._total
 
-    def score(self, matrix) -> np.ndarray:
+    def score(self, matrix: np.ndarray | sparse.spmatrix) -> np.ndarray:
         """P(f) for every row of a sparse (q, n) detection matrix, as one product."""
         if self._cells is None:
             return matrix @ self._w[:-1] / self._total

@@ -15,6 +15,7 @@ import math
 import threading
 from collections import OrderedDict
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from scipy import sparse
@@ -208,12 +209,12 @@ class DetectionModel:
         widest = max(math.tan(w / 2) ** 2 + math.tan(h / 2) ** 2 for w, h in self.zooms)
         self.max_distance = depth * math.sqrt(1.0 + widest)
 
-    def __getstate__(self) -> dict:
+    def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         del state["_lock"]  # a lock cannot be pickled (a model sent to a subprocess)
         return state
 
-    def __setstate__(self, state: dict) -> None:
+    def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
         self._lock = threading.Lock()
 

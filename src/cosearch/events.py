@@ -30,6 +30,7 @@ from cosearch import _kernels
 from cosearch._checks import INTEGERS
 from cosearch.belief import Belief
 from cosearch.cost import CameraState
+from cosearch.detection import LookTable
 from cosearch.model import SearchModel
 from cosearch.scenario import REPEAT_LOOKS, CommunicationSpec
 from cosearch.search import SearchBase, _probability
@@ -277,7 +278,18 @@ class EventSearch(SearchBase):
                     self.future_decisions += 1
                 return
 
-    def _complete(self, agent, op, vp, look, start, ev, table, end, rng) -> None:
+    def _complete(
+        self,
+        agent: int,
+        op: int,
+        vp: int,
+        look: int,
+        start: float,
+        ev: np.ndarray,
+        table: LookTable,
+        end: float,
+        rng: np.random.Generator,
+    ) -> None:
         self.busy[agent] = False
         self.operations += 1
         hit = False
@@ -349,7 +361,7 @@ class EventSearch(SearchBase):
         """Messages delivered, per receiver (on the perfect channel, every one sent)."""
         return self.messages * self._m1 if self._shared else self._messages_delivered
 
-    def _send(self, sender, op, vp, look, ev, t) -> None:
+    def _send(self, sender: int, op: int, vp: int, look: int, ev: np.ndarray, t: float) -> None:
         """Broadcast an operation (pose, EV) to every teammate through the channel."""
         receivers = self._others[sender]
         self.messages += 1
@@ -373,7 +385,16 @@ class EventSearch(SearchBase):
             data = (receivers, vp, look, ev, t)
             heapq.heappush(self._events, (t + delay, _DELIVER, sender, op, data))
 
-    def _deliver(self, sender, op, receivers, vp, look, ev, sent) -> None:
+    def _deliver(
+        self,
+        sender: int,
+        op: int,
+        receivers: list[int],
+        vp: int,
+        look: int,
+        ev: np.ndarray,
+        sent: float,
+    ) -> None:
         heard = self._heard.get(op, 0)
         if not heard:
             new = receivers

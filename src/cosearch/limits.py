@@ -9,7 +9,13 @@ function of how often each action was used (Lemma 1): P[F] = sum_c p0(c) [1 - pr
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
 import numpy as np
+
+if TYPE_CHECKING:
+    from cosearch.model import SearchModel
 
 from cosearch._checks import as_belief, as_detection, as_nonnegative
 
@@ -22,7 +28,9 @@ __all__ = [
 ]
 
 
-def _instance(p0, B_list, t_list):
+def _instance(
+    p0: np.ndarray, B_list: list[np.ndarray], t_list: list[np.ndarray]
+) -> tuple[np.ndarray, list[np.ndarray], list[np.ndarray]]:
     p0 = as_belief(p0, "p0")
     if len(B_list) != len(t_list) or not B_list:
         raise ValueError("need one (B, t) pair per agent, at least one agent")
@@ -118,7 +126,7 @@ def relaxation_bound(
     t = np.concatenate(ts)
     owner = np.concatenate([np.full(len(x), i) for i, x in enumerate(ts)])
 
-    def negative(x):
+    def negative(x: np.ndarray) -> tuple[float, np.ndarray]:
         e = np.exp(-(x @ lam))
         return -(cells @ (1.0 - e)), -(lam @ (cells * e))
 
@@ -160,7 +168,9 @@ def greedy_index_allocation(
     return float(p0[:-1].sum() - w.sum()), counts
 
 
-def fixed_view_instance(model, starts) -> tuple[list[np.ndarray], list[np.ndarray]]:
+def fixed_view_instance(
+    model: SearchModel, starts: Sequence[int] | np.ndarray
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """The (B_i, t_i) of each agent: every look at its start viewpoint, for scenarios whose
     look times do not depend on the camera's previous state (no moves, instant slews and
     zoom, as ``tiny_dp``). Raises if they do, since the DP would then not be exact."""

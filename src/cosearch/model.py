@@ -15,7 +15,7 @@ from cosearch.distributions import (
     true_distribution,
 )
 from cosearch.region import Region, build_region
-from cosearch.scenario import Scenario, ScenarioError
+from cosearch.scenario import RecognizerSpec, Scenario, ScenarioError
 from cosearch.sensing import AnalyticDetection, StandardDetection, TableDetection
 
 __all__ = ["Episode", "SearchModel"]
@@ -64,7 +64,14 @@ class SearchModel:
             cache_bytes=cache_bytes,
             support=self.support,
         )
+        # t(f) at robot.speed; ``costs[i]`` is agent i's (a heterogeneous team's speeds)
         self.cost = CostModel(self.detection, cam, scenario.robot.speed)
+        by_speed = {scenario.robot.speed: self.cost}
+        speeds = scenario.agents.speeds or (scenario.robot.speed,) * scenario.agents.count
+        for s in speeds:
+            if s not in by_speed:
+                by_speed[s] = CostModel(self.detection, cam, s)
+        self.costs = tuple(by_speed[s] for s in speeds)
         self.truth = true_distribution(self.region, self.surface_weights, scenario.target.p_out)
         # Priors and truth live on the surface cells (plus c_out): sample on that support.
         self._support = np.append(np.flatnonzero(self.surface), self.n)
@@ -77,7 +84,7 @@ class SearchModel:
             self.fixed_starts = np.array([self._start(i, xy) for i, xy in enumerate(starts)])
 
     @staticmethod
-    def _recognizer(scenario: Scenario, spec) -> Recognizer:
+    def _recognizer(scenario: Scenario, spec: RecognizerSpec) -> Recognizer:
         w0, h0 = scenario.camera.reference_zoom
         b0: StandardDetection
         if spec.kind == "analytic":

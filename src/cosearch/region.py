@@ -98,7 +98,7 @@ def _rasterise(spec: RegionSpec) -> tuple[np.ndarray, tuple[str, ...]]:
     return labels, tuple(f.kind for f in spec.furniture)
 
 
-def _add_wall(labels, w: WallSpec, x, y, z) -> None:
+def _add_wall(labels: np.ndarray, w: WallSpec, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> None:
     (x0, y0), (x1, y1) = w.start, w.end
     half = w.thickness / 2
     along_x = y0 == y1 and x0 != x1
@@ -123,7 +123,9 @@ def _add_wall(labels, w: WallSpec, x, y, z) -> None:
         labels[iz][mask & (labels[iz] == FREE)] = WALL
 
 
-def _add_box(labels, f: FurnitureSpec, x, y, z, label: int) -> None:
+def _add_box(
+    labels: np.ndarray, f: FurnitureSpec, x: np.ndarray, y: np.ndarray, z: np.ndarray, label: int
+) -> None:
     mx = (x >= f.min[0]) & (x <= f.max[0])
     my = (y >= f.min[1]) & (y <= f.max[1])
     mz = (z >= f.min[2]) & (z <= f.max[2])

@@ -140,10 +140,10 @@ class _Section:
             raise ScenarioError(f"{self.key(name)} must be <= {hi}, got {_preview(value)}")
         return value
 
-    def vector(self, name: str, size: int, default: Any = ..., **limits: Any) -> tuple:
+    def vector(self, name: str, size: int, default: Any = ..., **limits: Any) -> tuple[Any, ...]:
         return _vector(self.get(name, default), self.key(name), size, **limits)
 
-    def items(self, name: str, default: Any = ..., *, most: int | None = None) -> list:
+    def items(self, name: str, default: Any = ..., *, most: int | None = None) -> list[Any]:
         value = self.get(name, default)
         if not isinstance(value, list):
             raise ScenarioError(f"{self.key(name)} must be a list, got {_preview(value)}")
@@ -164,7 +164,14 @@ class _Section:
             )
 
 
-def _number(value, key, lo=None, hi=None, lo_open=False, hi_open=False) -> float:
+def _number(
+    value: Any,
+    key: str,
+    lo: float | None = None,
+    hi: float | None = None,
+    lo_open: bool = False,
+    hi_open: bool = False,
+) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ScenarioError(f"{key} must be a number, got {_preview(value)}")
     try:
@@ -180,13 +187,14 @@ def _number(value, key, lo=None, hi=None, lo_open=False, hi_open=False) -> float
     return value
 
 
-def _vector(value, key, size, **limits) -> tuple:
+def _vector(value: Any, key: str, size: int, **limits: Any) -> tuple[Any, ...]:
+    """``size`` checked numbers (typed Any: callers hold fixed-size tuples)."""
     if not isinstance(value, list | tuple) or len(value) != size:
         raise ScenarioError(f"{key} must be a list of {size} numbers, got {_preview(value)}")
     return tuple(_number(v, f"{key}[{i}]", **limits) for i, v in enumerate(value))
 
 
-def _angle_deg(value, key, *, lo: float, hi: float) -> float:
+def _angle_deg(value: Any, key: str, *, lo: float, hi: float) -> float:
     """A config angle in degrees in the open interval (lo, hi) -> radians."""
     return math.radians(_number(value, key, lo, hi, lo_open=True, hi_open=True))
 
@@ -278,6 +286,8 @@ class AgentsSpec:
     count: int
     priors: tuple[PriorSpec, ...]
     starts: tuple[tuple[float, float], ...] | None  # None: random viewpoints per episode
+    # m/s per agent, a heterogeneous team; None: every robot moves at robot.speed
+    speeds: tuple[float, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -335,7 +345,7 @@ class Scenario:
 
     @classmethod
     def from_dict(
-        cls, data: Mapping, base_dir: str | Path = ".", *, limits: Limits = LIMITS
+        cls, data: Mapping[str, Any], base_dir: str | Path = ".", *, limits: Limits = LIMITS
     ) -> Scenario:
         """Validate a scenario mapping (as read from YAML), within ``limits``."""
         _check_tree(data, "scenario", limits)
@@ -471,7 +481,7 @@ def _camera(s: _Section, limits: Limits) -> CameraSpec:
             _angle_deg(v, f"{s.key(name)}[{i}]", lo=lo, hi=hi) for i, v in enumerate(values)
         )
 
-    def zoom(value, key) -> tuple[float, float]:
+    def zoom(value: Any, key: str) -> tuple[float, float]:
         if not isinstance(value, list | tuple) or len(value) != 2:
             raise ScenarioError(f"{key} must be [width_deg, height_deg], got {_preview(value)}")
         w, h = (_angle_deg(v, f"{key}[{i}]", lo=0.0, hi=180.0) for i, v in enumerate(value))
@@ -508,7 +518,7 @@ def _camera(s: _Section, limits: Limits) -> CameraSpec:
     return spec
 
 
-def _recognizers(items: list) -> tuple[RecognizerSpec, ...]:
+def _recognizers(items: list[Any]) -> tuple[RecognizerSpec, ...]:
     if not items:
         raise ScenarioError("recognizers must list at least one recognizer")
     out = []
@@ -571,7 +581,9 @@ def _target(s: _Section) -> TargetSpec:
     return TargetSpec(p_out, pairs)
 
 
-def _layouts(s: _Section, region, agents, target, limits: Limits) -> LayoutsSpec:
+def _layouts(
+    s: _Section, region: RegionSpec, agents: AgentsSpec, target: TargetSpec, limits: Limits
+) -> LayoutsSpec:
     split = s.get("split", "train")
     if split not in SPLITS:
         raise ScenarioError(f"layouts.split must be one of {list(SPLITS)}, got {_preview(split)}")
@@ -641,8 +653,20 @@ def _agents(s: _Section, limits: Limits) -> AgentsSpec:
                 f"got {_preview(starts_raw)}"
             )
         starts = tuple(_vector(v, s.key(f"starts[{i}]"), 2) for i, v in enumerate(starts_raw))
+    speeds_raw = s.get("speeds", None)
+    speeds = None
+    if speeds_raw is not None:
+        if not isinstance(speeds_raw, list) or len(speeds_raw) != count:
+            raise ScenarioError(
+                f"{s.key('speeds')} must be null (robot.speed for all) or {count} speeds in "
+                f"m/s, got {_preview(speeds_raw)}"
+            )
+        speeds = tuple(
+            _number(v, s.key(f"speeds[{i}]"), lo=0.0, lo_open=True)
+            for i, v in enumerate(speeds_raw)
+        )
     s.done()
-    return AgentsSpec(count, tuple(priors), starts)
+    return AgentsSpec(count, tuple(priors), starts, speeds)
 
 
 def grid_shape(size: tuple[float, float, float], cell_size: float) -> tuple[int, int, int]:
@@ -651,7 +675,15 @@ def grid_shape(size: tuple[float, float, float], cell_size: float) -> tuple[int,
     return nx, ny, nz
 
 
-def _check_sizes(region, robot, camera, recognizers, agents, budget, limits: Limits) -> None:
+def _check_sizes(
+    region: RegionSpec,
+    robot: RobotSpec,
+    camera: CameraSpec,
+    recognizers: tuple[RecognizerSpec, ...],
+    agents: AgentsSpec,
+    budget: float,
+    limits: Limits,
+) -> None:
     """The sizes the model will allocate, from the spec alone (nothing is built yet)."""
     nx, ny, nz = grid_shape(region.size, region.cell_size)
     n = nx * ny * nz
@@ -737,11 +769,11 @@ class _BoundedLoader(yaml.SafeLoader):
 
     max_depth = LIMITS.yaml_depth
 
-    def compose_node(self, parent, index):  # noqa: ANN001, ANN201 - PyYAML's signature
+    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node | None:
         self._depth = getattr(self, "_depth", 0) + 1
         try:
             if self._depth > self.max_depth:
-                mark = self.peek_event().start_mark
+                mark = self.peek_event().start_mark  # type: ignore[no-untyped-call]
                 raise ScenarioError(
                     f"line {mark.line + 1}: nests deeper than {self.max_depth} levels"
                 )
@@ -749,7 +781,7 @@ class _BoundedLoader(yaml.SafeLoader):
         finally:
             self._depth -= 1
 
-    def construct_yaml_int(self, node):  # noqa: ANN001, ANN201 - PyYAML's signature
+    def construct_yaml_int(self, node: yaml.ScalarNode) -> int:
         try:
             return super().construct_yaml_int(node)
         except ValueError:  # more digits than Python converts
@@ -802,7 +834,7 @@ def _load_bounded(text: str, limits: Limits) -> Any:
         loader.dispose()
 
 
-def parse_overrides(text: str, what: str = "override", limits: Limits = LIMITS) -> dict:
+def parse_overrides(text: str, what: str = "override", limits: Limits = LIMITS) -> dict[str, Any]:
     """Scenario overrides written as YAML text (evaluate.py's ``--override``,
     ``TrainConfig.override``): a mapping, parsed within ``limits`` as scenario files are;
     an empty text is no override. Every failure is one ScenarioError naming ``what``."""
@@ -822,7 +854,7 @@ def parse_overrides(text: str, what: str = "override", limits: Limits = LIMITS) 
     return data
 
 
-def _read_yaml(path: Path, limits: Limits = LIMITS) -> dict:
+def _read_yaml(path: Path, limits: Limits = LIMITS) -> dict[str, Any]:
     data = read_yaml(path, "scenario file", limits)
     if not isinstance(data, dict):
         raise ScenarioError(f"scenario file {path} must hold a mapping, got {type(data).__name__}")
@@ -839,7 +871,7 @@ def scenario_names() -> list[str]:
     return sorted(p.stem for p in _configs_dir().glob("*.yaml"))
 
 
-def merge_mappings(base: Mapping, overrides: Mapping) -> dict:
+def merge_mappings(base: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
     """``base`` with ``overrides`` merged in: nested mappings merge key by key (a copy)."""
     out = copy.deepcopy(dict(base))
     for key, value in overrides.items():

@@ -119,7 +119,8 @@ class SearchBase:
         self.area = 0.0
         # (t, P[F(t)]) after each committed operation: the detection-probability curve
         self.curve: list[tuple[float, float]] = []
-        self.log: list[tuple] = []  # (end, cells, b) of every executed operation
+        # (end, cells, b) of every executed operation
+        self.log: list[tuple[float, np.ndarray, np.ndarray]] = []
         self.states = [CameraState(int(v), 0, 0, 0) for v in ep.starts]
         self.clocks = np.zeros(model.m)
         self.live = np.ones(model.m, dtype=bool)
@@ -156,7 +157,7 @@ class SearchBase:
         if invalid:
             vp = state.viewpoint
         start = float(self.clocks[agent])
-        return vp, invalid, start, start + self.model.cost.action_time(state, vp, look)
+        return vp, invalid, start, start + self.model.costs[agent].action_time(state, vp, look)
 
     def known_repeats(self, agent: int) -> np.ndarray | None:
         """(len(MOVES), n_looks) bool: actions the agent knows repeat an operation of the
@@ -166,7 +167,7 @@ class SearchBase:
     def action_values(self, agent: int) -> ActionValues:
         """P(f), t(f) and feasibility of every action of ``agent``, and where the unexamined
         sensible probability lies (one sparse product per destination)."""
-        det, cost, region = self.model.detection, self.model.cost, self.model.region
+        det, cost, region = self.model.detection, self.model.costs[agent], self.model.region
         state, belief = self.states[agent], self.beliefs[agent]
         # over the support: the belief is zero elsewhere, so products there add nothing
         cells = det.support_cells
@@ -253,7 +254,7 @@ class TeamSearch(SearchBase):
         self._area_belief = self.team.copy()
         self._certain = False  # a look detected the target with certainty (P[F] = 1)
         # (end, seq, cells, b, 1 - b) of executed operations not yet in the area
-        self._pending: list[tuple] = []
+        self._pending: list[tuple[float, int, np.ndarray, np.ndarray, np.ndarray]] = []
         self._seq = 0
         self.exam.reset()
         # teammates' last broadcast positions; the starts are announced at reset

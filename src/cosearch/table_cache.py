@@ -19,6 +19,7 @@ import os
 import tempfile
 import zipfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy import sparse
@@ -37,7 +38,7 @@ def cache_dir() -> Path | None:
     return Path(base) / "cosearch"
 
 
-def model_key(parts: list) -> str:
+def model_key(parts: list[Any]) -> str:
     """SHA-256 of everything a table depends on (arrays by dtype, shape and bytes)."""
     h = hashlib.sha256(f"cosearch look tables, format {FORMAT}".encode())
     for part in parts:
@@ -85,7 +86,9 @@ def load_table(
     return b, ev, sensed
 
 
-def _csr(data, indices, indptr, rows: int, n: int) -> sparse.csr_matrix | None:
+def _csr(
+    data: np.ndarray, indices: np.ndarray, indptr: np.ndarray, rows: int, n: int
+) -> sparse.csr_matrix | None:
     """The CSR matrix of these arrays if they are consistent, else None."""
     if data.ndim != 1 or indices.ndim != 1 or indptr.shape != (rows + 1,):
         return None

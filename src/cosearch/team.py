@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from cosearch import _kernels
@@ -167,7 +169,7 @@ class DeliveredExamination(_ExaminedView):
         self.counts[:] = 0
 
 
-def external_stimulus(omega, examined_by_others: np.ndarray) -> np.ndarray | float:
+def external_stimulus(omega: Any, examined_by_others: np.ndarray) -> np.ndarray | float:
     """ES(f) = sum_{c in Omega(f)} sum_{j != i} E(a_j, c), eq (6).
 
     ``omega`` is the cell index array of one action's Omega(f), or a sparse (q, n) matrix whose
