@@ -8,7 +8,15 @@ from cosearch import Scenario, ScenarioError, SearchModel, load_scenario, scenar
 
 def test_scenario_names_are_exactly_the_shipped_scenarios():
     # heuristics.yaml and the training configs live beside the scenarios, not among them
-    shipped = ["office", "office_hetero", "office_mixed", "office_procgen", "tiny", "tiny_dp", "tiny_dp_shared"]
+    shipped = [
+        "office",
+        "office_hetero",
+        "office_mixed",
+        "office_procgen",
+        "tiny",
+        "tiny_dp",
+        "tiny_dp_shared",
+    ]
     assert scenario_names() == [*shipped, "warehouse"]
     for name in scenario_names():
         load_scenario(name)  # each one loads by its name
