@@ -11,6 +11,7 @@ from scipy import sparse
 from scipy.sparse.csgraph import dijkstra
 
 from cosearch.cost import CameraState
+from cosearch.knowledge import Knowledge
 from cosearch.model import SearchModel
 
 Observation = dict[str, dict[str, np.ndarray]]
@@ -61,6 +62,7 @@ class AgentView:
     budget_left: float  # seconds
     mates: np.ndarray  # teammates' last broadcast viewpoints (index order of the others)
     agent: int  # its index: a heterogeneous team's agents move at their own speeds
+    knowledge: Knowledge  # the paper's quantities of what the observation says
     allowed: np.ndarray | None = None  # (moves, looks) bool from the action mask, if given
 
 
@@ -172,7 +174,22 @@ class ModelTools:
         allowed = None if mask is None else mask.reshape(-1, self.n_looks).astype(bool)
         state = CameraState(v, pan, tilt, zoom)
         index = self.env.possible_agents.index(agent)
-        return AgentView(state, belief, examined, budget_left, mates, index, allowed)
+        know = self.knowledge(index, state, belief, examined, budget_left, mates)
+        return AgentView(state, belief, examined, budget_left, mates, index, know, allowed)
+
+    def knowledge(
+        self,
+        agent: int,
+        state: CameraState,
+        belief: np.ndarray,
+        examined: np.ndarray,
+        budget_left: float,
+        mates: np.ndarray,
+    ) -> Knowledge:
+        """The :class:`Knowledge` of these decoded (or, for a planner, chosen) inputs."""
+        return Knowledge(
+            self.model, agent, state, budget_left, mates, belief=belief, examined=examined
+        )
 
     def operation(self, view: AgentView, action: Any) -> tuple[int, int]:
         """(destination viewpoint, look) of an env action taken from ``view``'s state."""

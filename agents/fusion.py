@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosearch import load_scenario
+from cosearch import BELIEF_TOL, load_scenario
 from cosearch.layouts import search_models
 
 from .evaluation import run_episode
@@ -93,7 +93,7 @@ def load_fusion_weights(path: str | Path) -> list[float]:
         or not w.size
         or not np.all(np.isfinite(w))
         or np.any(w < 0)
-        or abs(w.sum() - 1.0) > 1e-9
+        or abs(w.sum() - 1.0) > BELIEF_TOL
     ):
         raise ValueError(
             f"fusion weights in {path} must be finite, >= 0 and sum to 1, got {w.tolist()[:16]}"

@@ -14,11 +14,12 @@ from typing import Any
 
 import numpy as np
 import yaml
-from scipy import sparse
 
+from cosearch import BELIEF_TOL
+from cosearch.belief import bayes_update
 from cosearch.model import SearchModel
 from cosearch.scenario import ScenarioError
-from cosearch.team import coordination, update_distance_weights
+from cosearch.team import update_distance_weights
 
 from .base import AgentView, ModelTools, Observation, Policy
 
@@ -108,16 +109,12 @@ class _ModelPolicy(Policy):
     def seed(self, seed: int | None) -> None:
         self.rng = np.random.default_rng(seed)
 
-    def look_scores(self, viewpoint: int, belief: np.ndarray) -> np.ndarray:
-        """P(f) of every look at ``viewpoint`` (eq 1), one sparse product."""
-        return self.model.detection.table(viewpoint).b @ belief[:-1]
-
-    def feasible(self, view: AgentView, viewpoint: int) -> tuple[np.ndarray, np.ndarray]:
+    @staticmethod
+    def feasible(view: AgentView, viewpoint: int) -> tuple[np.ndarray, np.ndarray]:
         """Time t(f) of every look at ``viewpoint`` from the agent's state, and whether it
         fits in the remaining budget."""
-        cost = self.model.costs[view.agent]
-        times = cost.look_times(view.state) + cost.travel_time(view.state.viewpoint, viewpoint)
-        return times, times <= view.budget_left + 1e-9
+        times = view.knowledge.look_times(viewpoint)
+        return times, view.knowledge.fits(times)
 
     def choose_look(self, view, viewpoint, value, rate=False, allowed=None) -> int | None:
         """The best look at ``viewpoint`` by ``value`` (or value / t(f)) among those that fit
@@ -248,10 +245,7 @@ class GreedyPolicy(_ModelPolicy):
 
     def destination_scores(self, view: AgentView, agent: str) -> np.ndarray:
         """Score of every viewpoint as the next position (here: S_prob)."""
-        p = view.belief[:-1]
-        if self.use_broadcasts:
-            p = p * (view.examined == 0)
-        return self.tools.sensed @ p
+        return view.knowledge.sensible_probabilities(unexamined=self.use_broadcasts)
 
     def goal(self, agent: str, view: AgentView, best_here: float) -> int | None:
         v = view.state.viewpoint
@@ -268,7 +262,7 @@ class GreedyPolicy(_ModelPolicy):
         return None
 
     def look_value(self, view: AgentView, viewpoint: int) -> np.ndarray:
-        return self.look_scores(viewpoint, view.belief)
+        return view.knowledge.detection_probabilities(viewpoint)
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         if episode_start:
@@ -324,38 +318,18 @@ class PaperPolicy(GreedyPolicy):
         mates = self.model.m - 1  # w_ij starts uniform: 1 / (m - 1) (no teammates: empty)
         self.weights = {a: np.full(mates, 1.0 / max(mates, 1)) for a in env.possible_agents}
 
-    def _pattern(self, viewpoint: int) -> sparse.csr_matrix:
-        """0/1 pattern of Omega(f) for every look at ``viewpoint`` (kept per model)."""
-        omega = self.tools.per_model("omega", dict)
-        pat = omega.get(viewpoint)
-        if pat is None:
-            pat = self.model.detection.table(viewpoint).b.copy()
-            pat.data[:] = 1.0
-            omega[viewpoint] = pat
-        return pat
-
-    def _examined(self, matrix: sparse.csr_matrix, examined: np.ndarray) -> np.ndarray:
-        """Per row of a 0/1 cell pattern: sum of E (the paper), or the fraction of its cells
-        with E > 0 (``normalised_es``)."""
-        if not self.normalised_es:
-            return matrix @ examined
-        sizes = np.maximum(np.diff(matrix.indptr), 1)
-        return (matrix @ (examined > 0).astype(np.float64)) / sizes
-
     def look_value(self, view: AgentView, viewpoint: int) -> np.ndarray:
-        es = self._examined(self._pattern(viewpoint), view.examined)  # eq (6), all looks
-        return self.paper.w1 * self.look_scores(viewpoint, view.belief) - self.paper.w2 * es
+        know = view.knowledge
+        es = know.external_stimulus(viewpoint, self.normalised_es)  # eq (6), all looks
+        return self.paper.w1 * know.detection_probabilities(viewpoint) - self.paper.w2 * es
 
     def destination_scores(self, view: AgentView, agent: str) -> np.ndarray:
-        sensed = self.tools.sensed
-        s_prob = sensed @ view.belief[:-1]  # S_prob(x, y) of every viewpoint
-        e_s = self._examined(sensed, view.examined)  # eq (7)
+        know = view.knowledge
+        s_prob = know.sensible_probabilities()  # S_prob(x, y) of every viewpoint, eq (7)
+        e_s = know.sensed_examination(self.normalised_es)  # eq (7)
         score = self.paper.w1 * s_prob - self.paper.w2 * e_s
         if len(view.mates):
-            w = self.weights[agent]
-            score = score + self.paper.w3 * coordination(
-                self.tools.xy, self.tools.xy[view.mates], w
-            )  # eq (9)
+            score = score + self.paper.w3 * know.coordination(self.tools.xy, self.weights[agent])
         return score
 
     def goal(self, agent: str, view: AgentView, best_here: float) -> int | None:
@@ -365,8 +339,8 @@ class PaperPolicy(GreedyPolicy):
         goal = self._goals.get(agent)
         if goal is not None and goal != v:
             return goal
-        p_here = self.best_here(view, self.look_scores(v, view.belief))
-        s_prob = self.tools.sensed @ view.belief[:-1]
+        p_here = self.best_here(view, view.knowledge.detection_probabilities(v))
+        s_prob = view.knowledge.sensible_probabilities()
         s_prob[v] = -np.inf
         if p_here >= self.paper.move_fraction * s_prob.max():
             self._goals.pop(agent, None)
@@ -411,7 +385,7 @@ class PaperPolicy(GreedyPolicy):
                 f"{path} has weights for {sorted(weights)}, expected {sorted(self.weights)}"
             )
         for a, w in weights.items():
-            if w.shape != self.weights[a].shape or np.any(w < 0) or abs(w.sum() - 1) > 1e-9:
+            if w.shape != self.weights[a].shape or np.any(w < 0) or abs(w.sum() - 1) > BELIEF_TOL:
                 raise ValueError(
                     f"{path}: weights of {a} must be {self.model.m - 1} non-negative numbers "
                     f"summing to 1, got {w.tolist()}"
@@ -441,25 +415,23 @@ class CentralPolicy(GreedyPolicy):
         actions = {}
         for agent in sorted(observation):
             view = self.tools.view(observation[agent], agent)
-            view = AgentView(
-                view.state, team, np.zeros(n), view.budget_left, view.mates, view.agent,
-                view.allowed,
+            # the planner's knowledge: the team belief, nothing left out as examined
+            know = self.tools.knowledge(
+                view.agent, view.state, team, np.zeros(n), view.budget_left, view.mates
             )
-            here = self.best_here(view, self.look_scores(view.state.viewpoint, team))
+            view = replace(view, belief=team, examined=np.zeros(n), knowledge=know)
+            here = self.best_here(view, know.detection_probabilities(view.state.viewpoint))
             move = self.step_towards(view, self.goal(agent, view, here))
-            action = self.act(view, move, lambda d, v=view: self.look_scores(d, v.belief))
+            action = self.act(view, move, know.detection_probabilities)
             actions[agent] = action
             move, look = self.env.parse_action(agent, action)
             dest = int(self.model.region.neighbours[view.state.viewpoint, move])
             dest = view.state.viewpoint if dest < 0 else dest
-            idx, val = self.model.detection.table(dest).row(look)
-            team = team.copy()
-            team[idx] *= 1.0 - val
-            team /= team.sum()
+            team = bayes_update(team, self.model.detection.dense(dest, look))
         return actions, state
 
     def destination_scores(self, view: AgentView, agent: str) -> np.ndarray:
-        return self.tools.sensed @ view.belief[:-1]
+        return view.knowledge.sensible_probabilities()
 
 
 class OraclePolicy(_ModelPolicy):

@@ -14,6 +14,8 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from cosearch._checks import BOOLS, INTEGERS, as_index
+from cosearch.envs.features import ACTION_FEATURES as ACTION_FEATURES  # the names, public
+from cosearch.envs.features import N_ACTION_FEATURES, action_feature_rows
 from cosearch.layouts import LayoutSet, search_models
 from cosearch.model import SearchModel
 from cosearch.region import MOVES
@@ -21,17 +23,6 @@ from cosearch.scenario import CommunicationSpec, load_scenario
 from cosearch.search import TeamSearch
 
 ACTION_ENCODINGS = ("discrete", "multidiscrete")
-ACTION_FEATURES = (
-    "p_own",  # P(f) on the own belief / the best action's
-    "p_new",  # P(f) on cells no teammate examined / the best action's
-    "log_p_new",  # 1 + log10(P_new) / 6, clipped to [0, 1]
-    "time",  # t(f) / the slowest feasible action's
-    "fits",  # 1 if the move is valid and t(f) fits in the remaining budget
-    "rate",  # P_new / t(f) / the best action's
-    "sensible",  # S_prob over unexamined cells at the destination / the best viewpoint's
-    "closer",  # metres gained towards the best viewpoint / the longest lattice step
-)
-N_ACTION_FEATURES = len(ACTION_FEATURES)
 MAP_VIEWS = ("3d", "2d")
 # The ``vector`` observation, by name: the agent's own fields first, then x, y of each
 # teammate (``mates``), then (object_search_v1 only) ``due``.
@@ -60,12 +51,6 @@ class _RegionArrays(NamedTuple):
     move_masks: np.ndarray  # (V, len(MOVES)) int8
     flat_masks: np.ndarray  # (V, N) int8, the Discrete mask of each viewpoint
     max_step: float  # the longest lattice step (m)
-
-
-def _relative(x: np.ndarray, top: float | None = None) -> np.ndarray:
-    """x / max(x) (or / top), 0 where the maximum is 0."""
-    top = float(x.max()) if top is None else top
-    return x / top if top > 0.0 else np.zeros_like(x)
 
 
 class ObjectSearchEnv(ParallelEnv):
@@ -130,9 +115,10 @@ class ObjectSearchEnv(ParallelEnv):
       P(f) on its belief, P(f) on cells no teammate examined, that on a log scale, t(f),
       whether the action is valid and fits the budget, P / t, the destination's
       unexamined sensible probability S_prob, and the metres the move gains towards the
-      viewpoint of highest S_prob (``ACTION_FEATURES`` names them; relative values are
-      divided by the best action's). For policies that score actions rather than read
-      maps (the heuristics compute the same quantities).
+      viewpoint of highest S_prob (``cosearch.envs.features.ACTION_FEATURES`` names them;
+      relative values are divided by the best action's). For policies that score actions
+      rather than read maps; the values come from :class:`cosearch.knowledge.Knowledge`,
+      which the heuristics read too.
 
     An agent never sees another agent's belief or the team-consistent belief.
 
@@ -561,22 +547,8 @@ class ObjectSearchEnv(ParallelEnv):
 
     def _action_features(self, i: int) -> np.ndarray:
         """(N, 8) float32 rows of ACTION_FEATURES, in the order of the Discrete index."""
-        val = self.search.action_values(i)
-        out = np.zeros((*val.time.shape, N_ACTION_FEATURES), np.float32)
-        fits = val.fits
-        if fits.any():
-            rate = np.where(fits, val.p_new / np.where(fits, val.time, 1.0), 0.0)
-            out[..., 0] = _relative(np.where(fits, val.p_own, 0.0))
-            out[..., 1] = _relative(np.where(fits, val.p_new, 0.0))
-            out[..., 2] = np.clip(1.0 + np.log10(val.p_new + 1e-12) / 6.0, 0.0, 1.0) * fits
-            out[..., 3] = np.where(fits, val.time, 0.0) / val.time[fits].max()
-            out[..., 5] = _relative(rate)
-        out[..., 4] = fits
         dests = self.model.region.neighbours[self.search.states[i].viewpoint]
-        sens = val.sensible[np.maximum(dests, 0)] * (dests >= 0)
-        out[..., 6] = _relative(sens, val.sensible.max())[:, None]
-        out[..., 7] = np.clip(val.closer / self._max_step, -1.0, 1.0)[:, None]
-        return out.reshape(-1, N_ACTION_FEATURES)
+        return action_feature_rows(self.search.action_values(i), dests, self._max_step)
 
     def _pose(self, out: np.ndarray, i: int) -> None:
         """x / X, y / Y, cos pan, sin pan, tilt / 90 deg, zoom level / (Z - 1) into out[:6]."""

@@ -217,11 +217,59 @@ def test_normalised_es_is_the_examined_fraction_of_the_cells():
     is the fraction of Omega(f) that a teammate examined, in [0, 1]."""
     from scipy import sparse
 
-    env = object_search_v0.parallel_env("tiny")
-    env.reset(seed=0)
+    from cosearch.team import examined_sums
+
     pattern = sparse.csr_matrix(np.array([[1.0, 1.0, 0.0, 1.0], [0.0, 0.0, 0.0, 0.0]]))
     examined = np.array([3.0, 0.0, 5.0, 1.0])
-    literal = PaperPolicy(env)._examined(pattern, examined)
-    normalised = PaperPolicy(env, normalised_es=True)._examined(pattern, examined)
+    literal = examined_sums(pattern, examined)
+    normalised = examined_sums(pattern, examined, normalised=True)
     np.testing.assert_allclose(literal, [4.0, 0.0])  # 3 + 1 over the row's cells
     np.testing.assert_allclose(normalised, [2 / 3, 0.0])  # 2 of its 3 cells examined
+
+
+def test_heuristics_and_action_features_agree_on_every_action():
+    """On office (v1) the heuristics' P(f), unexamined P(f), t(f) and budget fit (decoded
+    from the observation) equal the env's action values (from its own state) for every
+    action at every decision of an episode, and the action_features rows built from the
+    policy's knowledge equal the env's, up to the float32 observation."""
+    from cosearch.agents.heuristics import GreedyPolicy
+    from cosearch.envs import object_search_v1
+    from cosearch.envs.features import action_feature_rows
+
+    env = object_search_v1.parallel_env("office", action_features=True)
+    greedy, paper = GreedyPolicy(env), PaperPolicy(env)
+    obs, infos = env.reset(seed=4)
+    s, model = env.search, env.model
+    rng = np.random.default_rng(1)
+    checked = 0
+    while checked < 60:  # over more than one episode
+        if not env.agents:
+            obs, infos = env.reset()
+        i = s.due
+        name = env.possible_agents[i]
+        view = greedy.tools.view(obs[name], name)
+        values = s.action_values(i)
+        dests = model.region.neighbours[view.state.viewpoint]
+        mine = view.knowledge.action_values(s.known_repeats(i))
+        for move, d in enumerate(dests):
+            if d < 0:
+                continue
+            tol = {"rtol": 2e-5, "atol": 1e-10}  # the belief passed through float32
+            np.testing.assert_allclose(greedy.look_value(view, int(d)), values.p_own[move], **tol)
+            np.testing.assert_allclose(mine.p_new[move], values.p_new[move], **tol)
+            times, fits = greedy.feasible(view, int(d))
+            np.testing.assert_allclose(times, values.time[move], rtol=1e-12)
+            clear = np.abs(times - view.budget_left) > 1e-3  # the clock passed float32 too
+            np.testing.assert_array_equal((fits & ~s.known_repeats(i)[move])[clear],
+                                          values.fits[move][clear])  # fmt: skip
+            # paper's look value: the same P(f) less w2 ES(f) over the delivered E
+            es = view.knowledge.external_stimulus(int(d))
+            expected = paper.paper.w1 * values.p_own[move] - paper.paper.w2 * es
+            np.testing.assert_allclose(paper.look_value(view, int(d)), expected, **tol)
+        rows = action_feature_rows(mine, dests, env._max_step)
+        np.testing.assert_allclose(rows, obs[name]["action_features"], atol=1e-4)
+        checked += 1
+        mask = obs[name]["action_mask"]
+        action = int(rng.choice(np.flatnonzero(mask)))
+        obs, _, _, _, infos = env.step({name: action})
+    assert checked == 60

@@ -42,3 +42,13 @@ def test_the_data_came_from_the_stated_command(run):
     assert args["episodes"] == int(flags["--episodes"]) and args["seed"] == int(flags["--seed"])
     assert args["baseline"] == flags.get("--baseline")
     assert args.get("override") == flags.get("--override")
+
+
+@pytest.mark.parametrize(
+    "script", [t.script for t in results.TABLES if t.script], ids=lambda s: s.name
+)
+def test_a_scripts_data_came_from_the_stated_command(script):
+    path = results.DATA / script.name
+    meta = json.loads((path / "command.json").read_text())
+    assert meta["command"] == script.command() and meta["seconds"] > 0
+    assert json.loads((path / f"{script.name}.json").read_text())  # the data it wrote

@@ -4,6 +4,7 @@ This package is numpy/scipy only; the PettingZoo environment lives in ``cosearch
 the policies in ``cosearch.agents``.
 """
 
+from cosearch._checks import BELIEF_TOL
 from cosearch.allocation import (
     allocation_detection_probability,
     lemma1_belief,
@@ -20,6 +21,7 @@ from cosearch.distributions import (
     true_distribution,
     uniform_prior,
 )
+from cosearch.knowledge import BUDGET_TOL, ActionValues, Knowledge, fits_budget
 from cosearch.model import Episode, SearchModel
 from cosearch.region import MOVES, Region, build_region, random_office_layout
 from cosearch.scenario import LIMITS, Limits, Scenario, ScenarioError, load_scenario, scenario_names
@@ -37,8 +39,11 @@ from cosearch.team import (
 __version__ = "0.1.0"
 
 __all__ = [
+    "BELIEF_TOL",
+    "BUDGET_TOL",
     "LIMITS",
     "MOVES",
+    "ActionValues",
     "AnalyticDetection",
     "Belief",
     "CameraState",
@@ -47,6 +52,7 @@ __all__ = [
     "DetectionModel",
     "Episode",
     "ExaminationMaps",
+    "Knowledge",
     "Limits",
     "LookTable",
     "Recognizer",
@@ -62,6 +68,7 @@ __all__ = [
     "coordination",
     "detection_probability",
     "external_stimulus",
+    "fits_budget",
     "fuse_priors",
     "lemma1_belief",
     "load_scenario",

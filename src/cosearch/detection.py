@@ -152,6 +152,13 @@ class LookTable:
         return self.upd_cells[a:z], self.upd_vals[a:z], self.upd_miss[a:z]
 
     @functools.cached_property
+    def omega(self) -> sparse.csr_matrix:
+        """The 0/1 pattern of Omega(f) for every look (b's nonzeros, sharing b's index
+        arrays): ES(f) sums E over it."""
+        b = self.b
+        return sparse.csr_matrix((np.ones(b.nnz), b.indices, b.indptr), shape=b.shape)
+
+    @functools.cached_property
     def b_support(self) -> sparse.csr_matrix:
         """b restricted to the support, (looks, support size), columns in support order:
         scores a belief kept over the support in O(nnz on the support)."""

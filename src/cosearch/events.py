@@ -31,6 +31,7 @@ from cosearch._checks import INTEGERS
 from cosearch.belief import Belief
 from cosearch.cost import CameraState
 from cosearch.detection import LookTable
+from cosearch.knowledge import fits_budget
 from cosearch.model import SearchModel
 from cosearch.scenario import REPEAT_LOOKS, CommunicationSpec
 from cosearch.search import SearchBase, _probability
@@ -230,7 +231,7 @@ class EventSearch(SearchBase):
         self.last_decision[agent] = start
         self._completed = []
         self._gain = self._gain_p = 0.0
-        if end > self.budget:
+        if not fits_budget(end, self.budget):
             self.live[agent] = False
             decision = Decision(agent, vp, look, start, start, False, invalid, 0, 0)
         else:
@@ -423,6 +424,10 @@ class EventSearch(SearchBase):
     def newest_heard(self) -> np.ndarray:
         """Per agent, the send time of the newest message it holds (-inf: none)."""
         return np.array([self._newest_heard[r] for r in self._row])
+
+    def mate_viewpoints(self, agent: int) -> np.ndarray:
+        known = self.known_viewpoints(agent)
+        return np.array([known[j] for j in self._others[agent]], dtype=np.int64)
 
     def known_viewpoints(self, agent: int) -> list[int]:
         """Where ``agent`` believes every agent is (read its teammates' entries only)."""

@@ -18,6 +18,7 @@ if TYPE_CHECKING:
     from cosearch.model import SearchModel
 
 from cosearch._checks import as_belief, as_detection, as_nonnegative
+from cosearch.knowledge import fits_budget
 
 __all__ = [
     "count_vectors",
@@ -58,7 +59,7 @@ def count_vectors(times: np.ndarray, budget: float) -> np.ndarray:
             out.append(counts.copy())
             return
         k = 0
-        while k * times[f] <= left + 1e-9:
+        while fits_budget(k * times[f], left):
             counts[f] = k
             rec(f + 1, left - k * times[f])
             k += 1
@@ -155,7 +156,7 @@ def greedy_index_allocation(
     counts = np.zeros(len(t), dtype=np.int64)
     left = budget
     while True:
-        fits = t <= left + 1e-9
+        fits = fits_budget(t, left)
         if not fits.any():
             break
         index = np.where(fits, (B @ w) / t, -np.inf)

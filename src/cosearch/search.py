@@ -17,9 +17,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from cosearch._checks import as_finite, as_index
+from cosearch._checks import BELIEF_TOL, as_finite, as_index
 from cosearch.belief import Belief, CertainDetection
 from cosearch.cost import CameraState
+from cosearch.knowledge import ActionValues, Knowledge, fits_budget
 from cosearch.model import Episode, SearchModel
 from cosearch.team import DeliveredExamination, ExaminationMaps, fuse_unchecked
 
@@ -39,19 +40,6 @@ class Operation(NamedTuple):
     detected: bool
     ev_cells: int  # |EV(f)| broadcast
     redundant_cells: int  # of those, cells a teammate had already examined
-
-
-class ActionValues(NamedTuple):
-    """What each action (move, look) of one agent is worth by what that agent knows (its
-    own belief, its teammates' broadcasts, its clock); (len(MOVES), n_looks) arrays unless
-    noted. Invalid moves get P = 0, t = inf, fits = False."""
-
-    p_own: np.ndarray  # P(f) on the agent's own belief, eq (1)
-    p_new: np.ndarray  # the same over cells no teammate has examined (E = 0)
-    time: np.ndarray  # t(f), travel included
-    fits: np.ndarray  # bool: a valid move and t(f) within the remaining budget
-    sensible: np.ndarray  # (V,) S_prob of every viewpoint over the unexamined cells
-    closer: np.ndarray  # (len(MOVES),) metres the move gains towards argmax sensible
 
 
 @dataclass
@@ -92,7 +80,7 @@ class SearchBase:
             raise ValueError(
                 f"fusion_weights must have one weight per agent ({m}), got {fusion_weights!r}"
             )
-        if np.any(fusion_weights < 0) or abs(fusion_weights.sum() - 1.0) > 1e-9:
+        if np.any(fusion_weights < 0) or abs(fusion_weights.sum() - 1.0) > BELIEF_TOL:
             raise ValueError(
                 f"fusion_weights must be non-negative and sum to 1, got {fusion_weights!r}"
             )
@@ -164,37 +152,29 @@ class SearchBase:
         team, or None where repeats are independent trials."""
         return None
 
+    def mate_viewpoints(self, agent: int) -> np.ndarray:
+        """The viewpoints where ``agent`` believes its teammates are (index order)."""
+        raise NotImplementedError
+
+    def knowledge(self, agent: int) -> Knowledge:
+        """What ``agent`` knows now: its belief, the broadcasts delivered to it, its clock."""
+        cells = self.model.detection.support_cells
+        exam = self.exam
+        examined = exam.others(agent) if cells is None else exam._others_at(agent, cells)
+        return Knowledge(
+            self.model,
+            agent,
+            self.states[agent],
+            self.budget - float(self.clocks[agent]),
+            self.mate_viewpoints(agent),
+            examined=lambda: exam.others(agent),
+            support_belief=self.beliefs[agent].position_probabilities(),
+            support_examined=examined,
+        )
+
     def action_values(self, agent: int) -> ActionValues:
-        """P(f), t(f) and feasibility of every action of ``agent``, and where the unexamined
-        sensible probability lies (one sparse product per destination)."""
-        det, cost, region = self.model.detection, self.model.costs[agent], self.model.region
-        state, belief = self.states[agent], self.beliefs[agent]
-        # over the support: the belief is zero elsewhere, so products there add nothing
-        cells = det.support_cells
-        exam = self.exam.others(agent) if cells is None else self.exam._others_at(agent, cells)
-        own = belief.position_probabilities()
-        known = self.known_repeats(agent)
-        weights = np.column_stack([own, own * (exam == 0)])
-        n_moves, L = self._n_moves, self._n_looks
-        p = np.zeros((n_moves, L, 2))
-        time = np.full((n_moves, L), np.inf)
-        looks = cost.look_times(state)
-        v = state.viewpoint
-        for m, d in enumerate(self._neighbours[v]):
-            if d >= 0:
-                p[m] = det.table(d).b_support @ weights
-                time[m] = looks + cost.travel_time(v, d)
-        fits = time <= self.budget - self.clocks[agent] + 1e-9
-        if known is not None:  # an operation the agent knows the team did is worth nothing
-            fits &= ~known
-        sensible = det.sensed_support @ weights[:, 1]
-        goal = int(np.argmax(sensible))
-        dist = region.path_length[:, goal]
-        dests = np.array(self._neighbours[v])
-        with np.errstate(invalid="ignore"):  # inf - inf off a disconnected lattice
-            closer = dist[v] - dist[np.maximum(dests, 0)]
-        closer = np.where((dests >= 0) & np.isfinite(closer), closer, 0.0)
-        return ActionValues(p[..., 0], p[..., 1], time, fits, sensible, closer)
+        """P(f), t(f) and feasibility of every action of ``agent`` by what it knows."""
+        return self.knowledge(agent).action_values(self.known_repeats(agent))
 
     def expected_score(self) -> float:
         """sum_k q_k (1 - t_k / K) over the operations that count (completed by the
@@ -265,6 +245,9 @@ class TeamSearch(SearchBase):
         """Team P[F] of all executed operations, formula (4)."""
         return 1.0 if self._certain else _probability(1.0 - self.team.mass)
 
+    def mate_viewpoints(self, agent: int) -> np.ndarray:
+        return np.delete(self.broadcast_viewpoints, agent)
+
     # -- dynamics --------------------------------------------------------------------------
 
     def step(self, ops: dict[int, tuple[int, int]], rng: np.random.Generator) -> StepResult:
@@ -284,7 +267,7 @@ class TeamSearch(SearchBase):
             if not self.live[i]:
                 raise ValueError(f"agent {i} is no longer searching")
             vp, invalid, start, end = self._timed_operation(i, move, look)
-            if end > budget:
+            if not fits_budget(end, budget):
                 self.live[i] = False
                 out_of_time.append(i)
                 done.append(Operation(i, vp, look, start, start, False, invalid, False, 0, 0))

@@ -13,6 +13,7 @@ __all__ = [
     "DeliveredExamination",
     "ExaminationMaps",
     "coordination",
+    "examined_sums",
     "external_stimulus",
     "fuse_priors",
     "sensed_examination",
@@ -179,7 +180,17 @@ def external_stimulus(omega: Any, examined_by_others: np.ndarray) -> np.ndarray 
         return float(examined_by_others[omega].sum())
     pattern = omega.copy()
     pattern.data = np.ones_like(pattern.data)
-    return pattern @ examined_by_others.astype(np.float64)
+    return examined_sums(pattern, examined_by_others)
+
+
+def examined_sums(pattern: Any, examined: np.ndarray, normalised: bool = False) -> np.ndarray:
+    """Per row of a 0/1 sparse cell pattern (q, n): sum_{c in row} E(c), the batched
+    ES(f) of eq (6) (rows Omega(f)) or E_s(x, y) of eq (7) (rows SS(x, y)); with
+    ``normalised`` the fraction of the row's cells with E(c) > 0, in [0, 1]."""
+    if not normalised:
+        return pattern @ examined.astype(np.float64)
+    sizes = np.maximum(np.diff(pattern.indptr), 1)
+    return (pattern @ (examined > 0).astype(np.float64)) / sizes
 
 
 def sensible_probability(p: np.ndarray, sensed: np.ndarray) -> float:
