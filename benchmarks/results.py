@@ -23,8 +23,10 @@ import json
 import re
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "docs" / "results"
@@ -61,6 +63,20 @@ class TrainRun:
 
 
 @dataclass(frozen=True)
+class ScriptRun:
+    """One benchmarks/ script that writes ``<name>.json`` into its ``--out`` directory."""
+
+    name: str
+    script: str
+    argv: list[str]
+
+    def command(self) -> str:
+        return (
+            f"python benchmarks/{self.script} {_quoted(self.argv)} --out docs/results/{self.name}"
+        )
+
+
+@dataclass(frozen=True)
 class Column:
     """A table column: ``metric`` of the summary (mean [CI]) or, with ``baseline``, the
     paired difference policy − baseline; ``ci=False`` prints the mean alone."""
@@ -87,6 +103,9 @@ class Table:
     labels: dict[str, str] = field(default_factory=dict)
     trains: list[TrainRun] = field(default_factory=list)
     seeds: list[str] = field(default_factory=list)  # policies that are one method's seeds
+    # a script's table: its rows rendered from its JSON by ``script_rows``
+    script: ScriptRun | None = None
+    script_rows: Callable[[Any], tuple[list[str], list[list[str]]]] | None = None
     # a grid: one row per run (its label), one column per (policy, header, baseline) of
     # ``metric``, or with a baseline the paired difference policy - baseline
     grid_rows: list[tuple[str, str]] = field(default_factory=list)
@@ -112,7 +131,7 @@ _tuned = Run(
 _sweep_common = [*TEST_LAYOUTS, "--episodes", "100", "--seed", "0"]
 _agents = Run(
     "sweep_agents_procgen",
-    ["sweep", "--param", "agents", "--values", "2,4,8", *_sweep_common]
+    ["sweep", "--param", "agents", "--values", "1,2,4,8", *_sweep_common]
     + ["--policies", "paper,paper_tuned,paper_norm_tuned,greedy_tuned"],
 )
 _with_ppo = f"greedy_tuned,paper_tuned,independent,central,{PPO}"
@@ -123,7 +142,14 @@ _budget = Run(
 )
 _loss = Run(
     "sweep_loss_procgen",
-    ["sweep", "--param", "loss", "--values", "0,0.5,1", *_sweep_common] + ["--policies", _with_ppo],
+    ["sweep", "--param", "loss", "--values", "0,0.25,0.5,0.75,1", *_sweep_common]
+    + ["--policies", _with_ppo],
+)
+# central reads the env's team state, which a delayed channel does not deliver at once
+_delay = Run(
+    "sweep_delay_procgen",
+    ["sweep", "--param", "delay", "--values", "0,2,5", *_sweep_common]
+    + ["--policies", f"greedy_tuned,paper_tuned,independent,{PPO}"],
 )
 _office_loss = [
     Run(
@@ -160,9 +186,14 @@ _team_trains = [
             f"{{agents: {{count: {m}, starts: random}}}}",
         ],
     )
-    for m in (2, 8)
+    for m in (1, 2, 8)
 ]
-_team_models = {2: _team_trains[0].model, 4: _seed_runs[0].model, 8: _team_trains[1].model}
+_team_models = {
+    1: _team_trains[0].model,
+    2: _team_trains[1].model,
+    4: _seed_runs[0].model,
+    8: _team_trains[2].model,
+}
 _team_runs = [
     Run(
         f"team_m{m}",
@@ -175,11 +206,45 @@ _team_runs = [
 ]
 
 
+_distance_weights = ScriptRun(
+    "distance_weights", "distance_weights.py", ["--learn", "500", "--episodes", "1000"]
+)
+
+
+def _distance_weight_rows(data: list[dict]) -> tuple[list[str], list[list[str]]]:
+    head = ["scenario (speeds, m/s)", "weights", "learning successes", "learned w_ij range"]
+    head += ["J uniform w_ij", "J learned w_ij", "J learned − uniform", "success learned − uniform"]
+    rows = []
+    for r in data:
+        weights = [w for ws in r["learned_weights"].values() for w in ws]
+        speeds = ", ".join(f"{s:g}" for s in r["speeds"])
+        learned = r["learning_seeds"][1] - r["learning_seeds"][0] + 1
+        rows.append(
+            [
+                f"{r['scenario']} ({speeds})",
+                f"{r['params']} (w3 = {r['w3']:g})",
+                f"{r['learning_successes']} of {learned}",
+                f"{min(weights):.2f} – {max(weights):.2f}",
+                _cell(r["j_uniform"], 4, True),
+                _cell(r["j_learned"], 4, True),
+                _cell(r["j_learned_minus_uniform"], 4, True, signed=True),
+                _cell(r["success_learned_minus_uniform"], 3, True, signed=True),
+            ]
+        )
+    return head, rows
+
+
 def _ci(metric: str, header: str) -> Column:
     return Column(header, metric, digits=1 if metric in ("time_to_detection",) else 3)
 
 
 TABLES = [
+    Table(
+        "distance_weights",
+        [],
+        script=_distance_weights,
+        script_rows=_distance_weight_rows,
+    ),
     Table(
         "procgen_test",
         [_test],
@@ -205,9 +270,17 @@ TABLES = [
     Table(
         "sweep_agents_procgen",
         [_agents],
-        rows=[("sweep_agents_procgen", v, []) for v in ("2", "4", "8")],
+        rows=[("sweep_agents_procgen", v, []) for v in ("1", "2", "4", "8")],
         lead=["m"],
         sweep_columns=[("sweep_agents_procgen", p, p) for p in _policies(_agents.argv)],
+    ),
+    Table(
+        "sweep_agents_procgen_success",
+        [_agents],
+        rows=[("sweep_agents_procgen", v, []) for v in ("1", "2", "4", "8")],
+        lead=["m"],
+        sweep_columns=[("sweep_agents_procgen", p, p) for p in _policies(_agents.argv)],
+        metric="success",
     ),
     Table(
         "budget_loss_procgen",
@@ -215,7 +288,15 @@ TABLES = [
         rows=[("", p, []) for p in (PPO, "greedy_tuned", "paper_tuned", "central", "independent")],
         lead=[""],
         sweep_columns=[("sweep_budget_procgen", v, f"K = {v}") for v in ("30", "60", "120")]
-        + [("sweep_loss_procgen", v, f"loss {v}") for v in ("0.5", "1")],
+        + [("sweep_loss_procgen", v, f"loss {v}") for v in ("0.25", "0.5", "0.75", "1")],
+        labels={PPO: "ppo:pretrained"},
+    ),
+    Table(
+        "delay_procgen",
+        [_delay],
+        rows=[("", p, []) for p in (PPO, "greedy_tuned", "paper_tuned", "independent")],
+        lead=[""],
+        sweep_columns=[("sweep_delay_procgen", v, f"delay {v} s") for v in ("0", "2", "5")],
         labels={PPO: "ppo:pretrained"},
     ),
     Table(
@@ -325,7 +406,17 @@ def render(table: Table) -> str:
     for run in table.runs:
         meta = json.loads((DATA / run.name / "command.json").read_text())
         lines.append(f"`{command_text(run)}` ({meta['seconds'] / 60:.1f} min)")
+    if table.script is not None:
+        meta = json.loads((DATA / table.script.name / "command.json").read_text())
+        lines.append(f"`{table.script.command()}` ({meta['seconds'] / 60:.1f} min)")
     lines.append("")
+    if table.script is not None and table.script_rows is not None:
+        data = json.loads((DATA / table.script.name / f"{table.script.name}.json").read_text())
+        head, rows = table.script_rows(data)
+        lines.append("| " + " | ".join(head) + " |")
+        lines.append("|" + " --- |" * len(head))
+        lines += ["| " + " | ".join(r) + " |" for r in rows]
+        return "\n".join(lines)
     if table.grid_rows:
         heads = [h for _, h, _ in table.grid_columns]
         lines.append("| " + " | ".join([*table.lead, *heads]) + " |")
@@ -435,6 +526,19 @@ def train_all(trains: list[TrainRun], data: Path) -> None:
             print(f"{train.name}: trained in {meta['seconds']:.0f} s")
 
 
+def run_script(script: ScriptRun) -> None:
+    import subprocess
+
+    out = DATA / script.name
+    started = time.perf_counter()
+    argv = [sys.executable, f"benchmarks/{script.script}", *script.argv, "--out", str(out)]
+    if subprocess.call(argv, cwd=ROOT) != 0:
+        raise SystemExit(f"{script.name}: {script.script} failed")
+    meta = {"command": script.command(), "seconds": round(time.perf_counter() - started, 1)}
+    (out / "command.json").write_text(json.dumps(meta, indent=1) + "\n")
+    print(f"{script.name}: {meta['seconds']:.0f} s")
+
+
 def run_all(only: set[str] | None = None, reuse: bool = False) -> None:
     sys.path.insert(0, str(ROOT))
     import evaluate
@@ -442,6 +546,9 @@ def run_all(only: set[str] | None = None, reuse: bool = False) -> None:
     for table in TABLES:
         if table.trains and not reuse and (not only or table.name in only):
             train_all(table.trains, DATA / table.name)
+    for table in TABLES:
+        if table.script is not None and (not only or table.name in only):
+            run_script(table.script)
     # --only takes run names or table names
     runs = {r.name: r for t in TABLES for r in t.runs if not only or {r.name, t.name} & only}
     for name, run in runs.items():
