@@ -100,7 +100,7 @@ def progress_bar(done: int, total: int, started: float) -> None:
 
 def ppo_spec(path: str, make_env, common: dict):
     """(factory, env kwargs) of a trained model; checks the file before any episode runs."""
-    from cosearch.agents.ppo import PPOPolicy, resolve_model, run_env_kwargs
+    from cosearch.agents.ppo_policy import PPOPolicy, resolve_model, run_env_kwargs
 
     path = resolve_model(path)  # ppo:pretrained/<name>: a model shipped with the package
     kwargs = run_env_kwargs(path) | common

@@ -22,7 +22,7 @@ def kind_of(default) -> str:
 
 
 def parse_train(argv: list[str]):
-    from cosearch.agents.ppo import TrainConfig, field_docs
+    from cosearch.agents.train_config import TrainConfig, field_docs
 
     docs = field_docs()
     p = argparse.ArgumentParser(description="PPO with parameters shared across agents")
@@ -34,7 +34,7 @@ def parse_train(argv: list[str]):
     if args.config:
         config = TrainConfig.load(args.config)
     elif args.resume:  # the run's own config, so a resumed run keeps its settings
-        from cosearch.agents.ppo import run_config
+        from cosearch.agents.ppo_policy import run_config
 
         if not Path(args.resume).is_file():
             raise ValueError(f"--resume {args.resume} does not exist")

@@ -8,9 +8,8 @@ from typing import Any
 
 import numpy as np
 from scipy import sparse
-from scipy.sparse.csgraph import dijkstra
 
-from cosearch.cost import CameraState
+from cosearch.camera import CameraState
 from cosearch.knowledge import Knowledge
 from cosearch.model import SearchModel
 
@@ -105,42 +104,16 @@ class ModelTools:
     @property
     def next_move(self) -> np.ndarray:
         """(V, V) move index of the first step from v towards g along shortest free paths."""
-        return self.per_model("routes", self._lattice_routes)[0]
+        return self.model.region.lattice_routes[0]
 
     @property
     def distance(self) -> np.ndarray:
         """(V, V) lattice path length in metres (inf: unreachable)."""
-        return self.per_model("routes", self._lattice_routes)[1]
+        return self.model.region.lattice_routes[1]
 
     def _xy_index(self) -> dict[tuple, int]:
         xy = self.env.viewpoint_xy.astype(np.float64)
         return {tuple(np.float32(v) for v in row): k for k, row in enumerate(xy)}
-
-    def _lattice_routes(self) -> tuple[np.ndarray, np.ndarray]:
-        region = self.model.region
-        nb = region.neighbours
-        V = len(nb)
-        rows, cols, w = [], [], []
-        for v in range(V):
-            for m in range(1, nb.shape[1]):
-                t = nb[v, m]
-                if t >= 0:
-                    rows.append(v)
-                    cols.append(t)
-                    w.append(region.path_length[v, t])
-        graph = sparse.csr_matrix((w, (rows, cols)), shape=(V, V))
-        dist, pred = dijkstra(graph, directed=True, return_predecessors=True)
-        move_to = {(v, int(nb[v, m])): m for v in range(V) for m in range(1, nb.shape[1])}
-        nxt = np.zeros((V, V), dtype=np.int64)  # move index of the first step from v to g
-        for v in range(V):
-            for g in range(V):
-                if v == g or not np.isfinite(dist[v, g]):
-                    continue
-                step = g
-                while pred[v, step] != v:
-                    step = pred[v, step]
-                nxt[v, g] = move_to[(v, int(step))]
-        return nxt, dist
 
     @property
     def sensed(self) -> sparse.csr_matrix:

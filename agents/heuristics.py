@@ -19,7 +19,7 @@ from cosearch import BELIEF_TOL
 from cosearch.belief import bayes_update
 from cosearch.model import SearchModel
 from cosearch.scenario import ScenarioError
-from cosearch.team import update_distance_weights
+from cosearch.terms import update_distance_weights
 
 from .base import AgentView, ModelTools, Observation, Policy
 

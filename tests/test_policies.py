@@ -217,7 +217,7 @@ def test_normalised_es_is_the_examined_fraction_of_the_cells():
     is the fraction of Omega(f) that a teammate examined, in [0, 1]."""
     from scipy import sparse
 
-    from cosearch.team import examined_sums
+    from cosearch.terms import examined_sums
 
     pattern = sparse.csr_matrix(np.array([[1.0, 1.0, 0.0, 1.0], [0.0, 0.0, 0.0, 0.0]]))
     examined = np.array([3.0, 0.0, 5.0, 1.0])

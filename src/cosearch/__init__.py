@@ -11,7 +11,8 @@ from cosearch.allocation import (
     sequential_detection_probability,
 )
 from cosearch.belief import Belief, CertainDetection, bayes_update, detection_probability
-from cosearch.cost import CameraState, CostModel
+from cosearch.camera import CameraState
+from cosearch.cost import CostModel
 from cosearch.detection import DetectionModel, LookTable, Recognizer, visible_cells
 from cosearch.distributions import (
     make_prior,
@@ -21,16 +22,17 @@ from cosearch.distributions import (
     true_distribution,
     uniform_prior,
 )
+from cosearch.fusion import fuse_priors
 from cosearch.knowledge import BUDGET_TOL, ActionValues, Knowledge, fits_budget
 from cosearch.model import Episode, SearchModel
 from cosearch.region import MOVES, Region, build_region, random_office_layout
 from cosearch.scenario import LIMITS, Limits, Scenario, ScenarioError, load_scenario, scenario_names
 from cosearch.sensing import AnalyticDetection, TableDetection, camera_basis, zoom_transform
-from cosearch.team import (
-    ExaminationMaps,
+from cosearch.team import DeliveredExamination, ExaminationMaps
+from cosearch.terms import (
     coordination,
+    examined_sums,
     external_stimulus,
-    fuse_priors,
     sensed_examination,
     sensible_probability,
     update_distance_weights,
@@ -49,6 +51,7 @@ __all__ = [
     "CameraState",
     "CertainDetection",
     "CostModel",
+    "DeliveredExamination",
     "DetectionModel",
     "Episode",
     "ExaminationMaps",
@@ -67,6 +70,7 @@ __all__ = [
     "camera_basis",
     "coordination",
     "detection_probability",
+    "examined_sums",
     "external_stimulus",
     "fits_budget",
     "fuse_priors",

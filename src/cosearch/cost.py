@@ -3,24 +3,15 @@
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numpy as np
 
 from cosearch._checks import as_index
+from cosearch.camera import CameraState
 from cosearch.detection import DetectionModel
 from cosearch.scenario import CameraSpec
 
-__all__ = ["CameraState", "CostModel"]
-
-
-class CameraState(NamedTuple):
-    """An agent's state s_a as indices: viewpoint (x, y; z is fixed), pan, tilt, zoom (w, h)."""
-
-    viewpoint: int
-    pan: int
-    tilt: int
-    zoom: int
+__all__ = ["CostModel"]
 
 
 class CostModel:

@@ -29,7 +29,7 @@ import numpy as np
 from cosearch import _kernels
 from cosearch._checks import INTEGERS
 from cosearch.belief import Belief
-from cosearch.cost import CameraState
+from cosearch.camera import CameraState
 from cosearch.detection import LookTable
 from cosearch.knowledge import fits_budget
 from cosearch.model import SearchModel

@@ -18,9 +18,9 @@ from typing import NamedTuple, overload
 
 import numpy as np
 
-from cosearch.cost import CameraState
+from cosearch.camera import CameraState
 from cosearch.model import SearchModel
-from cosearch.team import coordination, examined_sums
+from cosearch.terms import coordination, examined_sums
 
 __all__ = ["BUDGET_TOL", "ActionValues", "Knowledge", "fits_budget"]
 

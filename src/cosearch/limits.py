@@ -175,7 +175,7 @@ def fixed_view_instance(
     """The (B_i, t_i) of each agent: every look at its start viewpoint, for scenarios whose
     look times do not depend on the camera's previous state (no moves, instant slews and
     zoom, as ``tiny_dp``). Raises if they do, since the DP would then not be exact."""
-    from cosearch.cost import CameraState
+    from cosearch.camera import CameraState
 
     det = model.detection
     Bs, ts = [], []

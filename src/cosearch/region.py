@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import coo_matrix
+from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from cosearch.scenario import (
@@ -82,6 +82,36 @@ class Region:
     def nearest_viewpoint(self, x: float, y: float) -> int:
         d = np.hypot(*(self.viewpoint_xy() - np.array([x, y])).T)
         return int(np.argmin(d))
+
+    @functools.cached_property
+    def lattice_routes(self) -> tuple[np.ndarray, np.ndarray]:
+        """(next_move, distance), both (V, V): the move index of the first lattice step from
+        v towards g along shortest free paths (0 where g is v or unreachable), and the
+        lattice path length in metres (inf: unreachable). Moves are lattice steps only, so
+        this distance can exceed ``path_length``."""
+        nb = self.neighbours
+        V = len(nb)
+        rows, cols, w = [], [], []
+        for v in range(V):
+            for m in range(1, nb.shape[1]):
+                t = nb[v, m]
+                if t >= 0:
+                    rows.append(v)
+                    cols.append(t)
+                    w.append(self.path_length[v, t])
+        graph = csr_matrix((w, (rows, cols)), shape=(V, V))
+        dist, pred = dijkstra(graph, directed=True, return_predecessors=True)
+        move_to = {(v, int(nb[v, m])): m for v in range(V) for m in range(1, nb.shape[1])}
+        nxt = np.zeros((V, V), dtype=np.int64)
+        for v in range(V):
+            for g in range(V):
+                if v == g or not np.isfinite(dist[v, g]):
+                    continue
+                step = g
+                while pred[v, step] != v:
+                    step = pred[v, step]
+                nxt[v, g] = move_to[(v, int(step))]
+        return nxt, dist
 
 
 def _rasterise(spec: RegionSpec) -> tuple[np.ndarray, tuple[str, ...]]:

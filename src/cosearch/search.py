@@ -19,10 +19,11 @@ import numpy as np
 
 from cosearch._checks import BELIEF_TOL, as_finite, as_index
 from cosearch.belief import Belief, CertainDetection
-from cosearch.cost import CameraState
+from cosearch.camera import CameraState
+from cosearch.fusion import fuse_unchecked
 from cosearch.knowledge import ActionValues, Knowledge, fits_budget
 from cosearch.model import Episode, SearchModel
-from cosearch.team import DeliveredExamination, ExaminationMaps, fuse_unchecked
+from cosearch.team import DeliveredExamination, ExaminationMaps
 
 __all__ = ["ActionValues", "Operation", "SearchBase", "StepResult", "TeamSearch"]
 

@@ -1,0 +1,195 @@
+"""The PPO training config (TrainConfig): one frozen dataclass, its YAML file, its checks."""
+
+from __future__ import annotations
+
+import ast
+import inspect
+import math
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+from cosearch.scenario import ScenarioError, read_yaml
+
+ALGOS = ("ppo", "maskable_ppo")
+REWARDS = {"v1": ("expected", "sparse", "p_detect"), "v0": ("anytime", "p_detect", "sparse")}
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """PPO training on object_search_v1 (or v0); every field is also a ``train.py`` flag."""
+
+    scenario: str = "office"
+    """shipped scenario name or YAML path"""
+    override: str = ""
+    """YAML mapping of scenario keys merged over the scenario, as evaluate.py's --override
+    (e.g. "{agents: {count: 2, starts: random}}"); empty: none"""
+    env_version: str = "v1"
+    """v1 (the paper's asynchronous team, one slot per env copy) or v0 (lockstep legacy,
+    one slot per agent)"""
+    algo: str = "maskable_ppo"
+    """ppo (SB3) or maskable_ppo (sb3-contrib, uses the action masks)"""
+    total_timesteps: int = 200_000
+    """agent-steps (decisions) to train for (a v0 env step gives m of them, a v1 step one)"""
+    seed: int = 0
+    """seed of the env copies (copy k gets seed + k, v0: seed + k * m) and of torch"""
+    n_copies: int = 4
+    """independent env copies; each contributes one slot (v1) or m agent slots (v0)"""
+    workers: int = 1
+    """processes the env copies are split over (1: in the training process); the same
+    episodes either way"""
+    map_view: str = "2d"
+    """2d (Conv2d over (3, ny, nx)) or 3d (Conv3d over (3, nz, ny, nx))"""
+    action_encoding: str = "discrete"
+    """discrete or multidiscrete"""
+    reward: str = "expected"
+    """v1: expected, sparse or p_detect; v0: anytime, p_detect or sparse"""
+    fusion: str = ""
+    """JSON of learned fusion weights for the common prior (empty: uniform)"""
+    n_steps: int = 128
+    """rollout length per slot"""
+    batch_size: int = 256
+    """minibatch size"""
+    n_epochs: int = 4
+    """epochs per update"""
+    learning_rate: float = 3e-4
+    """Adam step size"""
+    gamma: float = 0.99
+    """discount"""
+    gae_lambda: float = 0.95
+    """GAE lambda"""
+    clip_range: float = 0.2
+    """PPO clip range"""
+    ent_coef: float = 0.01
+    """entropy bonus"""
+    features_dim: int = 128
+    """width of the joint map + vector features"""
+    cnn_channels: tuple[int, ...] = (16, 32)
+    """channels of the convolution layers"""
+    action_features: bool = False
+    """score every action from its action_features row (env option) instead of one logit
+    per action from the map features (needs action_encoding discrete)"""
+    checkpoint_every: int = 50_000
+    """agent-steps between checkpoints"""
+    run_dir: str = "runs"
+    """parent directory of the run directories"""
+    run_name: str = ""
+    """name of the run directory (empty: {scenario}__{algo}__{seed}__{time})"""
+    threads: int = 1
+    """torch threads (two threads were ~30x slower on a busy 2-core machine)"""
+    resume: str = ""
+    """checkpoint .zip to continue from (empty: start fresh)"""
+
+    def __post_init__(self) -> None:
+        checks = {
+            "algo": self.algo in ALGOS,
+            "env_version": self.env_version in REWARDS,
+            "total_timesteps": self.total_timesteps > 0,
+            "n_copies": self.n_copies >= 1,
+            "workers": 1 <= self.workers <= self.n_copies,
+            "map_view": self.map_view in ("2d", "3d"),
+            "action_encoding": self.action_encoding in ("discrete", "multidiscrete"),
+            "reward": self.reward in REWARDS.get(self.env_version, ()),
+            "n_steps": self.n_steps >= 2,
+            "batch_size": self.batch_size >= 2,
+            "n_epochs": self.n_epochs >= 1,
+            "learning_rate": self.learning_rate > 0,
+            "gamma": 0 < self.gamma <= 1,
+            "gae_lambda": 0 <= self.gae_lambda <= 1,
+            "clip_range": self.clip_range > 0,
+            "ent_coef": self.ent_coef >= 0,
+            "features_dim": self.features_dim >= 1,
+            "cnn_channels": len(self.cnn_channels) >= 1 and min(self.cnn_channels) >= 1,
+            "checkpoint_every": self.checkpoint_every >= 1,
+            "threads": self.threads >= 1,
+            "seed": 0 <= self.seed < 2**32,
+            "action_features": not self.action_features or self.action_encoding == "discrete",
+        }
+        for f in fields(self):  # inf passes "> 0" and turns the logits into NaN
+            v = getattr(self, f.name)
+            if isinstance(v, float) and not math.isfinite(v):
+                checks[f.name] = False
+        bad = [k for k, ok in checks.items() if not ok]
+        if bad:
+            raise ScenarioError(f"bad training config value {bad[0]}={getattr(self, bad[0])!r}")
+        self.scenario_overrides()  # a malformed override is an error here, not mid-run
+
+    def scenario_overrides(self) -> dict[str, Any]:
+        """``override`` as a mapping (a ScenarioError unless it is one)."""
+        from cosearch.scenario import parse_overrides
+
+        return parse_overrides(self.override, "override")
+
+    def load_scenario(self):
+        """The run's scenario: ``scenario`` with ``override`` merged in, validated."""
+        from cosearch import load_scenario
+
+        return load_scenario(self.scenario, **self.scenario_overrides())
+
+    @classmethod
+    def from_mapping(cls, data: dict, source: str = "config") -> TrainConfig:
+        known = {f.name: f for f in fields(cls)}
+        unknown = sorted(set(data) - set(known))
+        if unknown:
+            raise ScenarioError(f"unknown key {unknown[0]!r} in {source} (known: {sorted(known)})")
+        values = {}
+        for k, v in data.items():
+            default = known[k].default
+            if isinstance(default, bool):
+                if not isinstance(v, bool):
+                    raise ScenarioError(f"{k} in {source} must be true or false, got {v!r}")
+            elif isinstance(default, tuple):
+                if not isinstance(v, list | tuple) or not all(isinstance(x, int) for x in v):
+                    raise ScenarioError(f"{k} in {source} must be a list of integers, got {v!r}")
+                v = tuple(v)
+            elif isinstance(v, bool):  # a bool is an int to Python, never a count or a rate
+                raise ScenarioError(f"{k} in {source} must be {type(default).__name__}, got {v!r}")
+            elif not isinstance(v, type(default)):
+                if isinstance(default, float) and isinstance(v, int) and not isinstance(v, bool):
+                    v = float(v)
+                else:
+                    raise ScenarioError(
+                        f"{k} in {source} must be {type(default).__name__}, got {v!r}"
+                    )
+            values[k] = v
+        return cls(**values)
+
+    @classmethod
+    def load(cls, path: str | Path, defaults: dict | None = None) -> TrainConfig:
+        """A YAML file of fields (``defaults`` fill the missing ones); every mistake is a
+        one-line ScenarioError naming the file."""
+        path = Path(path)
+        data = read_yaml(path, "training config") or {}  # an empty file: every default
+        if not isinstance(data, dict):
+            raise ScenarioError(f"training config {path} must hold a mapping")
+        return cls.from_mapping((defaults or {}) | data, str(path))
+
+
+def field_docs(cls=TrainConfig) -> dict[str, str]:
+    """The attribute docstrings of a dataclass (the string right after each field)."""
+    tree = ast.parse(inspect.getsource(cls))
+    node = tree.body[0]
+    if not isinstance(node, ast.ClassDef):
+        raise TypeError(f"field_docs needs a class, got {cls!r}")
+    body = node.body
+    docs = {}
+    for a, b in zip(body, body[1:], strict=False):
+        if isinstance(a, ast.AnnAssign) and isinstance(a.target, ast.Name):
+            if isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant):
+                if isinstance(b.value.value, str):
+                    docs[a.target.id] = b.value.value
+    return docs
+
+
+def env_kwargs(config: TrainConfig) -> dict[str, Any]:
+    kwargs = {
+        "map_view": config.map_view,
+        "action_encoding": config.action_encoding,
+        "reward": config.reward,
+        "action_features": config.action_features,
+    }
+    if config.fusion:
+        from .fusion import load_fusion_weights
+
+        kwargs["fusion_weights"] = load_fusion_weights(config.fusion)
+    return kwargs
