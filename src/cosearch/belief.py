@@ -132,6 +132,7 @@ class Belief:
         return self._w[:-1] / self._total
 
     def outside_probability(self) -> float:
+        """p(a_i, c_out): the normalised probability that the target is outside the region."""
         return float(self._w[-1] / self._total)
 
     def detection_probability(self, idx: np.ndarray, vals: np.ndarray) -> float:
@@ -208,6 +209,7 @@ class Belief:
         self._total = float(self._w.sum())
 
     def copy(self) -> Belief:
+        """An independent copy (its own weights)."""
         other = Belief.__new__(Belief)
         other._n = self._n
         other._cells = self._cells  # shared: never written

@@ -130,6 +130,7 @@ class LookTable:
 
     @property
     def nbytes(self) -> int:
+        """Bytes held by the table's arrays (what the bounded cache counts)."""
         m = (self.b, self.ev)
         extra = [self.sensed, self.upd_indptr, self.upd_cells, self.upd_vals, self.upd_miss]
         extra += [
@@ -227,6 +228,7 @@ class DetectionModel:
 
     @property
     def shape(self) -> tuple[int, int, int, int]:
+        """(pans, tilts, zooms, recognizers): the look grid."""
         return (len(self.pans), len(self.tilts), len(self.zooms), len(self.recognizers))
 
     @functools.cached_property
@@ -236,9 +238,11 @@ class DetectionModel:
 
     @functools.cached_property
     def n_looks(self) -> int:
+        """Number of looks at a viewpoint: pans x tilts x zooms x recognizers."""
         return int(np.prod(self.shape))
 
     def look_index(self, pan: int, tilt: int, zoom: int, rec: int) -> int:
+        """The flat look index of (pan, tilt, zoom, recognizer) indices."""
         return int(np.ravel_multi_index((pan, tilt, zoom, rec), self.shape))
 
     def look_components(self, look: int) -> tuple[int, int, int, int]:
@@ -346,6 +350,7 @@ class DetectionModel:
 
     @property
     def cached_bytes(self) -> int:
+        """Bytes of the look tables held in memory now."""
         return self._bytes
 
     @functools.cached_property

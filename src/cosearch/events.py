@@ -191,6 +191,8 @@ class EventSearch(SearchBase):
         self._next(rng)
 
     def known_repeats(self, agent: int) -> np.ndarray | None:
+        """(moves, looks) bool: operations the agent knows the team selected, while repeats carry no
+        information; None where repeats are independent trials."""
         if self.repeat_looks == "independent":
             return None
         v = self.states[agent].viewpoint
@@ -426,6 +428,8 @@ class EventSearch(SearchBase):
         return np.array([self._newest_heard[r] for r in self._row])
 
     def mate_viewpoints(self, agent: int) -> np.ndarray:
+        """The viewpoints where ``agent`` believes its teammates are: from the newest message of
+        each delivered to it (index order)."""
         known = self.known_viewpoints(agent)
         return np.array([known[j] for j in self._others[agent]], dtype=np.int64)
 

@@ -67,6 +67,7 @@ class LayoutSet:
 
     @property
     def m(self) -> int:
+        """Team size (the same for every layout)."""
         return self.scenario.agents.count
 
     def model(self, index: int) -> SearchModel:

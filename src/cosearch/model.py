@@ -109,10 +109,12 @@ class SearchModel:
 
     @property
     def m(self) -> int:
+        """Team size m."""
         return self.scenario.agents.count
 
     @property
     def n(self) -> int:
+        """Number of cells n."""
         return self.region.n
 
     def sample_episode(self, rng: np.random.Generator) -> Episode:

@@ -56,6 +56,7 @@ class Region:
 
     @property
     def solid(self) -> np.ndarray:
+        """(nz, ny, nx) bool: walls and furniture."""
         return self.labels != FREE
 
     def cell_centres(self) -> np.ndarray:
@@ -71,6 +72,7 @@ class Region:
         return out
 
     def camera_position(self, viewpoint: int) -> np.ndarray:
+        """(x, y, z) in metres of the camera at ``viewpoint``."""
         iy, ix = self.viewpoints[viewpoint]
         cs = self.cell_size
         return np.array([(ix + 0.5) * cs, (iy + 0.5) * cs, self.camera_height])
@@ -80,6 +82,7 @@ class Region:
         return (self.viewpoints[:, ::-1] + 0.5) * self.cell_size
 
     def nearest_viewpoint(self, x: float, y: float) -> int:
+        """The viewpoint closest to the floor position (x, y), in metres."""
         d = np.hypot(*(self.viewpoint_xy() - np.array([x, y])).T)
         return int(np.argmin(d))
 

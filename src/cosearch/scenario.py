@@ -225,6 +225,8 @@ class FurnitureSpec:
 
 @dataclass(frozen=True)
 class RegionSpec:
+    """The ``region`` section: size (x, y, z) and cell size in metres, walls, furniture."""
+
     size: tuple[float, float, float]
     cell_size: float
     walls: tuple[WallSpec, ...]
@@ -233,6 +235,8 @@ class RegionSpec:
 
 @dataclass(frozen=True)
 class RobotSpec:
+    """The ``robot`` section: camera height, clearance, speed (m/s), viewpoint spacing."""
+
     camera_height: float
     clearance: float
     speed: float
@@ -241,6 +245,8 @@ class RobotSpec:
 
 @dataclass(frozen=True)
 class CameraSpec:
+    """The ``camera`` section: pans, tilts and zooms (radians), slew rates and times."""
+
     pans: tuple[float, ...]
     tilts: tuple[float, ...]
     zooms: tuple[tuple[float, float], ...]
@@ -269,6 +275,8 @@ class RecognizerSpec:
 
 @dataclass(frozen=True)
 class TargetSpec:
+    """The ``target`` section: p_out and the surface weights of the true distribution."""
+
     p_out: float
     surface_weights: tuple[tuple[str, float], ...]
 
@@ -283,6 +291,8 @@ class PriorSpec:
 
 @dataclass(frozen=True)
 class AgentsSpec:
+    """The ``agents`` section: team size, priors, starts and (optional) speeds."""
+
     count: int
     priors: tuple[PriorSpec, ...]
     starts: tuple[tuple[float, float], ...] | None  # None: random viewpoints per episode
@@ -327,6 +337,8 @@ class LayoutsSpec:
 
 @dataclass(frozen=True)
 class Scenario:
+    """A validated scenario: every section of the YAML file as a frozen spec."""
+
     name: str
     region: RegionSpec
     robot: RobotSpec
@@ -404,6 +416,7 @@ class Scenario:
         )
 
     def table_path(self, rec: RecognizerSpec) -> Path:
+        """The .npz lookup table of a table recognizer, relative to the scenario file."""
         return Path(self.base_dir, rec.table) if rec.table else Path()
 
 

@@ -45,6 +45,8 @@ class Operation(NamedTuple):
 
 @dataclass
 class StepResult:
+    """What one lockstep step did: its operations and the changes of P[F] and the area."""
+
     operations: list[Operation]
     delta_p: float  # increase of team P[F] (all executed operations of the step)
     delta_area: float  # increase of the normalised area under P[F](t), see TeamSearch
@@ -126,6 +128,7 @@ class SearchBase:
 
     @property
     def target(self) -> int:
+        """The hidden target cell (n: outside the region)."""
         return self._ep.target
 
     @property
@@ -247,6 +250,7 @@ class TeamSearch(SearchBase):
         return 1.0 if self._certain else _probability(1.0 - self.team.mass)
 
     def mate_viewpoints(self, agent: int) -> np.ndarray:
+        """The viewpoints of the teammates' last broadcasts (index order)."""
         return np.delete(self.broadcast_viewpoints, agent)
 
     # -- dynamics --------------------------------------------------------------------------

@@ -81,15 +81,19 @@ class StandardDetection(Protocol):
     """b0((theta0, delta0, l0)) at the reference viewing angle <w0, h0> of a recognizer."""
 
     @property
-    def peak(self) -> float: ...
+    def peak(self) -> float:
+        """The largest b0 value."""
 
     @property
-    def max_range(self) -> float: ...
+    def max_range(self) -> float:
+        """The farthest depth l0 (metres) at which b0 can be nonzero."""
 
     @property
-    def fingerprint(self) -> str: ...
+    def fingerprint(self) -> str:
+        """A text that changes whenever b0 does (part of the look-table cache key)."""
 
-    def __call__(self, theta0: np.ndarray, delta0: np.ndarray, l0: np.ndarray) -> np.ndarray: ...
+    def __call__(self, theta0: np.ndarray, delta0: np.ndarray, l0: np.ndarray) -> np.ndarray:
+        """b0 at the reference-zoom coordinates (theta0, delta0, l0), element-wise."""
 
 
 @dataclass(frozen=True)
@@ -119,6 +123,7 @@ class AnalyticDetection:
 
     @property
     def max_range(self) -> float:
+        """``far``: b0 is 0 beyond it."""
         return self.far
 
     @property
@@ -127,6 +132,7 @@ class AnalyticDetection:
         return repr(self)
 
     def __call__(self, theta0: np.ndarray, delta0: np.ndarray, l0: np.ndarray) -> np.ndarray:
+        """b0 of the analytic model at (theta0, delta0, l0), element-wise."""
         u = (np.asarray(l0) - self.near) / (self.far - self.near)
         radial = np.where((u >= 0.0) & (u <= 1.0), np.sin(np.pi * np.clip(u, 0.0, 1.0)), 0.0)
         r = np.maximum(
@@ -185,6 +191,7 @@ class TableDetection:
         return cls(**arrays)
 
     def __call__(self, theta0: np.ndarray, delta0: np.ndarray, l0: np.ndarray) -> np.ndarray:
+        """b0 interpolated in the table at (theta0, delta0, l0), 0 outside it."""
         pts = np.stack(np.broadcast_arrays(theta0, delta0, l0), axis=-1)
         return self._interp(pts)
 

@@ -116,6 +116,7 @@ class ExaminationMaps(_ExaminedView):
         return self.total[cells] - self.counts[agent][cells]
 
     def reset(self) -> None:
+        """Forget every broadcast (a new episode)."""
         super().reset()
         self.counts[:] = 0
         self.total[:] = 0
@@ -148,11 +149,13 @@ class DeliveredExamination(_ExaminedView):
             self._changed(j, ev_cells)
 
     def others(self, agent: int) -> np.ndarray:
+        """E_i(c) = sum_{j != agent} E(a_j, c) as delivered to ``agent`` (a new array)."""
         return self.counts[as_index(agent, self.m, "agent")].copy()
 
     def _others_at(self, agent: int, cells: np.ndarray) -> np.ndarray:
         return self.counts[agent][cells]
 
     def reset(self) -> None:
+        """Forget every delivery (a new episode)."""
         super().reset()
         self.counts[:] = 0
