@@ -14,6 +14,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from cosearch._checks import BOOLS, INTEGERS, as_index
+from cosearch.envs.encoding import ExaminedEncoding
 from cosearch.envs.features import ACTION_FEATURES as ACTION_FEATURES  # the names, public
 from cosearch.envs.features import N_ACTION_FEATURES, action_feature_rows
 from cosearch.layouts import LayoutSet, search_models
@@ -240,6 +241,7 @@ class ObjectSearchEnv(ParallelEnv):
         self.model: SearchModel = source.model(0) if isinstance(source, LayoutSet) else source
         self._fusion_weights = fusion_weights
         self.search = self._make_search(fusion_weights)
+        self._examined = ExaminedEncoding(self.model.m, self.model.n)  # float32 E / (1 + E)
         m = self.model.m
         if render_agent is not None:
             render_agent = as_index(render_agent, m, "render_agent")
@@ -524,7 +526,7 @@ class ObjectSearchEnv(ParallelEnv):
         s = self.search
         shape = self.model.region.shape
         belief = s.beliefs[i].cell_probabilities(np.float32)
-        examined = s.exam.others_fraction(i)
+        examined = self._examined.read(s.exam, i)
         belief, examined = belief.reshape(shape), examined.reshape(shape)
         if self.map_view == "2d":
             belief = belief.sum(axis=0)

@@ -112,20 +112,27 @@ def test_fuse_priors_validates_weights():
 
 
 def test_others_fraction_is_e_over_one_plus_e():
+    """The env's examined map (envs/encoding.py) over the core's change record."""
+    from cosearch.envs.encoding import ExaminedEncoding
+
     exam = ExaminationMaps(3, 4)
+    enc = ExaminedEncoding(3, 4)
     exam.receive(0, np.array([0, 1]))
     exam.receive(1, np.array([1]))
     exam.receive(1, np.array([1, 3]))
     # agent 2 sees E = (1, 3, 0, 1); agent 1 sees only agent 0's broadcast, E = (1, 1, 0, 0)
-    np.testing.assert_allclose(exam.others_fraction(2), [0.5, 0.75, 0.0, 0.5])
-    np.testing.assert_allclose(exam.others_fraction(1), [0.5, 0.5, 0.0, 0.0])
-    assert exam.others_fraction(0).dtype == np.float32
+    np.testing.assert_allclose(enc.read(exam, 2), [0.5, 0.75, 0.0, 0.5])
+    np.testing.assert_allclose(enc.read(exam, 1), [0.5, 0.5, 0.0, 0.0])
+    assert enc.read(exam, 0).dtype == np.float32
 
 
 def test_others_fraction_stays_equal_to_a_fresh_computation():
+    from cosearch.envs.encoding import ExaminedEncoding
+
     rng = np.random.default_rng(5)
     m, n = 4, 60
     exam = ExaminationMaps(m, n)
+    enc = ExaminedEncoding(m, n)
     for step in range(300):
         if step == 150:
             exam.reset()
@@ -133,13 +140,13 @@ def test_others_fraction_stays_equal_to_a_fresh_computation():
         i = int(rng.integers(m))  # agents read at irregular times, some rarely
         if rng.random() < 0.5:
             e = exam.others(i).astype(np.float64)
-            np.testing.assert_allclose(exam.others_fraction(i), e / (1 + e), rtol=1e-6)
+            np.testing.assert_allclose(enc.read(exam, i), e / (1 + e), rtol=1e-6)
     for i in range(m):
         e = exam.others(i).astype(np.float64)
-        np.testing.assert_allclose(exam.others_fraction(i), e / (1 + e), rtol=1e-6)
+        np.testing.assert_allclose(enc.read(exam, i), e / (1 + e), rtol=1e-6)
     for _ in range(ExaminationMaps._MAX_STALE + 5):  # agent 0 never reads: full recompute
         exam.receive(1, np.sort(rng.choice(n, 12, replace=False)))
     assert exam._stale[0] is None
     e = exam.others(0).astype(np.float64)
-    np.testing.assert_allclose(exam.others_fraction(0), e / (1 + e), rtol=1e-6)
+    np.testing.assert_allclose(enc.read(exam, 0), e / (1 + e), rtol=1e-6)
     assert exam._stale[0] == []

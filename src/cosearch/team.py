@@ -11,23 +11,25 @@ __all__ = ["DeliveredExamination", "ExaminationMaps"]
 
 
 class _ExaminedView:
-    """The examined map E(c) = sum_{j != i} E(a_j, c) that agent i knows, with its float32
-    E / (1 + E) for observations refreshed only at cells that changed since the last read,
-    so an observation costs a copy instead of O(n) arithmetic."""
+    """The examined map E(c) = sum_{j != i} E(a_j, c) that agent i knows, and which of its
+    cells changed since the agent's last read (:meth:`changes`), so that an encoding
+    of it (the env's float32 E / (1 + E)) is refreshed where it changed, not over all n."""
 
     _MAX_STALE = 256  # pending changes per agent before a full recompute is cheaper
 
     def __init__(self, m: int, n: int) -> None:
-        self._fraction = np.zeros((m, n), dtype=np.float32)
-        self._stale: list[list[np.ndarray] | None] = [[] for _ in range(m)]  # None: all
+        self._m, self._n = m, n
+        self._stale: list[list[np.ndarray] | None] = [None] * m  # None: every cell
 
     @property
     def m(self) -> int:
-        return self._fraction.shape[0]
+        """Team size."""
+        return self._m
 
     @property
     def n(self) -> int:
-        return self._fraction.shape[1]
+        """Number of cells."""
+        return self._n
 
     def others(self, agent: int) -> np.ndarray:
         raise NotImplementedError
@@ -48,25 +50,24 @@ class _ExaminedView:
             if len(stale) > self._MAX_STALE:  # an agent that seldom reads: redo it all
                 self._stale[agent] = None
 
-    def others_fraction(self, agent: int) -> np.ndarray:
-        """E / (1 + E) in float32 with E = sum_{j != agent} E(a_j, c): the examined map of
-        an observation (a new array)."""
-        stale, frac = self._stale[agent], self._fraction[agent]
+    def changes(self, agent: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """(cells, E(c) there) for the cells where ``agent``'s E(c) may have changed since
+        its previous call (cells may repeat), or None when every cell may have (the first
+        read of an episode, or after many changes: read :meth:`others`); the record then
+        starts afresh."""
+        stale = self._stale[agent]
+        self._stale[agent] = []
         if stale is None:
-            np.copyto(frac, self.others(agent), casting="unsafe")
-            np.divide(frac, frac + np.float32(1.0), out=frac)
-            self._stale[agent] = []
-        elif stale:
-            # E(agent) changes only where a teammate broadcast; repeated cells are harmless
+            return None
+        if not stale:
+            cells = np.zeros(0, dtype=np.intp)
+        else:
             cells = np.concatenate(stale) if len(stale) > 1 else stale[0]
-            e = self._others_at(agent, cells).astype(np.float32)
-            frac[cells] = e / (e + np.float32(1.0))
-            stale.clear()
-        return frac.copy()
+        return cells, self._others_at(agent, cells)
 
     def reset(self) -> None:
-        self._fraction[:] = 0
-        self._stale = [[] for _ in range(self.m)]
+        """A new episode: nobody has heard anything; every cell counts as changed."""
+        self._stale = [None] * self.m
 
 
 class ExaminationMaps(_ExaminedView):

@@ -1,0 +1,30 @@
+"""The examined map of an observation: E / (1 + E) in float32, E(c) = sum_{j != i} E(a_j, c)
+as agent i knows it, in [0, 1)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cosearch.team import DeliveredExamination, ExaminationMaps
+
+
+class ExaminedEncoding:
+    """One float32 E / (1 + E) map per agent, refreshed only at the cells the core reports
+    changed since that agent's previous read (:meth:`ExaminationMaps.changes`), so an
+    observation costs a copy instead of O(n) arithmetic."""
+
+    def __init__(self, m: int, n: int) -> None:
+        self._fraction = np.zeros((m, n), dtype=np.float32)
+
+    def read(self, exam: ExaminationMaps | DeliveredExamination, agent: int) -> np.ndarray:
+        """The agent's examined map now (a new array)."""
+        frac = self._fraction[agent]
+        changes = exam.changes(agent)
+        if changes is None:
+            np.copyto(frac, exam.others(agent), casting="unsafe")
+            np.divide(frac, frac + np.float32(1.0), out=frac)
+        elif changes[0].size:
+            # E changes only where a teammate broadcast; repeated cells are harmless
+            cells, e = changes[0], changes[1].astype(np.float32)
+            frac[cells] = e / (e + np.float32(1.0))
+        return frac.copy()
