@@ -11,11 +11,14 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from cosearch import BELIEF_TOL, load_scenario
+from cosearch.config import build
 from cosearch.layouts import search_models
 
 from .evaluation import run_episode
@@ -76,17 +79,32 @@ def save_fusion_weights(result: dict, path: str | Path) -> None:
     Path(path).write_text(json.dumps(result, indent=2))
 
 
+@dataclass(frozen=True)
+class FusionFile:
+    """A fusion-weight JSON file (``train.py fusion`` writes it; only ``weights`` is
+    required)."""
+
+    weights: tuple[Any, ...]  # numbers: checked together below, one message for all
+    scenario: str = ""
+    policy: str = ""
+    sets: int = 0
+    draws: int = 0
+    seed: int = 0
+    env_version: str = ""
+    wins: tuple[float, ...] = ()
+
+
 def load_fusion_weights(path: str | Path) -> list[float]:
     """The weights of a fusion JSON; a missing, corrupt or invalid file raises ValueError."""
     path = Path(path)
     try:
-        data = json.loads(path.read_bytes())
-        w = np.asarray(data["weights"], dtype=np.float64)
+        data = build(FusionFile, json.loads(path.read_bytes()), lambda k: f"{k} in {path}")
+        w = np.asarray(data.weights, dtype=np.float64)
     except FileNotFoundError:
         raise ValueError(f"fusion weights file {path} does not exist") from None
     except OSError as exc:
         raise ValueError(f"cannot read fusion weights file {path}: {exc.strerror}") from None
-    except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+    except (json.JSONDecodeError, TypeError, ValueError) as exc:  # ConfigError included
         raise ValueError(f"fusion weights file {path} is malformed: {exc}") from None
     if (
         w.ndim != 1

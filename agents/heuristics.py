@@ -7,29 +7,22 @@ matrix (looks x cells) with the belief.
 from __future__ import annotations
 
 import json
-import math
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
-import yaml
 
 from cosearch import BELIEF_TOL
 from cosearch.belief import bayes_update
+from cosearch.config import ConfigError, between, build, check_fields
 from cosearch.model import SearchModel
-from cosearch.scenario import ScenarioError
+from cosearch.scenario import read_yaml
 from cosearch.terms import update_distance_weights
 
 from .base import AgentView, ModelTools, Observation, Policy
 
-
-def _check_fields(params: Any) -> None:
-    """Every parameter a finite number >= 0 (NaN would turn every score into NaN)."""
-    for f in fields(params):
-        v = getattr(params, f.name)
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
-            raise ValueError(f"{f.name} must be a finite number >= 0, got {v!r}")
+P = TypeVar("P", "GreedyParams", "PaperParams")
 
 
 @dataclass(frozen=True)
@@ -37,48 +30,43 @@ class GreedyParams:
     """move_fraction: move when the best look here is worth less than this fraction of the
     best sensible probability S_prob elsewhere."""
 
-    move_fraction: float = 0.25
+    move_fraction: float = field(default=0.25, metadata=between(lo=0.0))
 
     def __post_init__(self) -> None:
-        _check_fields(self)
+        check_fields(self)
 
 
 @dataclass(frozen=True)
 class PaperParams:
     """w1, w2: eq (5) and (8); w3: eq (8); delta: the distance-weight learning rate."""
 
-    w1: float = 1.0
-    w2: float = 0.002
-    w3: float = 0.01
-    move_fraction: float = 0.25
-    delta: float = 0.8
+    w1: float = field(default=1.0, metadata=between(lo=0.0))
+    w2: float = field(default=0.002, metadata=between(lo=0.0))
+    w3: float = field(default=0.01, metadata=between(lo=0.0))
+    move_fraction: float = field(default=0.25, metadata=between(lo=0.0))
+    delta: float = field(default=0.8, metadata=between(0.0, 1.0))
 
     def __post_init__(self) -> None:
-        _check_fields(self)
-        if self.delta > 1.0:
-            raise ValueError(f"delta must lie in [0, 1], got {self.delta!r}")
+        check_fields(self)
 
 
-def load_params(section: str, cls, path: str | Path | None = None):
-    """Read one section of the heuristics config; unknown keys and bad values are errors."""
+def load_params(section: str, cls: type[P], path: str | Path | None = None) -> P:
+    """Read one section of the heuristics config (configs/heuristics.yaml by default);
+    unknown keys and bad values are ConfigErrors naming section, key and file."""
     path = Path(path) if path else _default_config()
     try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-        raise ScenarioError(f"cannot read heuristics config {path}: {exc}") from None
+        data = read_yaml(path, "file", error=ConfigError) or {}
+    except ConfigError as exc:
+        raise ConfigError(f"cannot read heuristics config {path}: {exc}") from None
     if not isinstance(data, dict) or section not in data:
-        raise ScenarioError(f"heuristics config {path} has no section {section!r}")
+        raise ConfigError(f"heuristics config {path} has no section {section!r}")
     raw = data[section]
     if not isinstance(raw, dict):
-        raise ScenarioError(f"{section} in heuristics config {path} must be a mapping")
-    allowed = {f.name for f in fields(cls)}
-    unknown = sorted(set(raw) - allowed, key=str)
-    if unknown:
-        raise ScenarioError(f"unknown key {section}.{unknown[0]} in {path} (allowed: {allowed})")
+        raise ConfigError(f"{section} in heuristics config {path} must be a mapping")
     try:
-        return cls(**raw)
-    except ValueError as exc:
-        raise ScenarioError(f"{section}.{exc} (in {path})") from None
+        return build(cls, raw, lambda k: f"{section}.{k}")
+    except ConfigError as exc:
+        raise ConfigError(f"{exc} (in {path})") from None
 
 
 def _default_config() -> Path:
@@ -300,6 +288,16 @@ class GreedyPolicy(_ModelPolicy):
         return allowed
 
 
+@dataclass(frozen=True)
+class PaperWeightsFile:
+    """The JSON that :meth:`PaperPolicy.save` writes: the learned w_ij of every agent, with
+    the parameters they were learned with."""
+
+    weights: dict[str, tuple[float, ...]]
+    delta: float = field(default=0.8, metadata=between(0.0, 1.0))
+    params: PaperParams | None = None
+
+
 class PaperPolicy(GreedyPolicy):
     """The paper's team heuristic. Where to look next: max w1 P(f) - w2 ES(f) (eq 5, 6).
     Where to move next: max w1 S_prob(x, y) - w2 E_s(x, y) + w3 D(x, y) (eq 7, 8, 9), with
@@ -374,11 +372,11 @@ class PaperPolicy(GreedyPolicy):
     def load(self, path: str | Path) -> None:
         path = Path(path)
         try:
-            data = json.loads(path.read_text())
-            weights = {a: np.asarray(w, dtype=np.float64) for a, w in data["weights"].items()}
+            data = build(PaperWeightsFile, json.loads(path.read_text()), lambda k: k)
+            weights = {a: np.asarray(w, dtype=np.float64) for a, w in data.weights.items()}
         except FileNotFoundError:
             raise ValueError(f"distance-weight file {path} does not exist") from None
-        except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+        except (json.JSONDecodeError, TypeError, ValueError) as exc:  # ConfigError included
             raise ValueError(f"distance-weight file {path} is malformed: {exc}") from None
         if set(weights) != set(self.weights):
             raise ValueError(

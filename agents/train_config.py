@@ -9,7 +9,8 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
-from cosearch.scenario import ScenarioError, read_yaml
+from cosearch.config import ConfigError, build
+from cosearch.scenario import read_yaml
 
 ALGOS = ("ppo", "maskable_ppo")
 REWARDS = {"v1": ("expected", "sparse", "p_detect"), "v0": ("anytime", "p_detect", "sparse")}
@@ -111,11 +112,11 @@ class TrainConfig:
                 checks[f.name] = False
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
-            raise ScenarioError(f"bad training config value {bad[0]}={getattr(self, bad[0])!r}")
+            raise ConfigError(f"bad training config value {bad[0]}={getattr(self, bad[0])!r}")
         self.scenario_overrides()  # a malformed override is an error here, not mid-run
 
     def scenario_overrides(self) -> dict[str, Any]:
-        """``override`` as a mapping (a ScenarioError unless it is one)."""
+        """``override`` as a mapping (a ScenarioError, a ConfigError, unless it is one)."""
         from cosearch.scenario import parse_overrides
 
         return parse_overrides(self.override, "override")
@@ -128,40 +129,23 @@ class TrainConfig:
 
     @classmethod
     def from_mapping(cls, data: dict, source: str = "config") -> TrainConfig:
-        known = {f.name: f for f in fields(cls)}
-        unknown = sorted(set(data) - set(known))
-        if unknown:
-            raise ScenarioError(f"unknown key {unknown[0]!r} in {source} (known: {sorted(known)})")
-        values = {}
-        for k, v in data.items():
-            default = known[k].default
-            if isinstance(default, bool):
-                if not isinstance(v, bool):
-                    raise ScenarioError(f"{k} in {source} must be true or false, got {v!r}")
-            elif isinstance(default, tuple):
-                if not isinstance(v, list | tuple) or not all(isinstance(x, int) for x in v):
-                    raise ScenarioError(f"{k} in {source} must be a list of integers, got {v!r}")
-                v = tuple(v)
-            elif isinstance(v, bool):  # a bool is an int to Python, never a count or a rate
-                raise ScenarioError(f"{k} in {source} must be {type(default).__name__}, got {v!r}")
-            elif not isinstance(v, type(default)):
-                if isinstance(default, float) and isinstance(v, int) and not isinstance(v, bool):
-                    v = float(v)
-                else:
-                    raise ScenarioError(
-                        f"{k} in {source} must be {type(default).__name__}, got {v!r}"
-                    )
-            values[k] = v
-        return cls(**values)
+        """A config from a mapping (a YAML file's, ``source`` names it in messages)."""
+        return build(
+            cls,
+            data,
+            lambda k: f"{k} in {source}",
+            lambda k, known: f"unknown key {k!r} in {source} (known: {known})",
+        )
 
     @classmethod
     def load(cls, path: str | Path, defaults: dict | None = None) -> TrainConfig:
         """A YAML file of fields (``defaults`` fill the missing ones); every mistake is a
-        one-line ScenarioError naming the file."""
+        one-line ConfigError naming the file."""
         path = Path(path)
-        data = read_yaml(path, "training config") or {}  # an empty file: every default
+        # an empty file: every default
+        data = read_yaml(path, "training config", error=ConfigError) or {}
         if not isinstance(data, dict):
-            raise ScenarioError(f"training config {path} must hold a mapping")
+            raise ConfigError(f"training config {path} must hold a mapping")
         return cls.from_mapping((defaults or {}) | data, str(path))
 
 

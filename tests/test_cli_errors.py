@@ -12,6 +12,7 @@ import pytest
 from cosearch.agents.fusion import load_fusion_weights
 from cosearch.agents.heuristics import GreedyParams, PaperParams, load_params
 from cosearch.agents.ppo import TrainConfig
+from cosearch.config import ConfigError
 from cosearch.scenario import ScenarioError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -92,11 +93,15 @@ def test_train_errors(files, capsys, args, message):
 
 
 def test_config_values_are_finite_and_typed():
-    with pytest.raises(ScenarioError, match="learning_rate=inf"):
+    # a training or heuristics config is not a scenario: its errors are ConfigErrors only
+    with pytest.raises(ConfigError) as info:
+        TrainConfig(gamma=2.0)
+    assert not isinstance(info.value, ScenarioError)
+    with pytest.raises(ConfigError, match="learning_rate=inf"):
         TrainConfig(learning_rate=float("inf"))
-    with pytest.raises(ScenarioError, match="n_epochs in config must be int, got True"):
+    with pytest.raises(ConfigError, match="n_epochs in config must be int, got True"):
         TrainConfig.from_mapping({"n_epochs": True})
-    with pytest.raises(ScenarioError, match="ent_coef in config must be float, got False"):
+    with pytest.raises(ConfigError, match="ent_coef in config must be float, got False"):
         TrainConfig.from_mapping({"ent_coef": False})
     for bad in (float("nan"), float("inf"), -1.0, True):
         with pytest.raises(ValueError, match="must be a finite number >= 0"):
@@ -116,10 +121,10 @@ def test_heuristic_config_files_are_checked(tmp_path):
         ("greedy: {}\n", r"has no section 'paper'"),
     ):
         path.write_text(text)
-        with pytest.raises(ScenarioError, match=match):
+        with pytest.raises(ConfigError, match=match):
             load_params("paper", PaperParams, path)
     path.write_bytes(b"\xff")
-    with pytest.raises(ScenarioError, match="cannot read heuristics config"):
+    with pytest.raises(ConfigError, match="cannot read heuristics config"):
         load_params("paper", PaperParams, path)
 
 

@@ -20,6 +20,7 @@ from cosearch.agents.ppo import (
     run_env_kwargs,
     train,
 )
+from cosearch.config import ConfigError
 from cosearch.envs import object_search_v0
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -30,13 +31,13 @@ import train as train_cli  # noqa: E402
 def test_config_validates_and_documents_every_field(tmp_path):
     docs = field_docs()
     assert set(docs) == set(TrainConfig.__dataclass_fields__)
-    with pytest.raises(ScenarioError, match="unknown key 'learning_rat'"):
+    with pytest.raises(ConfigError, match="unknown key 'learning_rat'"):
         TrainConfig.from_mapping({"learning_rat": 0.1})
-    with pytest.raises(ScenarioError, match="bad training config value gamma=1.5"):
+    with pytest.raises(ConfigError, match="bad training config value gamma=1.5"):
         TrainConfig(gamma=1.5)
-    with pytest.raises(ScenarioError, match="algo"):
+    with pytest.raises(ConfigError, match="algo"):
         TrainConfig(algo="dqn")
-    with pytest.raises(ScenarioError, match="n_steps in x must be int, got 'many'"):
+    with pytest.raises(ConfigError, match="n_steps in x must be int, got 'many'"):
         TrainConfig.from_mapping({"n_steps": "many"}, "x")
     path = tmp_path / "c.yaml"
     path.write_text("scenario: tiny\ncnn_channels: [8]\n")
@@ -207,9 +208,9 @@ def test_action_scoring_ppo_learns_fast_on_tiny(tmp_path):
     # stated margin: 8k agent-steps gain >= 0.25 AUC over random (greedy gains 0.36 here;
     # the map-only network gains >= 0.08 after 40k)
     assert mean >= 0.25 and lo > 0, (mean, lo)
-    with pytest.raises(ScenarioError, match="action_features"):
+    with pytest.raises(ConfigError, match="action_features"):
         TrainConfig(action_features=True, action_encoding="multidiscrete")
-    with pytest.raises(ScenarioError, match="action_features in x must be true or false"):
+    with pytest.raises(ConfigError, match="action_features in x must be true or false"):
         TrainConfig.from_mapping({"action_features": "yes"}, "x")
     with pytest.raises(ValueError, match="--action_features expects true or false"):
         train_cli.parse_train(["--action_features", "maybe"])
@@ -280,7 +281,7 @@ def test_action_scoring_ppo_learns_on_v1(tmp_path):
     mean, lo, _ = paired_differences(records, "random")["ppo"]["expected"]
     # stated margin: 8k decisions gain >= 0.3 J over random (measured +0.55; greedy +0.52)
     assert mean >= 0.3 and lo > 0, (mean, lo)
-    with pytest.raises(ScenarioError, match="reward"):
+    with pytest.raises(ConfigError, match="reward"):
         TrainConfig(reward="anytime")  # a v0 reward on v1
 
 

@@ -18,6 +18,8 @@ from typing import Any
 
 import yaml
 
+from cosearch.config import ConfigError
+
 __all__ = [
     "LIMITS",
     "REPEAT_LOOKS",
@@ -43,7 +45,7 @@ __all__ = [
 ]
 
 
-class ScenarioError(ValueError):
+class ScenarioError(ConfigError):
     """A scenario file or override is malformed; the message names the key and value."""
 
 
@@ -806,29 +808,34 @@ class _BoundedLoader(yaml.SafeLoader):
 _BoundedLoader.add_constructor("tag:yaml.org,2002:int", _BoundedLoader.construct_yaml_int)
 
 
-def read_yaml(path: Path, what: str = "scenario file", limits: Limits = LIMITS) -> Any:
+def read_yaml(
+    path: Path,
+    what: str = "scenario file",
+    limits: Limits = LIMITS,
+    error: type[ConfigError] = ScenarioError,
+) -> Any:
     """The parsed content of a YAML file within ``limits.yaml_bytes`` and
-    ``limits.yaml_depth`` (checked while reading); every failure is one ScenarioError naming
+    ``limits.yaml_depth`` (checked while reading); every failure is one ``error`` naming
     ``what`` and the file. The alias-expanded size is the validator's to check
     (:meth:`Scenario.from_dict` does)."""
     try:
         with path.open("rb") as f:
             raw = f.read(limits.yaml_bytes + 1)
     except OSError as exc:
-        raise ScenarioError(f"cannot read {what} {path}: {exc.strerror}") from None
+        raise error(f"cannot read {what} {path}: {exc.strerror}") from None
     if len(raw) > limits.yaml_bytes:
-        raise ScenarioError(f"{what} {path} is larger than {limits.yaml_bytes:,} bytes")
+        raise error(f"{what} {path} is larger than {limits.yaml_bytes:,} bytes")
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise ScenarioError(
+        raise error(
             f"{what} {path} is not UTF-8 text (byte {exc.start} is "
             f"{raw[exc.start : exc.start + 1]!r})"
         ) from None
     try:
         return _load_bounded(text, limits)
     except ScenarioError as exc:
-        raise ScenarioError(f"{what} {path}: {exc}") from None
+        raise error(f"{what} {path}: {exc}") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"{path}:{mark.line + 1}" if mark is not None else str(path)
