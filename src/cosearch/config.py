@@ -42,7 +42,7 @@ def _g(x: float) -> str:
 def check_number(value: Any, where: str, meta: Mapping[str, Any]) -> None:
     """``value`` against a field's :func:`between` bounds (a bool or NaN is refused)."""
     lo, hi, lo_open = meta.get("lo"), meta.get("hi"), meta.get("lo_open", False)
-    if lo is None and hi is None:
+    if (lo is None and hi is None) or value is None:  # None: an optional field left unset
         return
     number = isinstance(value, int | float) and not isinstance(value, bool)
     ok = number and math.isfinite(value)
