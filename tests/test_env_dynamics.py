@@ -357,3 +357,21 @@ def test_action_features_observation():
         "action_features"
         not in object_search_v0.parallel_env("tiny").reset(seed=0)[0]["searcher_0"]
     )
+
+
+@pytest.mark.parametrize("kind", ["lockstep", "events"])
+def test_a_search_has_all_its_state_before_the_first_reset(kind):
+    """Every attribute reset() sets exists after __init__ (state created there), and a
+    search not yet reset is over: nobody searches, nobody is due, P[F] is 0."""
+    from cosearch import SearchModel, load_scenario
+    from cosearch.events import EventSearch
+    from cosearch.search import TeamSearch
+
+    model = SearchModel(load_scenario("tiny"))
+    search = (TeamSearch if kind == "lockstep" else EventSearch)(model)
+    before = set(vars(search))
+    assert not search.live.any() and search.detection_probability == 0.0
+    assert getattr(search, "due", None) is None and search.episode is None
+    search.reset(np.random.default_rng(0))
+    assert set(vars(search)) == before
+    assert search.live.all() and search.episode is not None

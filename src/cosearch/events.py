@@ -147,6 +147,10 @@ class EventSearch(SearchBase):
         self._others_array = [np.array(o, dtype=np.intp) for o in self._others]
         self._truth0 = Belief(model.truth, det.support_cells)  # checked once, copied per reset
         self.due: int | None = None
+        # until the first reset: a search that is over (nobody due, no events)
+        self._channel_rng: np.random.Generator | None = None
+        self._start_events()
+        self._events.clear()
 
     # -- episode ---------------------------------------------------------------------------
 
@@ -156,6 +160,12 @@ class EventSearch(SearchBase):
         # message losses draw from their own stream (spawned, so ``rng`` does not advance):
         # the channel never shifts the detection draws, and episodes pair across channels
         self._channel_rng = rng.spawn(1)[0] if self.communication.loss > 0.0 else None
+        self._start_events()
+        self._next(rng)
+
+    def _start_events(self) -> None:
+        """The event dynamics' own state at time 0 (after the common one): nothing heard,
+        nothing executed, every agent due to decide at 0."""
         m = self.model.m
         self.truth = self._truth0.copy()
         self.exam.reset()
@@ -166,8 +176,9 @@ class EventSearch(SearchBase):
         self._fresh[:, -1] = 0
         self._executed.clear()
         # plain lists: a few scalar reads and writes per message
-        starts = [int(v) for v in self._ep.starts]
-        self._target = self._ep.target  # read at every completion
+        starts = [s.viewpoint for s in self.states]
+        # read at every completion (no episode yet: outside, never detected)
+        self._target = self.model.n if self.episode is None else self.episode.target
         rows = len(self._fresh)
         # row r: where the agent(s) of knowledge row r think every agent is
         self._known_viewpoints = [list(starts) for _ in range(rows)]
@@ -188,7 +199,6 @@ class EventSearch(SearchBase):
         ]
         self._seq = m
         self._completed: list[Completion] = []
-        self._next(rng)
 
     def known_repeats(self, agent: int) -> np.ndarray | None:
         """(moves, looks) bool: operations the agent knows the team selected, while repeats carry no
@@ -221,7 +231,8 @@ class EventSearch(SearchBase):
         """The due agent selects (move, look); runs the events up to the next decision."""
         agent = self.due
         if agent is None:
-            raise ValueError("the search is over; reset it")
+            over = "the search is over; reset it" if self.episode else "call reset() first"
+            raise ValueError(over)
         if not (0 <= move < self._n_moves and 0 <= look < self._n_looks) or not (
             isinstance(move, INTEGERS) and isinstance(look, INTEGERS)
         ):

@@ -12,6 +12,7 @@ global view takes every executed operation; it is never shown to an agent.
 from __future__ import annotations
 
 import heapq
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -92,6 +93,10 @@ class SearchBase:
         self._neighbours = model.region.neighbours.tolist()
         self._n_moves, self._n_looks = len(self._neighbours[0]), model.detection.n_looks
         self.episode: Episode | None = None
+        # until the first reset: no episode (``_ep`` raises), nobody searching, the beliefs
+        # at the true distribution, viewpoint 0
+        self._start_episode(model.truth, [0] * m)
+        self.live[:] = False
 
     # -- episode ---------------------------------------------------------------------------
 
@@ -103,18 +108,23 @@ class SearchBase:
             ep = Episode(ep.priors, ep.starts, as_index(target, model.n + 1, "target"))
         self.episode = ep
         # the model's priors are distributions by construction; the weights were checked above
-        self.p0 = fuse_unchecked(ep.priors, self.fusion_weights)
+        self._start_episode(fuse_unchecked(ep.priors, self.fusion_weights), ep.starts)
+
+    def _start_episode(self, p0: np.ndarray, starts: Sequence[int] | np.ndarray) -> None:
+        """The state of an episode at time 0 from its common prior and start viewpoints."""
+        m = self.model.m
+        self.p0 = p0
         # Belief refuses a prior with mass off the support (the rows skip those cells)
-        self.team = Belief(self.p0, self.model.detection.support_cells)
-        self.beliefs = [self.team.copy() for _ in range(model.m)]
+        self.team = Belief(p0, self.model.detection.support_cells)
+        self.beliefs = [self.team.copy() for _ in range(m)]
         self.area = 0.0
         # (t, P[F(t)]) after each committed operation: the detection-probability curve
         self.curve: list[tuple[float, float]] = []
         # (end, cells, b) of every executed operation
         self.log: list[tuple[float, np.ndarray, np.ndarray]] = []
-        self.states = [CameraState(int(v), 0, 0, 0) for v in ep.starts]
-        self.clocks = np.zeros(model.m)
-        self.live = np.ones(model.m, dtype=bool)
+        self.states = [CameraState(int(v), 0, 0, 0) for v in starts]
+        self.clocks = np.zeros(m)
+        self.live = np.ones(m, dtype=bool)
         self.found_by: int | None = None
         self.found_time: float | None = None
         self.messages = 0
@@ -225,8 +235,9 @@ class TeamSearch(SearchBase):
     exam: ExaminationMaps  # every broadcast reaches every teammate at once
 
     def __init__(self, model: SearchModel, fusion_weights: np.ndarray | None = None) -> None:
-        super().__init__(model, fusion_weights)
         self.exam = ExaminationMaps(model.m, model.n)
+        super().__init__(model, fusion_weights)
+        self._start_lockstep()
 
     def examined_by_team(self) -> np.ndarray:
         """How often each cell was in a broadcast EV(f) (all agents)."""
@@ -235,6 +246,10 @@ class TeamSearch(SearchBase):
     def reset(self, rng: np.random.Generator, target: int | None = None) -> None:
         """Draw priors, starts and the hidden target (``target`` fixes it: n = outside)."""
         self._reset_episode(rng, target)
+        self._start_lockstep()
+
+    def _start_lockstep(self) -> None:
+        """The lockstep dynamics' own state at time 0 (after the common one)."""
         self._area_belief = self.team.copy()
         self._certain = False  # a look detected the target with certainty (P[F] = 1)
         # (end, seq, cells, b, 1 - b) of executed operations not yet in the area
@@ -242,7 +257,7 @@ class TeamSearch(SearchBase):
         self._seq = 0
         self.exam.reset()
         # teammates' last broadcast positions; the starts are announced at reset
-        self.broadcast_viewpoints = np.array(self._ep.starts, dtype=np.int64)
+        self.broadcast_viewpoints = np.array([s.viewpoint for s in self.states], dtype=np.int64)
 
     @property
     def detection_probability(self) -> float:
