@@ -74,9 +74,6 @@ class ModelTools:
         self.env = env
         if env.map_view != "3d":
             raise ValueError(f"heuristic policies read the 3d maps; got map_view={env.map_view!r}")
-        # the env's own encoding tables, so decoding matches what it wrote exactly
-        self._pans, self._tilts, self._zooms = env.pan_codes, env.tilt_codes, env.zoom_codes
-        self._fields = env.vector_layout
         # region-derived lookups, one set per model: a layout family switches models
         self._caches: dict[SearchModel, dict[str, Any]] = {}
 
@@ -111,44 +108,19 @@ class ModelTools:
         """(V, V) lattice path length in metres (inf: unreachable)."""
         return self.model.region.lattice_routes[1]
 
-    def _xy_index(self) -> dict[tuple, int]:
-        xy = self.env.viewpoint_xy.astype(np.float64)
-        return {tuple(np.float32(v) for v in row): k for k, row in enumerate(xy)}
-
     @property
     def sensed(self) -> sparse.csr_matrix:
         """(V, n) 0/1 matrix: row v is SS(x_v, y_v), the cells some look at v can sense."""
         return self.model.detection.sensed_matrix
 
-    def viewpoint_of(self, xy: np.ndarray) -> int:
-        key = (np.float32(xy[0]), np.float32(xy[1]))
-        index = self.per_model("xy_index", self._xy_index)
-        if key not in index:
-            raise ValueError(f"observation position {tuple(xy)} is not a viewpoint")
-        return index[key]
-
     def view(self, obs: dict[str, np.ndarray], agent: str) -> AgentView:
         """The observation of ``agent`` (a name of the env's) decoded."""
-        vec = obs["vector"].astype(np.float64)
-        f = {name: vec[s] for name, s in self._fields.items()}
-        v = self.viewpoint_of(np.concatenate([f["x"], f["y"]]))
-        pan_cs = np.concatenate([f["cos_pan"], f["sin_pan"]])
-        pan = int(np.argmin(np.abs(self._pans - pan_cs).sum(axis=1)))
-        tilt = int(np.argmin(np.abs(self._tilts - f["tilt"][0])))
-        zoom = int(np.argmin(np.abs(self._zooms - f["zoom"][0])))
-        cells = obs["belief"].astype(np.float64).ravel()
-        belief = np.append(cells, f["p_out"])
-        belief /= belief.sum()
-        x = obs["examined"].astype(np.float64).ravel()
-        examined = np.rint(x / np.maximum(1.0 - x, 1e-12))
-        mates = np.array([self.viewpoint_of(p) for p in f["mates"].reshape(-1, 2)], np.int64)
-        budget_left = float(f["budget_left"][0]) * self.model.scenario.budget
-        mask = obs.get("action_mask")
-        allowed = None if mask is None else mask.reshape(-1, self.n_looks).astype(bool)
-        state = CameraState(v, pan, tilt, zoom)
+        d = self.env.decode_observation(obs)
         index = self.env.possible_agents.index(agent)
-        know = self.knowledge(index, state, belief, examined, budget_left, mates)
-        return AgentView(state, belief, examined, budget_left, mates, index, know, allowed)
+        know = self.knowledge(index, d.state, d.belief, d.examined, d.budget_left, d.mates)
+        return AgentView(
+            d.state, d.belief, d.examined, d.budget_left, d.mates, index, know, d.allowed
+        )
 
     def knowledge(
         self,

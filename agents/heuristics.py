@@ -151,7 +151,7 @@ class RandomPolicy(_ModelPolicy):
         nb = self.model.region.neighbours
         actions = {}
         for agent, obs in observation.items():
-            v = self.tools.viewpoint_of(obs["vector"][:2])
+            v = self.env.decode_observation(obs).state.viewpoint
             moves = np.flatnonzero(nb[v] >= 0)
             move = int(self.rng.choice(moves))
             actions[agent] = self.tools.action(move, int(self.rng.integers(self.tools.n_looks)))

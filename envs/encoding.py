@@ -28,3 +28,10 @@ class ExaminedEncoding:
             cells, e = changes[0], changes[1].astype(np.float32)
             frac[cells] = e / (e + np.float32(1.0))
         return frac.copy()
+
+    @staticmethod
+    def decode(x: np.ndarray) -> np.ndarray:
+        """The counts E from an examined map E / (1 + E) (float64, exact for the counts a
+        float32 map can tell apart)."""
+        x = np.asarray(x, dtype=np.float64)
+        return np.rint(x / np.maximum(1.0 - x, 1e-12))

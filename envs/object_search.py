@@ -14,6 +14,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
 from cosearch._checks import BOOLS, INTEGERS, as_index
+from cosearch.camera import CameraState
 from cosearch.envs.encoding import ExaminedEncoding
 from cosearch.envs.features import ACTION_FEATURES as ACTION_FEATURES  # the names, public
 from cosearch.envs.features import N_ACTION_FEATURES, action_feature_rows
@@ -45,6 +46,17 @@ RESET_OPTIONS = ("target", "layout")
 REWARDS = ("anytime", "p_detect", "sparse")
 
 
+class DecodedObservation(NamedTuple):
+    """One agent's observation in the model's terms (:meth:`ObjectSearchEnv.decode_observation`)."""
+
+    state: CameraState  # viewpoint, pan, tilt, zoom indices
+    belief: np.ndarray  # (n + 1,) float64, normalised, c_out last
+    examined: np.ndarray  # (n,) E(c) = sum_{j != i} E(a_j, c), the counts
+    budget_left: float  # seconds
+    mates: np.ndarray  # the teammates' viewpoints as the agent knows them (index order)
+    allowed: np.ndarray | None  # (moves, looks) bool from the action mask, if there is one
+
+
 class _RegionArrays(NamedTuple):
     occupancy: np.ndarray  # the static occupancy map every observation shares
     vp_xy: np.ndarray  # (V, 2) viewpoint x / X, y / Y
@@ -52,6 +64,7 @@ class _RegionArrays(NamedTuple):
     move_masks: np.ndarray  # (V, len(MOVES)) int8
     flat_masks: np.ndarray  # (V, N) int8, the Discrete mask of each viewpoint
     max_step: float  # the longest lattice step (m)
+    xy_index: dict[tuple[np.float32, np.float32], int]  # vp_xy -> viewpoint
 
 
 class ObjectSearchEnv(ParallelEnv):
@@ -96,8 +109,9 @@ class ObjectSearchEnv(ParallelEnv):
     - ``occupancy``: same shape, float32 {0, 1}: solid cells (``2d``: max over z); static,
       one read-only array shared by all observations.
     - ``vector``: (8 + 2 (m - 1),) float32 in [-1, 1], by name (``env.vector_layout``
-      gives the slices; the decoding tables are ``viewpoint_xy``, ``pan_codes``,
-      ``tilt_codes``, ``zoom_codes``):
+      gives the slices; ``decode_observation`` turns a whole observation back into
+      the model's terms, with the tables ``viewpoint_xy``, ``pan_codes``, ``tilt_codes``,
+      ``zoom_codes``):
 
       | index | name | value |
       | --- | --- | --- |
@@ -289,8 +303,9 @@ class ObjectSearchEnv(ParallelEnv):
         nb = region.neighbours
         steps = [region.path_length[v, t] for v in range(len(nb)) for t in nb[v, 1:] if t >= 0]
         flat = np.repeat(moves_ok, det.n_looks, axis=1)  # (V, N), per viewpoint
+        index = {(np.float32(x), np.float32(y)): k for k, (x, y) in enumerate(vp_xy)}
         return _RegionArrays(
-            occupancy, vp_xy, vp_xy.tolist(), moves_ok, flat, max(steps, default=1.0)
+            occupancy, vp_xy, vp_xy.tolist(), moves_ok, flat, max(steps, default=1.0), index
         )
 
     def _set_region(self, r: _RegionArrays) -> None:
@@ -358,6 +373,40 @@ class ObjectSearchEnv(ParallelEnv):
     def zoom_codes(self) -> np.ndarray:
         """(Z,) float32: each zoom level / (Z - 1)."""
         return self._zoom_frac
+
+    def viewpoint_at(self, xy: np.ndarray) -> int:
+        """The viewpoint whose (x / X, y / Y) ``vector`` writes as ``xy``."""
+        key = (np.float32(xy[0]), np.float32(xy[1]))
+        index = self._region.xy_index
+        if key not in index:
+            raise ValueError(f"observation position {tuple(map(float, xy))} is not a viewpoint")
+        return index[key]
+
+    def decode_observation(self, obs: dict[str, np.ndarray]) -> DecodedObservation:
+        """One agent's observation back in the model's terms (the inverse of the encodings
+        above; the ``"3d"`` map view only: ``"2d"`` sums the belief over z)."""
+        if self.map_view != "3d":
+            raise ValueError(f"decoding needs map_view='3d', this env has {self.map_view!r}")
+        vec = np.asarray(obs["vector"], dtype=np.float64)
+        f = {name: vec[s] for name, s in self.vector_layout.items()}
+        pan_cs = np.concatenate([f["cos_pan"], f["sin_pan"]])
+        belief = np.append(np.asarray(obs["belief"], dtype=np.float64).ravel(), f["p_out"])
+        mask = obs.get("action_mask")
+        return DecodedObservation(
+            state=CameraState(
+                self.viewpoint_at(np.concatenate([f["x"], f["y"]])),
+                int(np.argmin(np.abs(self._pan_cs - pan_cs).sum(axis=1))),
+                int(np.argmin(np.abs(self._tilt_norm - f["tilt"][0]))),
+                int(np.argmin(np.abs(self._zoom_frac - f["zoom"][0]))),
+            ),
+            belief=belief / belief.sum(),
+            examined=ExaminedEncoding.decode(np.asarray(obs["examined"]).ravel()),
+            budget_left=float(f["budget_left"][0]) * self.model.scenario.budget,
+            mates=np.array(
+                [self.viewpoint_at(p) for p in f["mates"].reshape(-1, 2)], dtype=np.int64
+            ),
+            allowed=None if mask is None else mask.reshape(len(MOVES), -1).astype(bool),
+        )
 
     # -- spaces ----------------------------------------------------------------------------
 

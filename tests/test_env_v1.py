@@ -604,6 +604,45 @@ def test_vector_layout_names_what_the_env_writes(version):
         np.testing.assert_array_equal(vec[layout["mates"]], expected)
 
 
+@pytest.mark.parametrize("version", ["v0", "v1"])
+def test_decode_observation_gives_back_what_the_agent_knows(version, office_model):
+    """decode_observation inverts every field of every agent's observation on office: the
+    pose, the belief (to float32 precision), the examined counts E exactly, the budget left,
+    the teammates' broadcast viewpoints and the mask (v1: of the agent deciding; a busy
+    agent's observation is that of its last decision)."""
+    from cosearch.envs import env_module
+
+    env = env_module(version).parallel_env(office_model)
+    s, rng = env.search, np.random.default_rng(0)
+    decoded, most, seed = 0, 0, 11
+    while decoded < 400:
+        if not env.agents:
+            obs, infos = env.reset(seed=seed)
+            seed += 1
+        for a in env.deciding if version == "v1" else env.agents:
+            i = env.possible_agents.index(a)
+            d = env.decode_observation(obs[a])
+            assert d.state == s.states[i]
+            np.testing.assert_allclose(d.belief, s.beliefs[i].probabilities(), atol=1e-6)
+            np.testing.assert_array_equal(d.examined, s.exam.others(i))
+            np.testing.assert_array_equal(d.mates, s.mate_viewpoints(i))
+            assert d.budget_left == pytest.approx(s.budget - s.clocks[i], abs=1e-4)
+            mask = obs[a].get("action_mask", infos[a].get("action_mask"))
+            np.testing.assert_array_equal(d.allowed.ravel(), mask.astype(bool))
+            decoded += 1
+            most = max(most, int(d.examined.max()))
+        last = obs[a]
+        obs, _, _, _, infos = env.step(random_actions(env, obs, infos, rng))
+    assert most > 1  # counts above one were decoded, not just 0 / 1
+    bad = dict(last, vector=np.full(env.vector_size, 2.0, np.float32))
+    with pytest.raises(ValueError, match="is not a viewpoint"):
+        env.decode_observation(bad)
+    flat = env_module(version).parallel_env("tiny", map_view="2d")
+    obs, _ = flat.reset(seed=0)
+    with pytest.raises(ValueError, match="map_view='3d'"):
+        flat.decode_observation(obs[flat.agents[0]])
+
+
 def test_a_heterogeneous_team_moves_at_its_own_speeds():
     """With agents.speeds every operation of agent i takes agent i's t(f) (its travel at its
     speed), the env's action values use it, and greedy's times agree with the env's for
