@@ -10,15 +10,21 @@ from pathlib import Path
 from typing import Any
 
 from cosearch.config import ConfigError, build
+from cosearch.envs.object_search import ACTION_ENCODINGS, MAP_VIEWS
+from cosearch.envs.object_search import REWARDS as REWARDS_V0
+from cosearch.envs.object_search_async import REWARDS_V1
 from cosearch.scenario import read_yaml
 
 ALGOS = ("ppo", "maskable_ppo")
-REWARDS = {"v1": ("expected", "sparse", "p_detect"), "v0": ("anytime", "p_detect", "sparse")}
+REWARDS = {"v1": REWARDS_V1, "v0": REWARDS_V0}  # the env versions' own reward modes
 
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """PPO training on object_search_v1 (or v0); every field is also a ``train.py`` flag."""
+    """PPO training on object_search_v1 (or v0); every field is also a ``train.py`` flag.
+
+    The defaults are the shipped office run (``make run``, ``configs/train/office_ppo.yaml``)
+    and are written only here: a config file sets what differs from them."""
 
     scenario: str = "office"
     """shipped scenario name or YAML path"""
@@ -30,11 +36,11 @@ class TrainConfig:
     one slot per agent)"""
     algo: str = "maskable_ppo"
     """ppo (SB3) or maskable_ppo (sb3-contrib, uses the action masks)"""
-    total_timesteps: int = 200_000
+    total_timesteps: int = 500_000
     """agent-steps (decisions) to train for (a v0 env step gives m of them, a v1 step one)"""
     seed: int = 0
     """seed of the env copies (copy k gets seed + k, v0: seed + k * m) and of torch"""
-    n_copies: int = 4
+    n_copies: int = 8
     """independent env copies; each contributes one slot (v1) or m agent slots (v0)"""
     workers: int = 1
     """processes the env copies are split over (1: in the training process); the same
@@ -47,15 +53,15 @@ class TrainConfig:
     """v1: expected, sparse or p_detect; v0: anytime, p_detect or sparse"""
     fusion: str = ""
     """JSON of learned fusion weights for the common prior (empty: uniform)"""
-    n_steps: int = 128
+    n_steps: int = 256
     """rollout length per slot"""
-    batch_size: int = 256
+    batch_size: int = 512
     """minibatch size"""
     n_epochs: int = 4
     """epochs per update"""
-    learning_rate: float = 3e-4
+    learning_rate: float = 5e-4
     """Adam step size"""
-    gamma: float = 0.99
+    gamma: float = 0.995
     """discount"""
     gae_lambda: float = 0.95
     """GAE lambda"""
@@ -63,11 +69,11 @@ class TrainConfig:
     """PPO clip range"""
     ent_coef: float = 0.01
     """entropy bonus"""
-    features_dim: int = 128
+    features_dim: int = 64
     """width of the joint map + vector features"""
-    cnn_channels: tuple[int, ...] = (16, 32)
+    cnn_channels: tuple[int, ...] = (8, 16)
     """channels of the convolution layers"""
-    action_features: bool = False
+    action_features: bool = True
     """score every action from its action_features row (env option) instead of one logit
     per action from the map features (needs action_encoding discrete)"""
     checkpoint_every: int = 50_000
@@ -88,8 +94,8 @@ class TrainConfig:
             "total_timesteps": self.total_timesteps > 0,
             "n_copies": self.n_copies >= 1,
             "workers": 1 <= self.workers <= self.n_copies,
-            "map_view": self.map_view in ("2d", "3d"),
-            "action_encoding": self.action_encoding in ("discrete", "multidiscrete"),
+            "map_view": self.map_view in MAP_VIEWS,
+            "action_encoding": self.action_encoding in ACTION_ENCODINGS,
             "reward": self.reward in REWARDS.get(self.env_version, ()),
             "n_steps": self.n_steps >= 2,
             "batch_size": self.batch_size >= 2,

@@ -1,14 +1,12 @@
 # Parameters of the heuristic policies (agents/heuristics.py). Unknown keys are errors.
-greedy:
-  move_fraction: 0.25     # move when the best look here < this x best S_prob elsewhere
-paper:
-  w1: 1.0                 # eq (5), (8): weight of P(f) and of S_prob(x, y)
-  w2: 0.002               # eq (5), (8): weight of ES(f) and E_s(x, y), per examined cell count
-  w3: 0.01                # eq (8): weight of D(x, y), per metre
-  move_fraction: 0.25
-  delta: 0.8              # learning rate of the distance weights w_ij (paper's delta)
+# A section sets what differs from the defaults, which are written once, in GreedyParams and
+# PaperParams: the paper's published values (w1 = 1, w2 = 0.002 per examined cell count,
+# w3 = 0.01 per metre, eq (5) and (8); move_fraction 0.25; delta = 0.8, the learning rate of
+# the distance weights w_ij).
+greedy: {}
+paper: {}
 # Tuned values (policies greedy_tuned, paper_tuned): optuna 5.1.0 TPE (sampler seed 0), trial
-# 0 = the values above, objective = mean exact J over the same 60 episodes of object_search_v1
+# 0 = the defaults, objective = mean exact J over the same 60 episodes of object_search_v1
 # on office_procgen's train layouts, seeds 100000..100059 (never used for testing):
 #   python train.py tune --policy greedy --trials 20 --episodes 60   (J 0.5094 -> 0.5386)
 #   python train.py tune --policy paper --trials 60 --episodes 60    (J 0.4536 -> 0.5365)
@@ -21,10 +19,8 @@ paper_tuned:
   w2: 3.878e-05
   w3: 0.1033
   move_fraction: 0.09456
-  delta: 0.8              # not tuned (it acts across episodes only)
 paper_norm_tuned:
   w1: 7.08
   w2: 0.1143
   w3: 0.4163
   move_fraction: 0.573
-  delta: 0.8

@@ -27,6 +27,18 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 import train as train_cli  # noqa: E402
 
+# the small, quick network these tests were written for (TrainConfig's defaults are the
+# shipped office run's)
+SMALL = {
+    "n_copies": 4, "learning_rate": 3e-4, "gamma": 0.99, "features_dim": 128,
+    "cnn_channels": (16, 32), "action_features": False,
+}  # fmt: skip
+
+
+def small(**fields) -> TrainConfig:
+    """A TrainConfig of the small network with ``fields`` set."""
+    return TrainConfig(**{**SMALL, **fields})
+
 
 def test_config_validates_and_documents_every_field(tmp_path):
     docs = field_docs()
@@ -45,6 +57,29 @@ def test_config_validates_and_documents_every_field(tmp_path):
     assert cfg.scenario == "tiny" and cfg.cnn_channels == (8,) and cfg.total_timesteps == 64
     shipped = TrainConfig.load(ROOT / "configs" / "train" / "office_ppo.yaml")
     assert shipped.scenario == "office"
+
+
+def test_the_defaults_are_written_once():
+    """TrainConfig, GreedyParams and PaperParams hold the defaults: the shipped office run
+    is TrainConfig(), and no shipped config file sets a field to its default value."""
+    from dataclasses import fields
+
+    from cosearch.agents.heuristics import GreedyParams, PaperParams
+
+    assert TrainConfig.load(ROOT / "configs" / "train" / "office_ppo.yaml") == TrainConfig()
+    restated = []
+    for path in sorted((ROOT / "configs" / "train").glob("*.yaml")):
+        data = yaml.safe_load(path.read_text()) or {}
+        built = TrainConfig.from_mapping(data, str(path))
+        restated += [f"{path.name}: {k}" for k in data if getattr(built, k) == getattr(
+            TrainConfig(), k)]  # fmt: skip
+    heuristics = yaml.safe_load((ROOT / "configs" / "heuristics.yaml").read_text())
+    for section, raw in heuristics.items():
+        cls = GreedyParams if section.startswith("greedy") else PaperParams
+        default = {f.name: f.default for f in fields(cls)}
+        restated += [f"heuristics.yaml: {section}.{k}" for k, v in raw.items() if v == default[k]]
+    assert restated == []
+    assert {"greedy", "paper", "greedy_tuned", "paper_tuned"} <= set(heuristics)
 
 
 def test_model_file_errors_are_one_line(tmp_path):
@@ -79,7 +114,7 @@ def _saved_tiny_model(run: Path):
 
     from cosearch.agents.ppo import _config_vec_env, build_model
 
-    config = TrainConfig(scenario="tiny", n_steps=8, batch_size=8, run_dir=str(run.parent))
+    config = small(scenario="tiny", n_steps=8, batch_size=8, run_dir=str(run.parent))
     run.mkdir()
     plain = {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(config).items()}
     (run / "config.yaml").write_text(yaml.safe_dump(plain))
@@ -151,7 +186,7 @@ def test_model_weights_that_do_not_fit_the_config_are_refused(tmp_path):
 
 @pytest.mark.slow
 def test_ppo_learns_on_tiny_and_beats_random(tmp_path):
-    config = TrainConfig(
+    config = small(
         scenario="tiny", total_timesteps=40_000, n_steps=128, batch_size=256,
         map_view="3d", checkpoint_every=20_000, run_dir=str(tmp_path), env_version="v0",
         reward="anytime",
@@ -187,7 +222,7 @@ def test_ppo_learns_on_tiny_and_beats_random(tmp_path):
 
 @pytest.mark.slow
 def test_action_scoring_ppo_learns_fast_on_tiny(tmp_path):
-    config = TrainConfig(
+    config = small(
         scenario="tiny", total_timesteps=8_000, n_steps=128, batch_size=256, map_view="2d",
         action_features=True, run_dir=str(tmp_path), env_version="v0", reward="anytime",
     )  # fmt: skip
@@ -217,7 +252,7 @@ def test_action_scoring_ppo_learns_fast_on_tiny(tmp_path):
 
 
 def test_policy_refuses_a_model_of_other_spaces(tmp_path):
-    config = TrainConfig(
+    config = small(
         scenario="tiny", total_timesteps=256, n_steps=32, batch_size=64, map_view="2d",
         run_dir=str(tmp_path), env_version="v0", reward="anytime",
     )  # fmt: skip
@@ -260,7 +295,7 @@ def test_action_scoring_ppo_learns_on_v1(tmp_path):
     """The default env version: one SB3 slot per copy (DecisionVecEnv), reward "expected"."""
     from cosearch.envs import object_search_v1
 
-    config = TrainConfig(
+    config = small(
         scenario="tiny", total_timesteps=8_000, n_steps=128, batch_size=256, map_view="2d",
         action_features=True, run_dir=str(tmp_path),
     )  # fmt: skip
@@ -288,7 +323,7 @@ def test_action_scoring_ppo_learns_on_v1(tmp_path):
 def test_a_scenario_override_trains_and_loads_with_its_run(tmp_path):
     """``override`` changes the team size; the run's config keeps it, so loading the model
     rebuilds the same spaces (a loader that ignored it would refuse the weights)."""
-    config = TrainConfig(
+    config = small(
         scenario="tiny", override="{agents: {count: 3, starts: random}}", total_timesteps=64,
         n_steps=32, batch_size=32, map_view="2d", run_dir=str(tmp_path), n_copies=1,
     )  # fmt: skip

@@ -1,27 +1,7 @@
-# Default PPO run on office (fields of cosearch.agents.ppo.TrainConfig; flags override).
+# The default PPO run on office: every field of TrainConfig (agents/train_config.py, the one
+# place the defaults are written; `python train.py --help` lists them) at its default.
 # Action scoring: the policy scores every action from its action_features row (the env
 # option) with weights set by a CNN over the maps. object_search_v1: one SB3 slot per env
-# copy holds the agent due to decide (make run's 40,960 steps: 226 s here, 181 steps/s).
-scenario: office
-env_version: v1
-algo: maskable_ppo
-total_timesteps: 500000
-seed: 0
-n_copies: 8
-map_view: 2d
-action_encoding: discrete
-reward: expected
-action_features: true
-n_steps: 256
-batch_size: 512
-n_epochs: 4
-learning_rate: 0.0005
-gamma: 0.995
-gae_lambda: 0.95
-clip_range: 0.2
-ent_coef: 0.01
-features_dim: 64
-cnn_channels: [8, 16]
-checkpoint_every: 50000
-run_dir: runs
-threads: 1
+# copy holds the agent due to decide. A config file sets only what differs from the
+# defaults (office_procgen_ppo.yaml); flags override both.
+{}

@@ -25,7 +25,9 @@ from cosearch._checks import as_index
 from cosearch.region import Region
 from cosearch.sensing import StandardDetection, camera_basis, zoom_transform_tan
 
-__all__ = ["DetectionModel", "LookTable", "Recognizer", "visible_cells"]
+__all__ = ["CACHE_BYTES", "DetectionModel", "LookTable", "Recognizer", "visible_cells"]
+
+CACHE_BYTES = 512 * 2**20  # the look tables kept in memory per model, by default
 
 
 @dataclass(frozen=True)
@@ -188,7 +190,7 @@ class DetectionModel:
         zooms: tuple[tuple[float, float], ...],
         reference_zoom: tuple[float, float],
         recognizers: tuple[Recognizer, ...],
-        cache_bytes: int = 512 * 2**20,
+        cache_bytes: int = CACHE_BYTES,
         support: np.ndarray | None = None,
     ) -> None:
         self.region = region

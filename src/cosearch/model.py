@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cosearch.cost import CostModel
-from cosearch.detection import DetectionModel, Recognizer
+from cosearch.detection import CACHE_BYTES, DetectionModel, Recognizer
 from cosearch.distributions import (
     make_prior,
     misleading_weights,
@@ -34,7 +34,7 @@ class Episode:
 class SearchModel:
     """The domain model of a scenario: everything the env and the policies share."""
 
-    def __init__(self, scenario: Scenario, cache_bytes: int = 512 * 2**20) -> None:
+    def __init__(self, scenario: Scenario, cache_bytes: int = CACHE_BYTES) -> None:
         if scenario.layouts is not None:
             raise ValueError(
                 f"scenario {scenario.name!r} is a layout family: build it with "
