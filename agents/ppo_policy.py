@@ -13,6 +13,8 @@ import numpy as np
 from .base import Policy
 from .train_config import TrainConfig, env_kwargs
 
+# what a run config that lacks these fields was trained with (every run writes all its fields)
+LEGACY_RUN_FIELDS = {"env_version": "v0", "action_features": False}
 MAX_MEMBER_BYTES = 256 * 2**20  # a model zip member larger than this is refused unread
 
 
@@ -95,11 +97,13 @@ def resolve_model(path: str | Path) -> Path:
 def run_config(path: str | Path) -> TrainConfig | None:
     """The TrainConfig of a saved model's run (its config.yaml), or None if it has none.
 
-    Runs saved before ``env_version`` existed were trained on object_search_v0."""
+    A field missing from an older run's file takes the value that run was trained with:
+    runs saved before ``env_version`` existed were trained on object_search_v0, and before
+    ``action_features`` existed (or became the default) without the rows."""
     path = Path(path)
     for cfg in (path.parent / "config.yaml", path.parent.parent / "config.yaml"):
         if cfg.is_file():
-            return TrainConfig.load(cfg, defaults={"env_version": "v0"})
+            return TrainConfig.load(cfg, defaults=LEGACY_RUN_FIELDS)
     return None
 
 

@@ -82,6 +82,17 @@ def test_the_defaults_are_written_once():
     assert {"greedy", "paper", "greedy_tuned", "paper_tuned"} <= set(heuristics)
 
 
+def test_an_old_run_config_loads_as_it_was_trained(tmp_path):
+    """A run config.yaml written before env_version and action_features existed keeps its
+    meaning (v0, no action rows) although the defaults are now v1 with the rows."""
+    from cosearch.agents.ppo_policy import run_config
+
+    (tmp_path / "config.yaml").write_text("scenario: tiny\nreward: anytime\n")
+    config = run_config(tmp_path / "model.zip")
+    assert (config.env_version, config.action_features) == ("v0", False)
+    assert (TrainConfig().env_version, TrainConfig().action_features) == ("v1", True)
+
+
 def test_model_file_errors_are_one_line(tmp_path):
     with pytest.raises(ValueError, match="does not exist"):
         load_model(tmp_path / "none.zip")
