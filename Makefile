@@ -37,13 +37,14 @@ run: setup
 		--policies random,sweep,greedy,independent,paper,central,ppo:runs/make_run/model.zip \
 		--baseline random,paper
 
+# Each script's output is also kept in docs/bench/<script>.txt (docs/performance.md).
 bench: setup
-	$(PY) benchmarks/bench_core.py
 	$(PY) -m pip install -q mpe2 "pettingzoo[sisl]"
-	$(PY) benchmarks/bench_env.py
-	$(PY) benchmarks/cold_start.py
-	$(PY) benchmarks/v1_invariants.py
-	$(PY) benchmarks/workers.py
+	$(PY) benchmarks/record.py benchmarks/bench_core.py
+	$(PY) benchmarks/record.py benchmarks/bench_env.py
+	$(PY) benchmarks/record.py benchmarks/cold_start.py
+	$(PY) benchmarks/record.py benchmarks/v1_invariants.py
+	$(PY) benchmarks/record.py benchmarks/workers.py
 
 # The scenario mutation fuzz of the suite with more cases (the suite runs 300).
 FUZZ_EXAMPLES ?= 20000
@@ -56,7 +57,7 @@ SOAK_STEPS ?= 1000000
 soak: setup
 	$(PY) benchmarks/soak.py --steps $(SOAK_STEPS) --env both
 
-# The README's evaluation tables: every command rerun into docs/results/, then rendered.
+# docs/results.md's tables: every command rerun into docs/results/, then rendered.
 results: setup
 	$(PY) benchmarks/results.py run
 

@@ -3,8 +3,9 @@ in the same run.
 
 Prints figures (not a timed test). Every env is driven the same way: actions are sampled
 outside the clock (with the action mask where the env gives one) and only ``reset`` and
-``step`` are timed. References: MPE simple_spread_v3 (mpe2, 3 agents) and SISL pursuit_v5;
-they are skipped with a note if not installed (``pip install mpe2 "pettingzoo[sisl]"``).
+``step`` are timed. References: MPE simple_spread_v3 (mpe2, 3 agents) and SISL pursuit (v6;
+v5 before pettingzoo 1.28); they are skipped with a note if not installed (``pip install
+mpe2 "pettingzoo[sisl]"``).
 Run: ``python benchmarks/bench_env.py [--steps N]``.
 """
 
@@ -161,17 +162,17 @@ def replay_breakdown(env, steps: int, seed: int = 1) -> dict[str, float]:
     beliefs = [b.copy() for b in s.beliefs]
     t = time.perf_counter()
     for (i, _, _), a in zip(ops, args, strict=True):
-        beliefs[i].update(*a)
+        beliefs[i]._update(*a)  # the simulation's path: table rows, checked at build
     out["bayes"] = time.perf_counter() - t
     t = time.perf_counter()
     for (i, _, _), ev in zip(ops, evs, strict=True):
-        s.exam.receive(i, ev)  # also counts the redundant cells
+        s.exam._receive(i, ev)  # also counts the redundant cells
     out["broadcast"] = time.perf_counter() - t
     team, area = s.team.copy(), s.team.copy()
     t = time.perf_counter()
     for a in args:
-        team.update(*a)
-        area.update(*a)
+        team._update(*a)
+        area._update(*a)
     out["team belief"] = time.perf_counter() - t
     return {k: v / len(ops) for k, v in out.items()}
 
@@ -184,12 +185,14 @@ def references(steps: int) -> dict[str, float]:
         out["simple_spread_v3"] = drive(simple_spread_v3.parallel_env(), steps)
     except ImportError:
         print("  (mpe2 not installed: pip install mpe2)")
-    try:
-        from pettingzoo.sisl import pursuit_v5
+    try:  # pettingzoo >= 1.28 renames it pursuit_v6 (v5 raises DeprecatedEnv, an ImportError)
+        from pettingzoo import sisl
 
-        out["pursuit_v5"] = drive(pursuit_v5.parallel_env(), max(200, steps // 10))
+        name = "pursuit_v6" if hasattr(sisl, "pursuit_v6") else "pursuit_v5"
+        pursuit = getattr(sisl, name)
+        out[name] = drive(pursuit.parallel_env(), max(200, steps // 10))
     except ImportError:
-        print('  (pursuit_v5 needs pip install "pettingzoo[sisl]")')
+        print('  (pursuit needs pip install "pettingzoo[sisl]")')
     return out
 
 

@@ -1,11 +1,12 @@
-"""The README's result tables, generated from the data of the commands that produce them.
+"""The result tables of docs/results.md, generated from the data of the commands that
+produce them.
 
 ``python benchmarks/results.py run`` (``make results``) runs every experiment below with
 evaluate.py, writing its data to ``docs/results/<name>/`` (``results.json`` / ``results.csv``
 / ``detection_curves.png``, or ``sweep.csv`` / ``sweep.png``, and ``command.json`` with the
-command and its wall time), then renders the tables into the README. ``render`` only
-rewrites the README from the data; ``check`` (tests/test_results.py) fails when a README
-table is not the rendering of its data. Each README table sits between
+command and its wall time), then renders the tables into docs/results.md. ``render`` only
+rewrites the page from the data; ``check`` (tests/test_results.py) fails when a table
+is not the rendering of its data. Each table sits between
 ``<!-- results NAME -->`` and ``<!-- /results -->``, below the command that produced it.
 
 The PPO tables train their models first (``train.py``, into ``runs/``, two at a time; the
@@ -30,7 +31,7 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "docs" / "results"
-README = ROOT / "README.md"
+PAGE = ROOT / "docs" / "results.md"
 TEST_LAYOUTS = ["--scenario", "office_procgen", "--override", "{layouts: {split: test}}"]
 PPO = "ppo:pretrained/office_procgen_ppo"
 
@@ -488,13 +489,13 @@ def _across_seeds(table: Table, run_name: str) -> str:
 BLOCK = re.compile(r"(<!-- results (\S+) -->\n)(.*?)(<!-- /results -->)", re.S)
 
 
-def rendered_readme(text: str) -> str:
+def rendered_page(text: str) -> str:
     """``text`` with every results block replaced by its rendering."""
     tables = {t.name: t for t in TABLES}
 
     def replace(m: re.Match) -> str:
         if m.group(2) not in tables:
-            raise KeyError(f"README block {m.group(2)!r} has no table in benchmarks/results.py")
+            raise KeyError(f"results block {m.group(2)!r} has no table in benchmarks/results.py")
         return m.group(1) + render(tables[m.group(2)]) + "\n" + m.group(4)
 
     return BLOCK.sub(replace, text)
@@ -570,15 +571,15 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.action == "run":
         run_all({n for n in args.only.split(",") if n} or None, args.reuse)
-    text = README.read_text()
-    new = rendered_readme(text)
+    text = PAGE.read_text()
+    new = rendered_page(text)
     if args.action == "check":
         if new != text:
-            print("README tables differ from their data: python benchmarks/results.py render")
+            print("docs/results.md's tables differ from their data: run its render action")
             return 1
         return 0
-    README.write_text(new)
-    print(f"rendered {len(BLOCK.findall(new))} tables into {README.name}")
+    PAGE.write_text(new)
+    print(f"rendered {len(BLOCK.findall(new))} tables into {PAGE.relative_to(ROOT)}")
     return 0
 
 

@@ -1,4 +1,4 @@
-"""The README's generated tables are the rendering of the committed data of their commands
+"""The generated tables of docs/results.md are the rendering of the committed data of their commands
 (benchmarks/results.py; `make results` reruns the commands)."""
 
 import importlib.util
@@ -15,17 +15,17 @@ sys.modules["results"] = results  # dataclasses look their module up there
 spec.loader.exec_module(results)
 
 
-def test_readme_tables_are_the_rendering_of_their_data():
-    text = results.README.read_text()
+def test_the_tables_are_the_rendering_of_their_data():
+    text = results.PAGE.read_text()
     names = [m.group(2) for m in results.BLOCK.finditer(text)]
     assert sorted(names) == sorted(t.name for t in results.TABLES)  # every table, once
-    assert results.rendered_readme(text) == text, "run: python benchmarks/results.py render"
+    assert results.rendered_page(text) == text, "run: python benchmarks/results.py render"
 
 
 def test_a_table_edited_by_hand_is_caught():
-    text = results.README.read_text()
+    text = results.PAGE.read_text()
     edited = text.replace("| greedy_tuned | 0.", "| greedy_tuned | 9.", 1)
-    assert edited != text and results.rendered_readme(edited) != edited
+    assert edited != text and results.rendered_page(edited) != edited
 
 
 @pytest.mark.parametrize("run", [r for t in results.TABLES for r in t.runs], ids=lambda r: r.name)
@@ -52,3 +52,35 @@ def test_a_scripts_data_came_from_the_stated_command(script):
     meta = json.loads((path / "command.json").read_text())
     assert meta["command"] == script.command() and meta["seconds"] > 0
     assert json.loads((path / f"{script.name}.json").read_text())  # the data it wrote
+
+
+def _record():
+    spec = importlib.util.spec_from_file_location("record", ROOT / "benchmarks" / "record.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_record_keeps_a_scripts_output_headed_by_its_command(tmp_path):
+    script = tmp_path / "figures.py"
+    script.write_text("print('1.5 steps/s')\n")
+    assert _record().main([str(script), "--x"], out=tmp_path / "bench") == 0
+    text = (tmp_path / "bench" / "figures.txt").read_text()
+    assert text.startswith(f"$ python {script.as_posix()} --x   # ") and text.endswith(
+        "1.5 steps/s\n"
+    )
+    script.write_text("raise SystemExit(3)\n")
+    assert _record().main([str(script)], out=tmp_path / "bench") == 3
+    assert (tmp_path / "bench" / "figures.txt").read_text() == text  # a failed run keeps it
+
+
+def test_the_bench_outputs_are_those_make_bench_records():
+    import re
+
+    scripts = re.findall(
+        r"benchmarks/record\.py (benchmarks/\w+\.py)", (ROOT / "Makefile").read_text()
+    )
+    assert len(scripts) >= 5
+    for s in scripts:
+        text = (ROOT / "docs" / "bench" / f"{Path(s).stem}.txt").read_text()
+        assert text.startswith(f"$ python {s}   # "), s
