@@ -9,6 +9,7 @@ import sys
 import time
 from dataclasses import asdict
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import yaml
@@ -90,6 +91,53 @@ def save_atomic(model, path: Path) -> None:
     write_atomic(path, buffer.getvalue())
 
 
+class TimeSplit:
+    """Where a training run's wall time goes: stepping the env copies (simulation,
+    observations, action features, auto-resets), the rest of the rollouts (the policy's
+    forward pass, the buffer), and everything else, which is the updates (minibatch
+    forward, backward, optimizer) and the run's set-up."""
+
+    def __init__(self) -> None:
+        self.env = self.rollouts = 0.0
+        self._start = 0.0
+
+    def time_env(self, venv: Any) -> None:
+        """Count the time of ``venv``'s step_async and step_wait (SB3 calls them through
+        ``step``, which looks them up on the instance)."""
+        for name in ("step_async", "step_wait"):
+            method = getattr(venv, name)
+
+            def timed(*args: Any, _method: Any = method) -> Any:
+                t = time.perf_counter()
+                try:
+                    return _method(*args)
+                finally:
+                    self.env += time.perf_counter() - t
+
+            setattr(venv, name, timed)
+
+    def rollout_start(self) -> None:
+        self._start = time.perf_counter()
+
+    def rollout_end(self) -> None:
+        self.rollouts += time.perf_counter() - self._start
+
+    def parts(self, wall: float) -> dict[str, float]:
+        """Seconds of each part of a run of ``wall`` seconds."""
+        forward = max(0.0, self.rollouts - self.env)
+        return {
+            "env": self.env,
+            "policy forward and buffer": forward,
+            "updates": max(0.0, wall - self.env - forward),
+        }
+
+    def summary(self, wall: float) -> str:
+        return "time split: " + ", ".join(
+            f"{name} {sec:.1f} s ({100 * sec / wall:.0f} %)"
+            for name, sec in self.parts(wall).items()
+        )
+
+
 def train(config: TrainConfig, log=print) -> Path:
     """Train; returns the run directory holding config.yaml, tb/, checkpoints/, model.zip.
 
@@ -136,6 +184,8 @@ def train(config: TrainConfig, log=print) -> Path:
         log(f"look tables of {len(model_data)} layouts ready in {model_data.build_tables():.0f} s")
     stop: list[int] = []
     every = max(1, config.checkpoint_every // venv.num_envs)
+    split = TimeSplit()
+    split.time_env(venv)
 
     class Progress(BaseCallback):
         """Progress on the terminal, time to detection into TensorBoard, atomic
@@ -146,6 +196,12 @@ def train(config: TrainConfig, log=print) -> Path:
             self.start_steps = self.num_timesteps
             self.last = -1
             self.times: list[float] = []
+
+        def _on_rollout_start(self) -> None:
+            split.rollout_start()
+
+        def _on_rollout_end(self) -> None:
+            split.rollout_end()
 
         def _on_step(self) -> bool:
             for info, done in zip(self.locals["infos"], self.locals["dones"], strict=True):
@@ -199,7 +255,8 @@ def train(config: TrainConfig, log=print) -> Path:
     log(
         f"trained {steps} agent-steps in {wall:.0f} s: {steps / wall:.0f} agent-steps/s, "
         f"{steps / wall / per_step:.0f} env-steps/s ({model_data.m} agents, "
-        f"{config.n_copies} env copies, {config.env_version}); run directory {run}"
+        f"{config.n_copies} env copies, {config.env_version}); {split.summary(wall)}; "
+        f"run directory {run}"
     )
     return run
 

@@ -1,5 +1,6 @@
 """train.py: the config, PPO on tiny, resuming, model files, and the fusion weights."""
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -91,6 +92,31 @@ def test_an_old_run_config_loads_as_it_was_trained(tmp_path):
     config = run_config(tmp_path / "model.zip")
     assert (config.env_version, config.action_features) == ("v0", False)
     assert (TrainConfig().env_version, TrainConfig().action_features) == ("v1", True)
+
+
+def test_train_prints_where_its_time_went(tmp_path):
+    """The closing line splits the wall time into env steps, the rest of the rollouts and
+    the updates; the env share is what the wrapped step_async/step_wait took."""
+    from cosearch.agents.ppo import TimeSplit
+
+    split = TimeSplit()
+    split.env, split.rollouts = 2.0, 5.0
+    assert split.parts(10.0) == {"env": 2.0, "policy forward and buffer": 3.0, "updates": 5.0}
+    lines = []
+    config = small(
+        scenario="tiny", total_timesteps=256, n_steps=32, batch_size=64, n_copies=2,
+        run_dir=str(tmp_path),
+    )  # fmt: skip
+    train(config, log=lines.append)
+    last = lines[-1]
+    m = re.search(
+        r"in (\d+) s: .* time split: env ([\d.]+) s \((\d+) %\), policy forward and "
+        r"buffer ([\d.]+) s \((\d+) %\), updates ([\d.]+) s \((\d+) %\)",
+        last,
+    )
+    assert m, last
+    shares = [int(m.group(k)) for k in (3, 5, 7)]
+    assert 97 <= sum(shares) <= 103 and shares[0] > 0 and shares[2] > 0, last
 
 
 def test_model_file_errors_are_one_line(tmp_path):
