@@ -77,7 +77,10 @@ def test_evaluate_errors(files, capsys, args, message):
         (["--config", "{d}/inf.yaml"], "learning_rate=inf"),
         (["--learning_rate", "inf"], "learning_rate=inf"),
         (["--gamma", "nan"], "gamma=nan"),
-        (["--config", "{d}/boolint.yaml"], "n_copies in {d}/boolint.yaml must be int, got True"),
+        (
+            ["--config", "{d}/boolint.yaml"],
+            "n_copies in {d}/boolint.yaml must be an integer, got True",
+        ),
         (["--config", "{d}/list.yaml"], "training config {d}/list.yaml must hold a mapping"),
         (["--config", "{d}/binary"], "training config {d}/binary is not UTF-8 text"),
         (["--config", "{d}/adir"], "cannot read training config {d}/adir"),
@@ -99,23 +102,24 @@ def test_config_values_are_finite_and_typed():
     assert not isinstance(info.value, ScenarioError)
     with pytest.raises(ConfigError, match="learning_rate=inf"):
         TrainConfig(learning_rate=float("inf"))
-    with pytest.raises(ConfigError, match="n_epochs in config must be int, got True"):
+    with pytest.raises(ConfigError, match="n_epochs in config must be an integer, got True"):
         TrainConfig.from_mapping({"n_epochs": True})
-    with pytest.raises(ConfigError, match="ent_coef in config must be float, got False"):
+    with pytest.raises(ConfigError, match="ent_coef in config must be a number, got False"):
         TrainConfig.from_mapping({"ent_coef": False})
-    for bad in (float("nan"), float("inf"), -1.0, True):
-        with pytest.raises(ValueError, match="must be a finite number >= 0"):
+    for bad, why in ((float("nan"), "finite"), (float("inf"), "finite"), (-1.0, ">= 0.0"),
+                     (True, "a number")):  # fmt: skip
+        with pytest.raises(ValueError, match=f"w2 must be {why}, got"):
             PaperParams(w2=bad)
-        with pytest.raises(ValueError, match="must be a finite number >= 0"):
+        with pytest.raises(ValueError, match=f"move_fraction must be {why}, got"):
             GreedyParams(move_fraction=bad)
 
 
 def test_heuristic_config_files_are_checked(tmp_path):
     path = tmp_path / "h.yaml"
     for text, match in (
-        ("paper: {w2: .nan}\n", r"paper\.w2 must be a finite number >= 0, got nan"),
-        ("paper: {w1: .inf}\n", r"paper\.w1 must be a finite number >= 0, got inf"),
-        ("paper: {delta: 1.5}\n", r"paper\.delta must lie in \[0, 1\]"),
+        ("paper: {w2: .nan}\n", r"paper\.w2 must be finite, got nan"),
+        ("paper: {w1: .inf}\n", r"paper\.w1 must be finite, got inf"),
+        ("paper: {delta: 1.5}\n", r"paper\.delta must be <= 1\.0, got 1\.5"),
         ("paper: [1]\n", r"paper in heuristics config .* must be a mapping"),
         ("paper: {w9: 1}\n", r"unknown key paper\.w9"),
         ("greedy: {}\n", r"has no section 'paper'"),

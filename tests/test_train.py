@@ -50,7 +50,7 @@ def test_config_validates_and_documents_every_field(tmp_path):
         TrainConfig(gamma=1.5)
     with pytest.raises(ConfigError, match="algo"):
         TrainConfig(algo="dqn")
-    with pytest.raises(ConfigError, match="n_steps in x must be int, got 'many'"):
+    with pytest.raises(ConfigError, match="n_steps in x must be an integer, got 'many'"):
         TrainConfig.from_mapping({"n_steps": "many"}, "x")
     path = tmp_path / "c.yaml"
     path.write_text("scenario: tiny\ncnn_channels: [8]\n")

@@ -1,24 +1,30 @@
 """Scenario descriptions: frozen, validated dataclasses loaded from YAML.
 
-Every key is checked: an unknown key, a wrong type or an out-of-range value raises
-``ScenarioError`` naming the key path (``region.cell_size``) and the value. Angles in the
+Every key is checked by the one config loader (:mod:`cosearch.config`: :func:`build` for the
+sections its dataclasses describe, ``robot``, ``communication`` and each prior, and a
+:class:`~cosearch.config.Section` for the rest): an unknown key, a wrong type or an
+out-of-range value raises ``ScenarioError`` naming the key path (``region.cell_size``) and
+the value. Angles in the
 files are in degrees (keys end in ``_deg``); the dataclasses hold radians.
 """
 
 from __future__ import annotations
 
 import copy
+import functools
 import math
-import reprlib
 from collections.abc import Mapping
 from dataclasses import dataclass
+from dataclasses import field as _field
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from cosearch.config import ConfigError
+from cosearch.config import ConfigError, Section, between, build, check_fields, number, vector
+from cosearch.config import key_text as _key_text
+from cosearch.config import preview as _preview
 
 __all__ = [
     "LIMITS",
@@ -78,122 +84,15 @@ class Limits:
 
 LIMITS = Limits()
 
-_REPR = reprlib.Repr()
-_REPR.maxlevel, _REPR.maxstring, _REPR.maxother, _REPR.maxlong = 2, 40, 40, 40
-_REPR.maxlist = _REPR.maxtuple = _REPR.maxdict = _REPR.maxset = 4
+
+class _Section(Section):
+    """A scenario section: its mistakes are ScenarioErrors."""
+
+    error = ScenarioError
 
 
-def _preview(value: object, width: int = 120) -> str:
-    """A bounded repr: an error message never formats a huge or deeply shared value."""
-    try:
-        text = _REPR.repr(value)
-    except (ValueError, RecursionError):  # e.g. an int past Python's str digit limit
-        text = f"<{type(value).__name__}>"
-    return text if len(text) <= width else text[: width - 3] + "..."
-
-
-def _key_text(key: object) -> str:
-    """A mapping key as a message shows it: a string as is, anything else by its repr."""
-    return key[:60] if isinstance(key, str) else _preview(key, 60)
-
-
-class _Section:
-    """Reads one mapping of a scenario, recording which keys were used."""
-
-    def __init__(self, data: object, path: str) -> None:
-        if not isinstance(data, Mapping):
-            raise ScenarioError(f"{path or 'scenario'} must be a mapping, got {_preview(data)}")
-        self.data = dict(data)
-        self.path = path
-        self.used: set[str] = set()
-
-    def key(self, name: str) -> str:
-        return f"{self.path}.{name}" if self.path else name
-
-    def get(self, name: str, default: Any = ...) -> Any:
-        self.used.add(name)
-        if name not in self.data:
-            if default is ...:
-                raise ScenarioError(f"missing key {self.key(name)}")
-            return default
-        return self.data[name]
-
-    def number(
-        self,
-        name: str,
-        default: Any = ...,
-        *,
-        lo: float | None = None,
-        hi: float | None = None,
-        lo_open: bool = False,
-        hi_open: bool = False,
-    ) -> float:
-        return _number(self.get(name, default), self.key(name), lo, hi, lo_open, hi_open)
-
-    def integer(
-        self, name: str, default: Any = ..., *, lo: int | None = None, hi: int | None = None
-    ) -> int:
-        value = self.get(name, default)
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ScenarioError(f"{self.key(name)} must be an integer, got {_preview(value)}")
-        if lo is not None and value < lo:
-            raise ScenarioError(f"{self.key(name)} must be >= {lo}, got {_preview(value)}")
-        if hi is not None and value > hi:
-            raise ScenarioError(f"{self.key(name)} must be <= {hi}, got {_preview(value)}")
-        return value
-
-    def vector(self, name: str, size: int, default: Any = ..., **limits: Any) -> tuple[Any, ...]:
-        return _vector(self.get(name, default), self.key(name), size, **limits)
-
-    def items(self, name: str, default: Any = ..., *, most: int | None = None) -> list[Any]:
-        value = self.get(name, default)
-        if not isinstance(value, list):
-            raise ScenarioError(f"{self.key(name)} must be a list, got {_preview(value)}")
-        if most is not None and len(value) > most:
-            raise ScenarioError(
-                f"{self.key(name)} may list at most {most} entries, got {len(value)}"
-            )
-        return value
-
-    def section(self, name: str, default: Any = ...) -> _Section:
-        return _Section(self.get(name, default), self.key(name))
-
-    def done(self) -> None:
-        unknown = sorted(set(self.data) - self.used, key=str)
-        if unknown:
-            raise ScenarioError(
-                f"unknown key {self.key(_key_text(unknown[0]))} (allowed here: {sorted(self.used)})"
-            )
-
-
-def _number(
-    value: Any,
-    key: str,
-    lo: float | None = None,
-    hi: float | None = None,
-    lo_open: bool = False,
-    hi_open: bool = False,
-) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ScenarioError(f"{key} must be a number, got {_preview(value)}")
-    try:
-        value = float(value)
-    except OverflowError:  # an int beyond the float range
-        value = math.inf
-    if not math.isfinite(value):
-        raise ScenarioError(f"{key} must be finite, got {_preview(value)}")
-    if lo is not None and (value < lo or (lo_open and value == lo)):
-        raise ScenarioError(f"{key} must be {'>' if lo_open else '>='} {lo}, got {_preview(value)}")
-    if hi is not None and (value > hi or (hi_open and value == hi)):
-        raise ScenarioError(f"{key} must be {'<' if hi_open else '<='} {hi}, got {_preview(value)}")
-    return value
-
-
-def _vector(value: Any, key: str, size: int, **limits: Any) -> tuple[Any, ...]:
-    """``size`` checked numbers (typed Any: callers hold fixed-size tuples)."""
-    if not isinstance(value, list | tuple) or len(value) != size:
-        raise ScenarioError(f"{key} must be a list of {size} numbers, got {_preview(value)}")
-    return tuple(_number(v, f"{key}[{i}]", **limits) for i, v in enumerate(value))
+_number = functools.partial(number, error=ScenarioError)
+_vector = functools.partial(vector, error=ScenarioError)
 
 
 def _angle_deg(value: Any, key: str, *, lo: float, hi: float) -> float:
@@ -239,10 +138,13 @@ class RegionSpec:
 class RobotSpec:
     """The ``robot`` section: camera height, clearance, speed (m/s), viewpoint spacing."""
 
-    camera_height: float
-    clearance: float
-    speed: float
-    viewpoint_spacing: float
+    camera_height: float = _field(metadata=between(lo=0.0, lo_open=True))
+    clearance: float = _field(metadata=between(lo=0.0))
+    speed: float = _field(metadata=between(lo=0.0, lo_open=True))
+    viewpoint_spacing: float = _field(metadata=between(lo=0.0, lo_open=True))
+
+    def __post_init__(self) -> None:
+        check_fields(self, lambda k: f"robot.{k}", ScenarioError)
 
 
 @dataclass(frozen=True)
@@ -287,8 +189,11 @@ class TargetSpec:
 class PriorSpec:
     """An agent's prior: the truth mixed with a misleading map, ``reliability`` in [0, 1]."""
 
-    reliability: float
-    p_out: float
+    reliability: float = _field(metadata=between(0.0, 1.0))
+    p_out: float = _field(metadata=between(0.0, 1.0, hi_open=True))
+
+    def __post_init__(self) -> None:
+        check_fields(self, error=ScenarioError)
 
 
 @dataclass(frozen=True)
@@ -312,9 +217,12 @@ class CommunicationSpec:
     The defaults are the paper's: instant, unlimited, lossless.
     """
 
-    delay: float = 0.0
-    range: float | None = None
-    loss: float = 0.0
+    delay: float = _field(default=0.0, metadata=between(lo=0.0))
+    range: float | None = _field(default=None, metadata=between(lo=0.0))
+    loss: float = _field(default=0.0, metadata=between(0.0, 1.0))
+
+    def __post_init__(self) -> None:
+        check_fields(self, lambda k: f"communication.{k}", ScenarioError)
 
 
 REPEAT_LOOKS = ("none", "independent")
@@ -368,13 +276,13 @@ class Scenario:
         if not isinstance(name, str):
             raise ScenarioError(f"name must be a string, got {_preview(name)}")
         region = _region(top.section("region"), limits)
-        robot = _robot(top.section("robot"))
+        robot = top.build("robot", RobotSpec)
         camera = _camera(top.section("camera"), limits)
         recognizers = _recognizers(top.items("recognizers", most=limits.looks))
         target = _target(top.section("target"))
         agents = _agents(top.section("agents"), limits)
         budget = top.number("budget", lo=0.0, lo_open=True)
-        communication = _communication(top.section("communication", {}))
+        communication = top.build("communication", CommunicationSpec, {})
         layouts = top.get("layouts", None)
         if layouts is not None:
             layouts = _layouts(_Section(layouts, "layouts"), region, agents, target, limits)
@@ -422,7 +330,7 @@ class Scenario:
         return Path(self.base_dir, rec.table) if rec.table else Path()
 
 
-def _region(s: _Section, limits: Limits) -> RegionSpec:
+def _region(s: Section, limits: Limits) -> RegionSpec:
     size = s.vector("size", 3, lo=0.0, lo_open=True)
     cell = s.number("cell_size", lo=0.0, lo_open=True)
     for i, axis in enumerate("xyz"):
@@ -476,18 +384,7 @@ def _region(s: _Section, limits: Limits) -> RegionSpec:
     return RegionSpec(size, cell, tuple(walls), tuple(furniture))
 
 
-def _robot(s: _Section) -> RobotSpec:
-    spec = RobotSpec(
-        camera_height=s.number("camera_height", lo=0.0, lo_open=True),
-        clearance=s.number("clearance", lo=0.0),
-        speed=s.number("speed", lo=0.0, lo_open=True),
-        viewpoint_spacing=s.number("viewpoint_spacing", lo=0.0, lo_open=True),
-    )
-    s.done()
-    return spec
-
-
-def _camera(s: _Section, limits: Limits) -> CameraSpec:
+def _camera(s: Section, limits: Limits) -> CameraSpec:
     def angles(name: str, lo: float, hi: float) -> tuple[float, ...]:
         values = s.items(name, most=limits.looks)
         if not values:
@@ -581,7 +478,7 @@ def _recognizers(items: list[Any]) -> tuple[RecognizerSpec, ...]:
     return tuple(out)
 
 
-def _target(s: _Section) -> TargetSpec:
+def _target(s: Section) -> TargetSpec:
     p_out = s.number("p_out", lo=0.0, hi=1.0, hi_open=True)
     weights = s.section("surface_weights")
     pairs = tuple((k, weights.number(k, lo=0.0)) for k in list(weights.data))
@@ -597,7 +494,7 @@ def _target(s: _Section) -> TargetSpec:
 
 
 def _layouts(
-    s: _Section, region: RegionSpec, agents: AgentsSpec, target: TargetSpec, limits: Limits
+    s: Section, region: RegionSpec, agents: AgentsSpec, target: TargetSpec, limits: Limits
 ) -> LayoutsSpec:
     split = s.get("split", "train")
     if split not in SPLITS:
@@ -631,18 +528,7 @@ def _layouts(
     return spec
 
 
-def _communication(s: _Section) -> CommunicationSpec:
-    reach = s.get("range", None)
-    spec = CommunicationSpec(
-        delay=s.number("delay", 0.0, lo=0.0),
-        range=None if reach is None else _number(reach, s.key("range"), 0.0),
-        loss=s.number("loss", 0.0, lo=0.0, hi=1.0),
-    )
-    s.done()
-    return spec
-
-
-def _agents(s: _Section, limits: Limits) -> AgentsSpec:
+def _agents(s: Section, limits: Limits) -> AgentsSpec:
     count = s.integer("count", lo=1, hi=limits.agents)
     raw = s.get("priors", {"reliability": 1.0, "p_out": 0.5})
     items = raw if isinstance(raw, list) else [raw] * count
@@ -650,14 +536,8 @@ def _agents(s: _Section, limits: Limits) -> AgentsSpec:
         raise ScenarioError(f"{s.key('priors')} must list {count} priors, got {len(items)}")
     priors = []
     for i, item in enumerate(items):
-        p = _Section(item, s.key(f"priors[{i}]"))
-        priors.append(
-            PriorSpec(
-                reliability=p.number("reliability", lo=0.0, hi=1.0),
-                p_out=p.number("p_out", lo=0.0, hi=1.0, hi_open=True),
-            )
-        )
-        p.done()
+        where = s.key(f"priors[{i}]")
+        priors.append(build(PriorSpec, item, (where + ".{}").format, error=ScenarioError))
     starts_raw = s.get("starts", "random")
     if starts_raw == "random":
         starts = None
