@@ -137,7 +137,7 @@ def run_episode(
         time_to_detection=float(s.found_time) if found else budget,
         score=1.0 - float(s.found_time) / budget if found else 0.0,
         expected=float(s.expected_score()),
-        p_detect=float(s.detection_probability),
+        p_detect=float(s.team_detection_probability),
         auc=float(s.area),
         true_auc=float(s.true_detection()[1]),
         redundant=redundant / ev if ev else 0.0,

@@ -155,10 +155,10 @@ def replay_breakdown(env, steps: int, seed: int = 1) -> dict[str, float]:
         k = int(cells.searchsorted(target))
         _ = k < cells.size and cells[k] == target
         table.update_args(look)
-        table.ev_cells(look)
+        table.effective_volume(look)
     out["sensing"] = time.perf_counter() - t
     args = [det.table(v).update_args(look) for _, v, look in ops]
-    evs = [det.table(v).ev_cells(look) for _, v, look in ops]
+    evs = [det.table(v).effective_volume(look) for _, v, look in ops]
     beliefs = [b.copy() for b in s.beliefs]
     t = time.perf_counter()
     for (i, _, _), a in zip(ops, args, strict=True):

@@ -45,7 +45,7 @@ def main() -> None:
             values = []
             for ep in range(args.episodes):
                 play_episode(env, policy, ep, {"target": env.model.n})
-                values.append(env.search.detection_probability)
+                values.append(env.search.team_detection_probability)
             v = np.array(values)
             print(
                 f"  {name:<12} P[F] {v.mean():.4f}  ratio {v.mean() / dp:.3f} "

@@ -85,7 +85,7 @@ def soak(scenario: str = "office", version: str = "v1", steps: int = 10_000, see
                 for key, value in info.items():
                     if isinstance(value, float) and math.isnan(value) and key != "found_time":
                         nans += 1
-            p = env.search.detection_probability
+            p = env.search.team_detection_probability
             if not 0.0 <= p <= 1.0 + 1e-12:
                 bad["P[F] outside [0, 1]"] += 1
             if p < last_p - 1e-12:

@@ -624,7 +624,7 @@ class ObjectSearchEnv(ParallelEnv):
         s = self.search
         info: dict[str, Any] = {
             "time": float(s.clocks[i]),
-            "p_detect": float(s.detection_probability),
+            "p_detect": float(s.team_detection_probability),
             "found_by": None if s.found_by is None else self.possible_agents[s.found_by],
             "found_time": s.found_time,
             "executed": bool(op.executed) if op is not None else False,
@@ -645,7 +645,7 @@ class ObjectSearchEnv(ParallelEnv):
         s, n, m = self.search, self.model.n, self.model.m
         out = np.empty(n + 2 + 7 * m, np.float32)
         np.multiply(s.team.probabilities(), 1.0, out=out[: n + 1], casting="same_kind")
-        out[n + 1] = s.detection_probability
+        out[n + 1] = s.team_detection_probability
         agents = out[n + 2 :].reshape(m, 7)
         for i in range(m):
             self._pose(agents[i], i)

@@ -324,7 +324,7 @@ class ObjectSearchV1Env(ObjectSearchEnv):
             "time": 0.0,
             "elapsed": 0.0,
             "due": False,
-            "p_detect": s.detection_probability,
+            "p_detect": s.team_detection_probability,
             "found_by": -1 if found_by is None else found_by,
             "found_time": -1.0 if found_time is None else found_time,
             "completed": completed,

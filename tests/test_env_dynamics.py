@@ -71,7 +71,7 @@ def test_invariants_during_random_rollouts(scenario):
                 # every executed operation broadcasts EV(f), except the one that found it
                 if a in infos and infos[a]["executed"] and infos[a]["found_by"] != a:
                     look = model.detection.look_index(*env.decode_action(actions[a])[1:])
-                    ev = model.detection.table(s.states[i].viewpoint).ev_cells(look)
+                    ev = model.detection.table(s.states[i].viewpoint).effective_volume(look)
                     expected[i, ev] += 1
             for i in range(model.m):
                 p = s.beliefs[i].probabilities()
@@ -80,7 +80,7 @@ def test_invariants_during_random_rollouts(scenario):
                 for j in mates:
                     np.testing.assert_array_equal(s.exam.of(i, j), expected[j])
                 np.testing.assert_array_equal(s.exam.others(i), expected[mates].sum(axis=0))
-            p_f = s.detection_probability
+            p_f = s.team_detection_probability
             assert p_f >= last_p - 1e-12
             last_p = p_f
             assert np.all(s.clocks <= s.budget + 1e-9)
@@ -370,8 +370,10 @@ def test_a_search_has_all_its_state_before_the_first_reset(kind):
     model = SearchModel(load_scenario("tiny"))
     search = (TeamSearch if kind == "lockstep" else EventSearch)(model)
     before = set(vars(search))
-    assert not search.live.any() and search.detection_probability == 0.0
+    assert not search.live.any() and search.team_detection_probability == 0.0
     assert getattr(search, "due", None) is None and search.episode is None
     search.reset(np.random.default_rng(0))
     assert set(vars(search)) == before
+    with pytest.warns(DeprecationWarning, match="team_detection_probability"):
+        assert search.detection_probability == search.team_detection_probability
     assert search.live.all() and search.episode is not None

@@ -200,7 +200,7 @@ def test_knowledge_is_exactly_the_delivered_messages(office_model):
             expected = np.zeros(office_model.n, dtype=np.int64)
             for j, vp, look, start, _ in ops:
                 if j != i and start + delay <= t:
-                    expected[office_model.detection.table(vp).ev_cells(look)] += 1
+                    expected[office_model.detection.table(vp).effective_volume(look)] += 1
             np.testing.assert_array_equal(search.exam.others(i), expected)
             checked += 1
             moves = np.flatnonzero(nb[search.states[i].viewpoint] >= 0)
@@ -571,7 +571,7 @@ def test_v0_certain_detections_never_crash(tmp_path):
                 assert np.isfinite(info["p_detect"]) and 0.0 <= info["p_detect"] <= 1.0
             assert np.isfinite(env.state()).all()
         found += env.search.found_by is not None
-        certain += env.search.detection_probability == 1.0
+        certain += env.search.team_detection_probability == 1.0
         # the anytime return is the normalised area under the P[F] curve
         assert ret == pytest.approx(env.search.area, abs=1e-12)
         assert 0.0 <= env.search.area <= 1.0

@@ -95,8 +95,10 @@ def test_ev_is_cells_above_fraction_of_peak(box_dict):
     tab = det.table(0)
     for look in range(det.n_looks):
         idx, val = tab.row(look)
-        np.testing.assert_array_equal(tab.ev_cells(look), idx[val >= 0.5 * 0.8])
+        np.testing.assert_array_equal(tab.effective_volume(look), idx[val >= 0.5 * 0.8])
         assert np.all(val > 0)
+    with pytest.warns(DeprecationWarning, match="effective_volume"):  # the README's old name
+        np.testing.assert_array_equal(tab.ev_cells(0), tab.effective_volume(0))
 
 
 def test_voxel_traversal_hand_cases():

@@ -83,8 +83,9 @@ for ep in range(3):
         acts = {a: int(rng.choice(np.flatnonzero(obs[a]["action_mask"]))) for a in env.agents}
         obs, rew, term, trunc, infos = env.step(acts)
     s = env.search
-    out.append([s.detection_probability, s.area, float(s.clocks.sum()), int(s.exam.total.sum()),
-                s.found_by, float(s.beliefs[0].probabilities()[:-1].max())])
+    top = float(s.beliefs[0].probabilities()[:-1].max())
+    out.append([s.team_detection_probability, s.area, float(s.clocks.sum()),
+                int(s.exam.total.sum()), s.found_by, top])
 print(json.dumps({"numba": _kernels.HAVE_NUMBA, "out": out}))
 """
 

@@ -175,7 +175,8 @@ def _dp_ratios(scenario: str) -> dict[str, float]:
     for name in ("random", "sweep", "greedy", "independent", "paper", "central"):
         policy = make_policy(name, env)
         values = [
-            play(env, policy, seed, target=env.model.n).detection_probability for seed in range(3)
+            play(env, policy, seed, target=env.model.n).team_detection_probability
+            for seed in range(3)
         ]
         assert max(values) <= dp + 1e-9, name
         ratios[name] = min(values) / dp

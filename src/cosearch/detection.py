@@ -13,6 +13,7 @@ from __future__ import annotations
 import functools
 import math
 import threading
+import warnings
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from typing import Any
@@ -170,10 +171,19 @@ class LookTable:
             (self.upd_vals, self.upd_cells, self.upd_indptr), shape=(self.b.shape[0], k)
         )
 
-    def ev_cells(self, look: int) -> np.ndarray:
+    def effective_volume(self, look: int) -> np.ndarray:
         """EV(f): cells with b at or above the recognizer's EV threshold."""
         a, z = self.ev.indptr[look], self.ev.indptr[look + 1]
         return self.ev_flat[a:z]
+
+    def ev_cells(self, look: int) -> np.ndarray:
+        """Deprecated name of :meth:`effective_volume` (``ev_cells`` in infos is a count)."""
+        warnings.warn(
+            "LookTable.ev_cells is LookTable.effective_volume; the old name will go",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return self.effective_volume(look)
 
 
 class DetectionModel:

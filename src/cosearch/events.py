@@ -253,7 +253,7 @@ class EventSearch(SearchBase):
             self.clocks[agent] = end
             self.busy[agent] = True
             table = self._det.table(vp)
-            ev = table.ev_cells(look)
+            ev = table.effective_volume(look)
             op = self._seq
             self._seq += 1
             if self._maps is not None:  # shared: the intention reaches every teammate now
@@ -361,7 +361,7 @@ class EventSearch(SearchBase):
         self._seq += 1
 
     @property
-    def detection_probability(self) -> float:
+    def team_detection_probability(self) -> float:
         """Team P[F] of the operations that completed, formula (4)."""
         return _probability(1.0 - (self.team.mass if self.found_by is None else self._found_mass))
 

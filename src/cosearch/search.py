@@ -12,6 +12,7 @@ global view takes every executed operation; it is never shown to an agent.
 from __future__ import annotations
 
 import heapq
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
@@ -142,9 +143,22 @@ class SearchBase:
         return self._ep.target
 
     @property
-    def detection_probability(self) -> float:
-        """Team P[F] of all executed operations, formula (4)."""
+    def team_detection_probability(self) -> float:
+        """Team P[F] of all executed operations, formula (4) (the probability that the
+        team found the target, on its common prior; P(f) of one action is
+        :meth:`Belief.detection_probability`)."""
         return _probability(1.0 - self.team.mass)
+
+    @property
+    def detection_probability(self) -> float:
+        """Deprecated name of :attr:`team_detection_probability`."""
+        warnings.warn(
+            "detection_probability of a search is team_detection_probability (P[F]); "
+            "the old name will go",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return self.team_detection_probability
 
     def valid_moves(self, agent: int) -> np.ndarray:
         """Which of the len(MOVES) moves are allowed from the agent's viewpoint (0 always)."""
@@ -260,7 +274,7 @@ class TeamSearch(SearchBase):
         self.broadcast_viewpoints = np.array([s.viewpoint for s in self.states], dtype=np.int64)
 
     @property
-    def detection_probability(self) -> float:
+    def team_detection_probability(self) -> float:
         """Team P[F] of all executed operations, formula (4)."""
         return 1.0 if self._certain else _probability(1.0 - self.team.mass)
 
@@ -303,7 +317,7 @@ class TeamSearch(SearchBase):
                 if k < cells.size and cells[k] == target:
                     hit = bool(rng.random() < b[k])
             idx, val, miss = table.update_args(look)  # the support: where beliefs have mass
-            ev = table.ev_cells(look)
+            ev = table.effective_volume(look)
             if not self._certain:
                 try:
                     team._update(idx, val, miss)
