@@ -151,7 +151,7 @@ class RandomPolicy(_ModelPolicy):
         nb = self.model.region.neighbours
         actions = {}
         for agent, obs in observation.items():
-            v = self.env.decode_observation(obs).state.viewpoint
+            v = self.env.observed_viewpoint(obs)
             moves = np.flatnonzero(nb[v] >= 0)
             move = int(self.rng.choice(moves))
             actions[agent] = self.tools.action(move, int(self.rng.integers(self.tools.n_looks)))

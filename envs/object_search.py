@@ -256,6 +256,9 @@ class ObjectSearchEnv(ParallelEnv):
         self._fusion_weights = fusion_weights
         self.search = self._make_search(fusion_weights)
         self._examined = ExaminedEncoding(self.model.m, self.model.n)  # float32 E / (1 + E)
+        # a layout family's layouts share the team, so the vector's layout is fixed
+        self._vector_layout = vector_slices(self.model.m, self.has_due)
+        self._vector_size = max(sl.stop for sl in self._vector_layout.values())
         m = self.model.m
         if render_agent is not None:
             render_agent = as_index(render_agent, m, "render_agent")
@@ -344,14 +347,14 @@ class ObjectSearchEnv(ParallelEnv):
 
     @property
     def vector_layout(self) -> dict[str, slice]:
-        """Where each named field lies in ``vector`` (:func:`vector_slices`)."""
-        return vector_slices(self.model.m, self.has_due)
+        """Where each named field lies in ``vector`` (:func:`vector_slices`; a copy)."""
+        return dict(self._vector_layout)
 
     @property
     def vector_size(self) -> int:
         """Length of the ``vector`` observation: the own pose, budget and c_out (8), then
         x, y of each of the m - 1 teammates (and v1's ``due``)."""
-        return len(VECTOR_FIELDS) + 2 * (self.model.m - 1) + int(self.has_due)
+        return self._vector_size
 
     # the encodings ``vector`` uses, for decoding it (the heuristics do)
     @property
@@ -374,7 +377,7 @@ class ObjectSearchEnv(ParallelEnv):
         """(Z,) float32: each zoom level / (Z - 1)."""
         return self._zoom_frac
 
-    def viewpoint_at(self, xy: np.ndarray) -> int:
+    def viewpoint_at(self, xy: Any) -> int:
         """The viewpoint whose (x / X, y / Y) ``vector`` writes as ``xy``."""
         key = (np.float32(xy[0]), np.float32(xy[1]))
         index = self._region.xy_index
@@ -382,19 +385,26 @@ class ObjectSearchEnv(ParallelEnv):
             raise ValueError(f"observation position {tuple(map(float, xy))} is not a viewpoint")
         return index[key]
 
+    def observed_viewpoint(self, obs: dict[str, np.ndarray]) -> int:
+        """The viewpoint of the agent whose observation this is (its ``vector``'s x, y),
+        without decoding the rest."""
+        layout = self._vector_layout
+        vec = obs["vector"]
+        return self.viewpoint_at((vec[layout["x"]][0], vec[layout["y"]][0]))
+
     def decode_observation(self, obs: dict[str, np.ndarray]) -> DecodedObservation:
         """One agent's observation back in the model's terms (the inverse of the encodings
         above; the ``"3d"`` map view only: ``"2d"`` sums the belief over z)."""
         if self.map_view != "3d":
             raise ValueError(f"decoding needs map_view='3d', this env has {self.map_view!r}")
         vec = np.asarray(obs["vector"], dtype=np.float64)
-        f = {name: vec[s] for name, s in self.vector_layout.items()}
+        f = {name: vec[s] for name, s in self._vector_layout.items()}
         pan_cs = np.concatenate([f["cos_pan"], f["sin_pan"]])
         belief = np.append(np.asarray(obs["belief"], dtype=np.float64).ravel(), f["p_out"])
         mask = obs.get("action_mask")
         return DecodedObservation(
             state=CameraState(
-                self.viewpoint_at(np.concatenate([f["x"], f["y"]])),
+                self.observed_viewpoint(obs),
                 int(np.argmin(np.abs(self._pan_cs - pan_cs).sum(axis=1))),
                 int(np.argmin(np.abs(self._tilt_norm - f["tilt"][0]))),
                 int(np.argmin(np.abs(self._zoom_frac - f["zoom"][0]))),

@@ -224,9 +224,7 @@ def build(
     }
     try:
         return cls(**values)
-    except ConfigError as exc:
-        raise error(str(exc)) from None
-    except (TypeError, ValueError) as exc:  # a cross-field check
+    except (TypeError, ValueError) as exc:  # a field's or a cross-field check (ConfigError too)
         raise error(str(exc)) from None
 
 
