@@ -16,8 +16,13 @@ class ExaminedEncoding:
     def __init__(self, m: int, n: int) -> None:
         self._fraction = np.zeros((m, n), dtype=np.float32)
 
-    def read(self, exam: ExaminationMaps | DeliveredExamination, agent: int) -> np.ndarray:
-        """The agent's examined map now (a new array)."""
+    def read(
+        self,
+        exam: ExaminationMaps | DeliveredExamination,
+        agent: int,
+        out: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """The agent's examined map now: a new array, or copied into ``out`` (n values)."""
         frac = self._fraction[agent]
         changes = exam.changes(agent)
         if changes is None:
@@ -27,7 +32,10 @@ class ExaminedEncoding:
             # E changes only where a teammate broadcast; repeated cells are harmless
             cells, e = changes[0], changes[1].astype(np.float32)
             frac[cells] = e / (e + np.float32(1.0))
-        return frac.copy()
+        if out is None:
+            return frac.copy()
+        np.copyto(out, frac.reshape(out.shape))
+        return out
 
     @staticmethod
     def decode(x: np.ndarray) -> np.ndarray:

@@ -582,14 +582,7 @@ class ObjectSearchEnv(ParallelEnv):
         return observations, rewards, terminations, truncations, infos
 
     def _observe(self, i: int) -> dict[str, np.ndarray]:
-        s = self.search
-        shape = self.model.region.shape
-        belief = s.beliefs[i].cell_probabilities(np.float32)
-        examined = self._examined.read(s.exam, i)
-        belief, examined = belief.reshape(shape), examined.reshape(shape)
-        if self.map_view == "2d":
-            belief = belief.sum(axis=0)
-            examined = examined.max(axis=0)
+        belief, examined = self._maps(i)
         obs = {
             "belief": belief,
             "examined": examined,
@@ -601,6 +594,21 @@ class ObjectSearchEnv(ParallelEnv):
         if self.action_features:
             obs["action_features"] = self._action_features(i)
         return obs
+
+    def _maps(
+        self, i: int, belief: np.ndarray | None = None, examined: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Agent i's belief and examined maps in the map view: new arrays, or written into
+        ``belief`` and ``examined`` (both given, of shape ``map_shape``: e.g. batch rows)."""
+        s = self.search
+        shape = self.model.region.shape
+        if self.map_view == "3d":
+            belief = s.beliefs[i].cell_probabilities(np.float32, out=belief)
+            examined = self._examined.read(s.exam, i, out=examined)
+            return belief.reshape(shape), examined.reshape(shape)
+        b3 = s.beliefs[i].cell_probabilities(np.float32).reshape(shape)
+        e3 = self._examined.read(s.exam, i).reshape(shape)
+        return b3.sum(axis=0, out=belief), e3.max(axis=0, out=examined)
 
     def _action_mask(self, i: int) -> np.ndarray:
         """The flat int8 mask of valid moves (every look) at the agent's viewpoint."""

@@ -9,7 +9,7 @@ from pettingzoo import AECEnv
 
 from cosearch.envs.object_search import ObjectSearchEnv
 from cosearch.envs.wrappers import wrap
-from cosearch.events import EventSearch
+from cosearch.events import EventSearch, Outcome
 
 REWARDS_V1 = ("expected", "sparse", "p_detect")
 
@@ -222,9 +222,9 @@ class ObjectSearchV1Env(ObjectSearchEnv):
             return {}, {}, {}, {}, {}
         if not isinstance(actions, dict):
             raise ValueError(f"actions must be a dict of agent -> action, got {actions!r}")
-        for agent in actions:
-            if agent not in self._index:
-                raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents}")
+        if not actions.keys() <= self._index.keys():  # one set test, not a loop per step
+            agent = next(a for a in actions if a not in self._index)
+            raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents}")
         s = self.search
         i = s.due
         name = self.possible_agents[i]
@@ -234,14 +234,7 @@ class ObjectSearchV1Env(ObjectSearchEnv):
         shown = self._obs[i].get("action_mask")  # the mask the decider was shown
         masked = shown is not None and not shown[move * self.model.detection.n_looks + look]
         out = s.decide(move, look, self.np_random)
-        if self.reward_mode == "expected":
-            reward = out.expected
-        elif self.reward_mode == "p_detect":
-            reward = out.delta_p
-        elif any(c.detected for c in out.completions):
-            reward = 1.0 - out.found_time / s.budget
-        else:
-            reward = 0.0
+        reward = self.decision_reward(out)
         found = s.found_by is not None
         agents = self.agents
         obs = self._obs
@@ -270,6 +263,16 @@ class ObjectSearchV1Env(ObjectSearchEnv):
         if self.render_mode == "human":
             self.render()
         return observations, rewards, terminations, truncations, infos
+
+    def decision_reward(self, out: Outcome) -> float:
+        """The team reward of one decision's outcome, in the env's reward mode."""
+        if self.reward_mode == "expected":
+            return out.expected
+        if self.reward_mode == "p_detect":
+            return out.delta_p
+        if out.found_time is not None and any(c.detected for c in out.completions):
+            return 1.0 - out.found_time / self.search.budget
+        return 0.0
 
     def _idle(self, last: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """The observation of an agent that does not decide now: its ``last`` one with

@@ -41,6 +41,9 @@ __all__ = ["Completion", "Decision", "EventSearch", "Outcome"]
 
 # event kinds, in their order at one instant
 _COMPLETE, _DELIVER, _DECIDE = 0, 1, 2
+# the records of the decision path, built positionally: a NamedTuple's own __new__ parses
+# its arguments in Python (~0.3 us a record, three records a decision)
+_record = tuple.__new__
 
 
 class Decision(NamedTuple):
@@ -246,7 +249,7 @@ class EventSearch(SearchBase):
         self._gain = self._gain_p = 0.0
         if not fits_budget(end, self.budget):
             self.live[agent] = False
-            decision = Decision(agent, vp, look, start, start, False, invalid, 0, 0)
+            decision = _record(Decision, (agent, vp, look, start, start, False, invalid, 0, 0))
         else:
             pan, tilt, zoom, _ = self._parts[look]
             self.states[agent] = CameraState(vp, pan, tilt, zoom)
@@ -268,10 +271,13 @@ class EventSearch(SearchBase):
                 self._send(agent, op, vp, look, ev, start)  # the intention
             event = (end, _COMPLETE, agent, op, (vp, look, start, ev, table))
             heapq.heappush(self._events, event)
-            decision = Decision(agent, vp, look, start, end, True, invalid, ev.size, redundant)
+            decision = _record(
+                Decision, (agent, vp, look, start, end, True, invalid, ev.size, redundant)
+            )
         self._next(rng)
-        return Outcome(
-            decision, self._completed, self._gain_p, self._gain, self.found_by, self.found_time
+        return _record(
+            Outcome,
+            (decision, self._completed, self._gain_p, self._gain, self.found_by, self.found_time),
         )
 
     def _next(self, rng: np.random.Generator) -> None:
@@ -349,7 +355,7 @@ class EventSearch(SearchBase):
             self.area += removed * late
             self.curve.append((end, 1.0 - mass + removed))
             self.log.append((end, idx, val))
-        self._completed.append(Completion(agent, vp, look, start, end, hit, repeat, q))
+        self._completed.append(_record(Completion, (agent, vp, look, start, end, hit, repeat, q)))
         if hit:
             return
         if self._shared:  # the failure message: nothing in it is news to anyone

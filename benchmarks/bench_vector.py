@@ -1,0 +1,106 @@
+"""The batched engine (ObjectSearchVectorEnv) beside the single object_search_v1 env, in the
+same run: decisions per second (one decision is one agent-step of v1) and memory per copy.
+
+Prints figures (not a timed test). Both are driven with uniform random valid actions drawn
+outside the clock; the single env as benchmarks/bench_env.py drives it, the vector env with
+one action per copy per step. Memory per copy: traced allocations (tracemalloc) of building
+and resetting B copies, divided by B, beside one single env's.
+Run: ``python benchmarks/bench_vector.py [--scenario office] [--copies 1 8 64] [--decisions N]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+import tracemalloc
+
+import numpy as np
+from bench_env import drive
+
+from cosearch import SearchModel, load_scenario
+from cosearch.envs import object_search_v1
+from cosearch.envs.vector import ObjectSearchVectorEnv
+
+
+def random_actions(masks: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """One uniform random allowed action per row of ``masks``."""
+    scores = rng.random(masks.shape) * masks
+    return scores.argmax(axis=1)
+
+
+def drive_vector(vec: ObjectSearchVectorEnv, decisions: int, seed: int = 0) -> float:
+    """Decisions per second over about ``decisions`` decisions (resets included)."""
+    rng = np.random.default_rng(seed)
+    steps = max(1, decisions // vec.num_envs)
+    t = time.perf_counter()
+    vec.reset(seed=seed)
+    clock = time.perf_counter() - t
+    for _ in range(steps):
+        actions = random_actions(vec.action_masks(), rng)
+        t = time.perf_counter()
+        vec.step(actions)
+        clock += time.perf_counter() - t
+    return steps * vec.num_envs / clock
+
+
+def traced_bytes(build) -> int:
+    """Bytes still allocated after ``build()`` (its result kept alive), by tracemalloc."""
+    tracemalloc.start()
+    before = tracemalloc.get_traced_memory()[0]
+    kept = build()
+    after = tracemalloc.get_traced_memory()[0]
+    tracemalloc.stop()
+    del kept
+    return after - before
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default="office")
+    parser.add_argument("--copies", type=int, nargs="+", default=[1, 8, 64])
+    parser.add_argument("--decisions", type=int, default=20000)
+    parser.add_argument("--copy", choices=("true", "false"), default="true")
+    args = parser.parse_args()
+    model = SearchModel(load_scenario(args.scenario))
+    single = object_search_v1.parallel_env(model)
+    vecs = {b: ObjectSearchVectorEnv(b, model, copy=args.copy == "true") for b in args.copies}
+    drive(single, 2000)  # warm: look tables loaded, kernels compiled
+    for vec in vecs.values():
+        drive_vector(vec, 2000)
+    best = dict.fromkeys(["single", *vecs], 0.0)
+    for _ in range(3):  # interleaved, best of 3: machine noise hits all alike
+        best["single"] = max(best["single"], drive(single, args.decisions))
+        for b, vec in vecs.items():
+            best[b] = max(best[b], drive_vector(vec, args.decisions))
+    print(f"{args.scenario}, object_search_v1, random valid actions, best of 3 interleaved runs")
+    print(f"  single env (parallel_env): {best['single']:9.0f} decisions/s")
+    for b in vecs:
+        print(
+            f"  vector env, B = {b:3d}:      {best[b]:9.0f} decisions/s "
+            f"({best[b] / best['single']:.2f}x the single env)"
+        )
+
+    def build_single():
+        env = object_search_v1.parallel_env(model)
+        env.reset(seed=0)
+        return env
+
+    def build_vector(b: int):
+        def build():
+            vec = ObjectSearchVectorEnv(b, model)
+            vec.reset(seed=0)
+            return vec
+
+        return build
+
+    b = max(args.copies)
+    one = traced_bytes(build_single)
+    per_copy = traced_bytes(build_vector(b)) / b
+    print(
+        f"  memory per copy (B = {b}, shared model and look tables): {per_copy / 2**20:.2f} MiB "
+        f"(a single env: {one / 2**20:.2f} MiB)"
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,229 @@
+"""B copies of object_search_v1 stepped together, observations written into preallocated
+arrays with a leading batch axis (:class:`ObjectSearchVectorEnv`)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from cosearch._checks import BOOLS, INTEGERS
+from cosearch.envs.object_search_async import ObjectSearchV1Env
+from cosearch.layouts import LayoutSet, search_models
+from cosearch.model import SearchModel
+from cosearch.scenario import load_scenario
+
+# the ObjectSearchV1Env arguments a copy takes (rendering is per env, not batched)
+ENV_OPTIONS = ("action_encoding", "map_view", "reward", "fusion_weights", "action_features")
+
+
+class ObjectSearchVectorEnv:
+    """``num_envs`` independent copies of object_search_v1, one slot per copy: the agent
+    due to decide in that copy (busy agents have nothing to decide, so they have no slot).
+
+    ``reset`` and ``step`` return numpy arrays with a leading axis of length ``num_envs``:
+    observations as a dict of the single env's fields (``single_observation_space``,
+    ``action_mask`` included), then rewards (float64), terminations, truncations (bool)
+    and infos (a dict of arrays). ``step(actions)`` takes one Discrete action per copy,
+    for its agent due; copy k's decision runs on copy k's own core and its own RNG, so copy
+    k's slot sees exactly what a single ``object_search_v1.parallel_env`` seeded like it
+    shows its deciding agent under the same actions (tested bit for bit).
+
+    Episodes reset automatically, in the same step: a copy whose team search ended (the
+    target found, or every agent out of budget) reports ``terminations[k] = True`` with the
+    last observation of its slot in ``infos["final_observation"][k]`` (the decider's, with
+    ``due`` = 0) and its episode's return and length in ``infos["episode_return"]`` /
+    ``["episode_length"]``, then holds the first observation of its next episode (reset
+    without a seed: its RNG continues, as a single env's does). Running out of budget is
+    terminal here, as in :class:`cosearch.agents.sb3_env.DecisionVecEnv`: the remaining
+    budget is part of the observation and nothing can be earned after it, so
+    ``truncations`` is always False.
+
+    With ``copy=True`` (default) a returned observation array is never written again (each
+    step writes new arrays; ``occupancy``, which changes only with a copy's layout, is
+    shared read-only between steps until a reset changes it); with ``copy=False`` they
+    are the env's own buffers, overwritten by the next step.
+
+    ``scenario`` and ``**overrides`` as object_search_v1's; every copy shares one model (and
+    so one detection cache). ``action_encoding`` must be ``"discrete"``.
+    """
+
+    metadata: dict[str, Any] = {"name": "object_search_v1_vector", "autoreset_mode": "same-step"}
+
+    def __init__(
+        self,
+        num_envs: int,
+        scenario: Any = "office",
+        copy: bool = True,
+        **kwargs: Any,
+    ) -> None:
+        if isinstance(num_envs, BOOLS) or not isinstance(num_envs, INTEGERS) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if kwargs.get("action_encoding", "discrete") != "discrete":
+            raise ValueError(
+                "ObjectSearchVectorEnv takes one Discrete action per copy: action_encoding "
+                f"must be 'discrete', got {kwargs['action_encoding']!r}"
+            )
+        options = {k: kwargs.pop(k) for k in ENV_OPTIONS if k in kwargs}
+        source: SearchModel | LayoutSet
+        if isinstance(scenario, SearchModel | LayoutSet):
+            if kwargs:
+                raise ValueError(
+                    f"overrides {sorted(kwargs)} need a scenario name or path, not a model"
+                )
+            source = scenario
+        else:
+            source = search_models(load_scenario(scenario, **kwargs))
+        self.envs = [ObjectSearchV1Env(source, **options) for _ in range(int(num_envs))]
+        self.num_envs = len(self.envs)
+        self.copy = bool(copy)
+        first = self.envs[0]
+        self.agent_names = list(first.possible_agents)
+        self.single_observation_space: spaces.Dict = first.observation_space(self.agent_names[0])
+        self.single_action_space: spaces.Space = first.action_space(self.agent_names[0])
+        self._n_looks = first.model.detection.n_looks
+        b = self.num_envs
+        self._buf = {
+            key: np.zeros((b, *space.shape), dtype=space.dtype)
+            for key, space in self.single_observation_space.spaces.items()
+        }
+        self._returns = np.zeros(b)
+        self._lengths = np.zeros(b, dtype=np.int64)
+        self._due = np.zeros(b, dtype=np.int64)
+        self._started = False
+        self._occupancy_owned = True  # False once returned with copy=True
+
+    # -- API -------------------------------------------------------------------------------
+
+    def reset(self, seed: int | list[int] | None = None, options: dict | None = None):
+        """Reset every copy: copy k with ``seed + k`` (an int), ``seed[k]`` (a list) or
+        its own RNG (None). Returns (observations, infos)."""
+        b = self.num_envs
+        seeds: list[int | None]
+        if seed is None:
+            seeds = [None] * b
+        elif isinstance(seed, INTEGERS) and not isinstance(seed, BOOLS):
+            seeds = [int(seed) + k for k in range(b)]
+        elif isinstance(seed, list | tuple) and len(seed) == b:
+            seeds = list(seed)  # each checked by the copy's reset
+        else:
+            raise ValueError(
+                f"seed must be None, an integer or {b} seeds (one per copy), got {seed!r}"
+            )
+        self._started = False
+        if self.copy:
+            self._buf = {key: np.empty_like(buf) for key, buf in self._buf.items()}
+        self._occupancy_owned = True  # not returned yet
+        for k, s in enumerate(seeds):
+            self._reset_copy(k, s, options)
+        self._started = True
+        return self._buf, {"due": self._due.copy()}
+
+    def step(self, actions: Any):
+        """One decision in every copy. Returns (observations, rewards, terminations,
+        truncations, infos), each with a leading axis of length ``num_envs``."""
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        acts = np.asarray(actions)
+        if acts.shape != (self.num_envs,) or not np.issubdtype(acts.dtype, np.integer):
+            raise ValueError(
+                f"actions must be {self.num_envs} integers (one per copy), got {actions!r}"
+            )
+        n = self.envs[0].n_actions
+        bad = np.flatnonzero((acts < 0) | (acts >= n))
+        if bad.size:  # checked before any copy steps: a step is all or nothing
+            k = int(bad[0])
+            raise ValueError(f"action for copy {k} must lie in [0, {n}), got {acts[k]!r}")
+        b = self.num_envs
+        rewards = np.zeros(b)
+        done = np.zeros(b, dtype=bool)
+        executed = np.zeros(b, dtype=bool)
+        elapsed = np.zeros(b)
+        found_by = np.full(b, -1, dtype=np.int64)
+        found_time = np.full(b, -1.0)
+        returns = np.zeros(b)
+        lengths = np.zeros(b, dtype=np.int64)
+        final: list[dict[str, np.ndarray] | None] = [None] * b
+        shown = self._buf["action_mask"]
+        masked = shown[np.arange(b), acts] == 0
+        last = self._buf
+        if self.copy:  # new arrays, every row written below; occupancy changes only at resets
+            self._buf = {
+                key: buf if key == "occupancy" else np.empty_like(buf) for key, buf in last.items()
+            }
+            self._occupancy_owned = False
+        for k, (env, action) in enumerate(zip(self.envs, acts.tolist(), strict=True)):
+            s = env.search
+            move, look = env.parse_action(self.agent_names[s.due], action)
+            out = s.decide(move, look, env.np_random)
+            r = env.decision_reward(out)
+            rewards[k] = r
+            self._returns[k] += r
+            self._lengths[k] += 1
+            executed[k] = out.decision.executed
+            due = s.due
+            if due is None:  # the team search is over: report it, start the next
+                done[k] = True
+                found_by[k] = -1 if s.found_by is None else s.found_by
+                found_time[k] = -1.0 if s.found_time is None else s.found_time
+                returns[k], lengths[k] = self._returns[k], self._lengths[k]
+                final[k] = self._final_observation(last, k)
+                self._reset_copy(k, None, None)
+            else:
+                self._write(k, due)
+                elapsed[k] = s.now - s.last_decision[due]
+        infos = {
+            "due": self._due.copy(),
+            "elapsed": elapsed,
+            "executed": executed,
+            "masked_action": masked,
+            "found_by": found_by,
+            "found_time": found_time,
+            "episode_return": returns,
+            "episode_length": lengths,
+            "final_observation": final,
+        }
+        return self._buf, rewards, done, np.zeros(b, dtype=bool), infos
+
+    def action_masks(self) -> np.ndarray:
+        """(num_envs, n_actions) bool: the action mask of every copy's agent due."""
+        return self._buf["action_mask"].astype(bool)
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+
+    # -- internals -------------------------------------------------------------------------
+
+    def _reset_copy(self, k: int, seed: int | None, options: dict | None) -> None:
+        env = self.envs[k]
+        layout = env.layout
+        env._reset_search(seed, options)
+        self._returns[k] = 0.0
+        self._lengths[k] = 0
+        if not self._started or env.layout != layout:
+            if not self._occupancy_owned:  # returned already: never written again
+                self._buf["occupancy"] = self._buf["occupancy"].copy()
+                self._occupancy_owned = True
+            self._buf["occupancy"][k] = env._occupancy
+        self._write(k, env.search.due)
+
+    def _write(self, k: int, agent: int) -> None:
+        """Copy k's slot takes the observation of its agent due to decide (occupancy aside:
+        it changes only with the layout, at a reset)."""
+        self._due[k] = agent
+        env, buf = self.envs[k], self._buf
+        env._maps(agent, buf["belief"][k], buf["examined"][k])
+        buf["vector"][k] = env._vector(agent)
+        buf["action_mask"][k] = env._action_mask(agent)
+        if "action_features" in buf:
+            buf["action_features"][k] = env._action_features(agent)
+
+    def _final_observation(self, buf: dict[str, np.ndarray], k: int) -> dict[str, np.ndarray]:
+        """The slot's last observation as the decider sees it after deciding (``due`` 0,
+        only action 0 allowed), as the single env returns it."""
+        obs = {key: b[k].copy() for key, b in buf.items()}
+        obs["vector"][-1] = 0.0
+        obs["action_mask"] = self.envs[k]._busy_mask.copy()
+        return obs

@@ -1,0 +1,99 @@
+"""The batched engine: copy k of ObjectSearchVectorEnv is a single object_search_v1 env
+seeded the same way, bit for bit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cosearch.envs import object_search_v1
+from cosearch.envs.vector import ObjectSearchVectorEnv
+
+
+def _singles(scenario, b: int, seed: int, **kwargs):
+    envs = [object_search_v1.parallel_env(scenario, **kwargs) for _ in range(b)]
+    firsts = [env.reset(seed=seed + k)[0] for k, env in enumerate(envs)]
+    return envs, [obs[env.deciding[0]] for env, obs in zip(envs, firsts, strict=True)]
+
+
+@pytest.mark.parametrize(
+    ("scenario", "kwargs"),
+    [
+        ("tiny", {}),
+        ("tiny", {"communication": {"loss": 0.5, "delay": 1.0}, "reward": "sparse"}),
+        ("office_procgen", {"map_view": "2d", "action_features": True, "budget": 20.0}),
+    ],
+)
+def test_copy_k_is_a_single_env_seeded_the_same_bit_for_bit(scenario, kwargs):
+    b, seed, steps = 3, 11, 150
+    vec = ObjectSearchVectorEnv(b, scenario, **kwargs)
+    envs, shown = _singles(scenario, b, seed, **kwargs)
+    obs, infos = vec.reset(seed=seed)
+    rng = np.random.default_rng(0)
+    episodes = 0
+    returns, lengths = [0.0] * b, [0] * b
+    for _ in range(steps):
+        for k in range(b):
+            assert infos["due"][k] == envs[k].possible_agents.index(envs[k].deciding[0])
+            for key, value in shown[k].items():
+                assert np.array_equal(obs[key][k], value), (key, k)
+                assert obs[key][k].dtype == value.dtype
+        actions = np.array([rng.choice(np.flatnonzero(o["action_mask"])) for o in shown])
+        obs, rewards, terms, truncs, infos = vec.step(actions)
+        assert not truncs.any()
+        for k, env in enumerate(envs):
+            agent = env.deciding[0]
+            single, rew, _, _, inf = env.step({agent: int(actions[k])})
+            assert rewards[k] == rew[agent]
+            assert infos["executed"][k] == inf[agent]["executed"]
+            assert terms[k] == (not env.agents)
+            if terms[k]:
+                episodes += 1
+                final = infos["final_observation"][k]
+                for key, value in single[agent].items():
+                    assert np.array_equal(final[key], value), key
+                assert infos["found_by"][k] == inf[agent]["found_by"]
+                assert infos["episode_return"][k] == pytest.approx(returns[k] + rew[agent])
+                assert infos["episode_length"][k] == lengths[k] + 1
+                returns[k] = lengths[k] = 0
+                first, _ = env.reset()
+                shown[k] = first[env.deciding[0]]
+            else:
+                returns[k] += rew[agent]
+                lengths[k] += 1
+                shown[k] = single[env.deciding[0]]
+                assert infos["elapsed"][k] == inf[env.deciding[0]]["elapsed"]
+    assert episodes >= 2  # the auto-reset was exercised
+
+
+def test_the_buffers_are_shared_only_when_asked():
+    vec = ObjectSearchVectorEnv(2, "tiny", copy=False)
+    obs, _ = vec.reset(seed=0)
+    again, *_ = vec.step(vec.action_masks().argmax(axis=1))
+    assert again["belief"] is obs["belief"]
+    vec = ObjectSearchVectorEnv(2, "tiny")
+    obs, _ = vec.reset(seed=0)
+    before = obs["vector"].copy()
+    vec.step(vec.action_masks().argmax(axis=1))
+    assert np.array_equal(obs["vector"], before)  # a returned array is not overwritten
+
+
+def test_bad_vector_input_is_named():
+    with pytest.raises(ValueError, match="num_envs must be an integer >= 1, got 0"):
+        ObjectSearchVectorEnv(0, "tiny")
+    with pytest.raises(ValueError, match="action_encoding must be 'discrete'"):
+        ObjectSearchVectorEnv(2, "tiny", action_encoding="multidiscrete")
+    with pytest.raises(ValueError, match="unknown key"):
+        ObjectSearchVectorEnv(2, "tiny", budgett=3.0)
+    vec = ObjectSearchVectorEnv(2, "tiny")
+    with pytest.raises(RuntimeError, match="reset"):
+        vec.step([0, 0])
+    vec.reset(seed=0)
+    with pytest.raises(ValueError, match="2 integers"):
+        vec.step([0])
+    with pytest.raises(ValueError, match="2 integers"):
+        vec.step([0.5, 1.0])
+    with pytest.raises(ValueError, match=r"must lie in \[0, "):
+        vec.step([0, 10**6])
+    with pytest.raises(ValueError, match="one per copy"):
+        vec.reset(seed=[1, 2, 3])
