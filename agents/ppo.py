@@ -151,9 +151,15 @@ def train(config: TrainConfig, log=print) -> Path:
     from stable_baselines3.common.callbacks import BaseCallback
 
     from cosearch.envs import env_module
+    from cosearch.envs.vector import ObjectSearchVectorEnv
     from cosearch.layouts import LayoutSet, search_models
 
-    from .sb3_env import DecisionVecEnv, ProcessVecEnv, SharedParameterVecEnv
+    from .sb3_env import (
+        BatchedDecisionVecEnv,
+        DecisionVecEnv,
+        ProcessVecEnv,
+        SharedParameterVecEnv,
+    )
 
     run = run_directory(config)
     torch.set_num_threads(config.threads)
@@ -162,10 +168,14 @@ def train(config: TrainConfig, log=print) -> Path:
     kwargs = env_kwargs(config)
     make = env_module(config.env_version).parallel_env
     Vec = DecisionVecEnv if config.env_version == "v1" else SharedParameterVecEnv
-    venv: ProcessVecEnv | DecisionVecEnv | SharedParameterVecEnv
+    venv: ProcessVecEnv | DecisionVecEnv | SharedParameterVecEnv | BatchedDecisionVecEnv
     if config.workers > 1:
         venv = ProcessVecEnv(
             Vec, lambda: make(model_data, **kwargs), config.n_copies, config.workers, config.seed
+        )
+    elif config.env_version == "v1":  # the batched engine: the same rollouts, fewer dicts
+        venv = BatchedDecisionVecEnv(
+            lambda b: ObjectSearchVectorEnv(b, model_data, **kwargs), config.n_copies, config.seed
         )
     else:
         venv = Vec(lambda: make(model_data, **kwargs), config.n_copies, config.seed)

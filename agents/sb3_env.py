@@ -471,3 +471,74 @@ class ProcessVecEnv(VecEnv):
         for proc in self.processes:
             proc.join()
         self._closed = True
+
+
+class BatchedDecisionVecEnv(_CopiesVecEnv):
+    """:class:`DecisionVecEnv` over the batched engine
+    (:class:`cosearch.envs.vector.ObjectSearchVectorEnv`): the same slots, observations,
+    rewards, dones, masks, terminal observations and episode infos (tested step for step),
+    without the ParallelEnv's per-agent dicts. ``make_vector(n_copies)`` builds the engine,
+    e.g. ``lambda b: ObjectSearchVectorEnv(b, "office", action_features=True)``. The per-step
+    infos carry ``elapsed``, ``executed``, ``masked_action``, ``found_by`` and
+    ``found_time`` (the single env's other per-agent entries are not batched)."""
+
+    def __init__(self, make_vector: Callable[[int], Any], n_copies: int, seed: int | None = None):
+        if n_copies < 1:
+            raise ValueError(f"n_copies must be >= 1, got {n_copies}")
+        self.vec = make_vector(n_copies)
+        if not self.vec.copy:
+            raise ValueError("BatchedDecisionVecEnv needs the engine's copy=True (SB3 keeps obs)")
+        self.envs = self.vec.envs
+        self.agent_names = list(self.vec.agent_names)
+        full = self.vec.single_observation_space
+        obs_space = spaces.Dict({k: v for k, v in full.spaces.items() if k != MASK_KEY})
+        super().__init__(n_copies, obs_space, self.vec.single_action_space)
+        self._keys = list(obs_space.spaces)
+        self._actions = np.zeros(0, np.int64)
+        if seed is not None:
+            self.seed(seed)
+
+    def reset(self):
+        options = [o for o in self._options if o] if self._options else []
+        if (
+            options
+            and any(o != options[0] for o in options)
+            or len(options) not in (0, self.num_envs)
+        ):
+            raise ValueError("BatchedDecisionVecEnv resets every copy with the same options")
+        seeds = list(self._seeds) if self._seeds else None
+        obs, infos = self.vec.reset(seed=seeds, options=options[0] if options else None)
+        self.reset_infos = [{"due": int(d)} for d in infos["due"]]
+        self._reset_seeds()
+        self._reset_options()
+        return {key: obs[key] for key in self._keys}
+
+    def action_masks(self) -> np.ndarray:
+        return self.vec.action_masks()
+
+    def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list[Any]:
+        if method_name == "action_masks":  # sb3-contrib asks through env_method
+            masks = self.vec.action_masks()
+            return [masks[i] for i in self._slots(indices)]
+        return super().env_method(method_name, *args, indices=indices, **kwargs)
+
+    def step_wait(self) -> tuple[Any, np.ndarray, np.ndarray, list[dict]]:
+        obs, rewards, dones, _, inf = self.vec.step(self._actions)
+        infos: list[dict] = []
+        for k in range(self.num_envs):
+            info = {
+                key: inf[key][k].item()
+                for key in ("elapsed", "executed", "masked_action", "found_by", "found_time")
+            }
+            if dones[k]:
+                final = inf["final_observation"][k]
+                info["terminal_observation"] = {key: final[key] for key in self._keys}
+                info["TimeLimit.truncated"] = False
+                info["is_success"] = info["found_by"] >= 0
+                info["episode"] = {
+                    "r": float(inf["episode_return"][k]),
+                    "l": int(inf["episode_length"][k]),
+                }
+            infos.append(info)
+        slots = {key: obs[key] for key in self._keys}
+        return slots, rewards.astype(np.float32), dones, infos

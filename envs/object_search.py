@@ -473,6 +473,8 @@ class ObjectSearchEnv(ParallelEnv):
     def parse_action(self, agent: str, action: Any) -> tuple[int, int]:
         """(move, look index) of a raw action, or a ValueError naming agent and value."""
         if self.action_encoding == "discrete":
+            if type(action) is int and 0 <= action < self.n_actions:  # the common case
+                return divmod(action, self.model.detection.n_looks)
             if isinstance(action, np.ndarray) and action.shape == ():
                 action = action[()]
             if isinstance(action, BOOLS) or not isinstance(action, INTEGERS):

@@ -1,10 +1,14 @@
 """The disk cache of look tables: same tables, rebuilt when corrupt or stale, keyed by all
 they depend on."""
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
 from cosearch import SearchModel, load_scenario, table_cache
+from cosearch import region as region_module
 
 
 def tables_equal(a, b) -> bool:
@@ -107,3 +111,53 @@ def test_threads_sharing_a_model_keep_the_cache_consistent(tmp_path, monkeypatch
     assert not errors
     assert det.cached_bytes == sum(t.nbytes for t in det._tables.values())
     assert det.cached_bytes <= 3 * 2**20 or len(det._tables) == 1
+
+
+def _floor(region) -> dict:
+    return {name: getattr(region, name) for name in ("labels", *region_module._FLOOR)}
+
+
+def test_a_cached_region_equals_a_built_one_and_a_bad_entry_is_rebuilt(cache):
+    scenario = load_scenario("office")
+    built = region_module.build_region(scenario.region, scenario.robot)  # built, then written
+    files = list((cache / "regions").glob("*.npz"))
+    assert len(files) == 1
+    read = region_module.build_region(scenario.region, scenario.robot)
+    for name, value in _floor(built).items():
+        assert (
+            np.array_equal(getattr(read, name), value) and getattr(read, name).dtype == value.dtype
+        )
+    good = files[0].read_bytes()
+    robot = scenario.robot
+    parts = [scenario.region, robot.camera_height, robot.clearance + 0.1, robot.viewpoint_spacing]
+    other = table_cache.model_key(parts, "regions", region_module.REGION_FORMAT)
+    assert other != read_key(scenario)
+    assert table_cache.load_arrays("regions", other, region_module._FLOOR) is None
+    # truncated, garbage, or arrays that do not fit the grid: rebuilt, then rewritten
+    arrays = {name: getattr(built, name) for name in region_module._FLOOR}
+    wrong = dict(arrays, viewpoints=arrays["viewpoints"][:, ::-1].copy())  # (ix, iy) swapped
+    for bad in (b"", good[: len(good) // 2], b"PK\x03\x04 garbage", None):
+        if bad is None:
+            files[0].unlink()
+            table_cache.save_arrays("regions", read_key(scenario), wrong)
+        else:
+            files[0].write_bytes(bad)
+        again = region_module.build_region(scenario.region, scenario.robot)
+        for name, value in _floor(built).items():
+            assert np.array_equal(getattr(again, name), value), name
+        assert files[0].read_bytes() == good
+    # a cached region skips the heavy imports (a fresh process reads it)
+    code = (
+        "import sys; from cosearch import load_scenario, build_region; "
+        "s = load_scenario('office'); build_region(s.region, s.robot); "
+        "print('scipy.ndimage' in sys.modules, 'scipy.sparse.csgraph' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "False"]
+
+
+def read_key(scenario) -> str:
+    """The cache key of office's region (as build_region computes it)."""
+    robot = scenario.robot
+    parts = [scenario.region, robot.camera_height, robot.clearance, robot.viewpoint_spacing]
+    return table_cache.model_key(parts, "regions", region_module.REGION_FORMAT)

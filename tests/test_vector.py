@@ -97,3 +97,54 @@ def test_bad_vector_input_is_named():
         vec.step([0, 10**6])
     with pytest.raises(ValueError, match="one per copy"):
         vec.reset(seed=[1, 2, 3])
+
+
+def test_the_batched_sb3_adapter_steps_as_decision_vec_env():
+    from cosearch.agents.sb3_env import BatchedDecisionVecEnv, DecisionVecEnv
+
+    kwargs = {"action_features": True, "map_view": "2d"}
+    single = DecisionVecEnv(lambda: object_search_v1.parallel_env("tiny", **kwargs), 3, seed=5)
+    batched = BatchedDecisionVecEnv(lambda b: ObjectSearchVectorEnv(b, "tiny", **kwargs), 3, 5)
+    assert batched.observation_space == single.observation_space
+    assert batched.action_space == single.action_space
+    rng = np.random.default_rng(1)
+    a, b = single.reset(), batched.reset()
+    dones = 0
+    for _ in range(200):
+        assert a.keys() == b.keys()
+        for key in a:
+            assert np.array_equal(a[key], b[key]) and a[key].dtype == b[key].dtype, key
+        masks = single.action_masks()
+        assert np.array_equal(masks, batched.action_masks())
+        actions = (rng.random(masks.shape) * masks).argmax(axis=1)
+        a, ra, da, ia = single.step(actions)
+        b, rb, db, ib = batched.step(actions)
+        assert np.array_equal(ra, rb) and ra.dtype == rb.dtype and np.array_equal(da, db)
+        for k in np.flatnonzero(da):
+            dones += 1
+            for key in ("episode", "is_success", "TimeLimit.truncated", "found_by"):
+                assert ia[k][key] == ib[k][key], key
+            for key, value in ia[k]["terminal_observation"].items():
+                assert np.array_equal(value, ib[k]["terminal_observation"][key]), key
+    assert dones >= 3
+
+
+def test_ppo_trained_on_the_batched_adapter_equals_ppo_on_decision_vec_env():
+    """The same run config, seed and rollouts give the same weights on either adapter."""
+    pytest.importorskip("sb3_contrib")
+    import torch
+
+    from cosearch.agents.ppo import TrainConfig, build_model, env_kwargs
+    from cosearch.agents.sb3_env import BatchedDecisionVecEnv, DecisionVecEnv
+
+    config = TrainConfig(scenario="tiny", n_copies=2, n_steps=32, batch_size=32, n_epochs=1)
+    kwargs = env_kwargs(config)
+    weights = []
+    for venv in (
+        DecisionVecEnv(lambda: object_search_v1.parallel_env("tiny", **kwargs), 2, 0),
+        BatchedDecisionVecEnv(lambda b: ObjectSearchVectorEnv(b, "tiny", **kwargs), 2, 0),
+    ):
+        model = build_model(config, venv, teammates=len(venv.agent_names) - 1)
+        model.learn(128)
+        weights.append([p.detach().clone() for p in model.policy.parameters()])
+    assert all(torch.equal(x, y) for x, y in zip(*weights, strict=True))

@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.sparse import coo_matrix, csr_matrix
-from scipy.sparse.csgraph import dijkstra
 
+from cosearch import table_cache
 from cosearch.scenario import (
     FurnitureSpec,
     RegionSpec,
@@ -103,6 +103,8 @@ class Region:
                     cols.append(t)
                     w.append(self.path_length[v, t])
         graph = csr_matrix((w, (rows, cols)), shape=(V, V))
+        from scipy.sparse.csgraph import dijkstra  # here: ~0.1 s to import
+
         dist, pred = dijkstra(graph, directed=True, return_predecessors=True)
         move_to = {(v, int(nb[v, m])): m for v in range(V) for m in range(1, nb.shape[1])}
         nxt = np.zeros((V, V), dtype=np.int64)
@@ -166,9 +168,62 @@ def _add_box(
     labels[box & (labels == FREE)] = label
 
 
+REGION_FORMAT = 1  # bump whenever build_region computes its floor or paths differently
+_FLOOR = ("navigable", "viewpoints", "lattice", "neighbours", "path_length")
+
+
 def build_region(spec: RegionSpec, robot: RobotSpec) -> Region:
-    """Rasterise walls and furniture, find the navigable floor and the viewpoint lattice."""
+    """Rasterise walls and furniture, find the navigable floor and the viewpoint lattice.
+
+    The floor, the lattice and its paths (the costly part: a distance transform and
+    shortest paths) are kept in the disk cache of the look tables, keyed by everything they
+    depend on; a cached entry that does not fit the region is rebuilt, never trusted."""
     labels, kinds = _rasterise(spec)
+    parts = [spec, robot.camera_height, robot.clearance, robot.viewpoint_spacing]
+    key = table_cache.model_key(parts, "regions", REGION_FORMAT)
+    cached = table_cache.load_arrays("regions", key, _FLOOR)
+    if cached is not None and _fits(cached, labels.shape):
+        return Region(
+            shape=labels.shape,
+            cell_size=spec.cell_size,
+            labels=labels,
+            furniture_kinds=kinds,
+            camera_height=robot.camera_height,
+            **cached,
+        )
+    region = _build_region(spec, robot, labels, kinds)
+    table_cache.save_arrays("regions", key, {name: getattr(region, name) for name in _FLOOR})
+    return region
+
+
+def _fits(arrays: dict[str, np.ndarray], shape: tuple[int, ...]) -> bool:
+    """Whether cached floor arrays are consistent with a grid of ``shape`` (nz, ny, nx)."""
+    nav, vps, lattice = arrays["navigable"], arrays["viewpoints"], arrays["lattice"]
+    nb, path = arrays["neighbours"], arrays["path_length"]
+    _, ny, nx = shape
+    V = len(vps)
+    if nav.dtype != bool or nav.shape != (ny, nx) or V == 0:
+        return False
+    if vps.dtype != np.int64 or vps.shape != (V, 2) or lattice.dtype != np.int64:
+        return False
+    if lattice.shape != (V, 2) or nb.dtype != np.int64 or nb.shape != (V, len(MOVES)):
+        return False
+    if path.dtype != np.float64 or path.shape != (V, V):
+        return False
+    inside = (vps >= 0).all() and (vps[:, 0] < ny).all() and (vps[:, 1] < nx).all()
+    return bool(
+        inside
+        and nav[vps[:, 0], vps[:, 1]].all()
+        and ((nb >= -1) & (nb < V)).all()
+        and not np.isnan(path).any()
+        and (path >= 0).all()
+        and (np.diag(path) == 0).all()
+    )
+
+
+def _build_region(
+    spec: RegionSpec, robot: RobotSpec, labels: np.ndarray, kinds: tuple[str, ...]
+) -> Region:
     nz, ny, nx = labels.shape
     cs = spec.cell_size
     cam_layer = int(robot.camera_height // cs)
@@ -243,6 +298,8 @@ def _floor_paths(navigable: np.ndarray, viewpoints: np.ndarray, cs: float) -> np
         (np.concatenate(lens), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
     ).tocsr()
     src = node[viewpoints[:, 0], viewpoints[:, 1]]
+    from scipy.sparse.csgraph import dijkstra  # here: ~0.1 s to import, only to build a region
+
     dist = dijkstra(graph, directed=False, indices=src)
     return dist[:, src]
 

@@ -1,4 +1,5 @@
-"""Look tables on disk: b(., f) of every look at a viewpoint, built once and read back.
+"""Look tables on disk: b(., f) of every look at a viewpoint, built once and read back (and,
+by :func:`save_arrays` / :func:`load_arrays`, other built arrays: the regions' floor and paths).
 
 A table depends on the region (solid cells, cell size, camera positions), the camera (pans,
 tilts, zooms, reference zoom), the recognizers (their b0 and EV threshold) and the support;
@@ -26,7 +27,16 @@ from scipy import sparse
 
 FORMAT = 1  # bump whenever DetectionModel._build computes something else
 
-__all__ = ["FORMAT", "cache_dir", "load_table", "model_key", "save_table", "write_atomic"]
+__all__ = [
+    "FORMAT",
+    "cache_dir",
+    "load_arrays",
+    "load_table",
+    "model_key",
+    "save_arrays",
+    "save_table",
+    "write_atomic",
+]
 
 
 def cache_dir() -> Path | None:
@@ -38,9 +48,10 @@ def cache_dir() -> Path | None:
     return Path(base) / "cosearch"
 
 
-def model_key(parts: list[Any]) -> str:
-    """SHA-256 of everything a table depends on (arrays by dtype, shape and bytes)."""
-    h = hashlib.sha256(f"cosearch look tables, format {FORMAT}".encode())
+def model_key(parts: list[Any], kind: str = "look tables", version: int = FORMAT) -> str:
+    """SHA-256 of everything a table (or another cached ``kind``, of its format
+    ``version``) depends on: arrays by dtype, shape and bytes, the rest by repr."""
+    h = hashlib.sha256(f"cosearch {kind}, format {version}".encode())
     for part in parts:
         if isinstance(part, np.ndarray):
             arr = np.ascontiguousarray(part)
@@ -101,6 +112,42 @@ def _csr(
     if not np.all(np.isfinite(data)):
         return None
     return sparse.csr_matrix((data, indices, indptr), shape=(rows, n))
+
+
+def _arrays_path(kind: str, key: str) -> Path | None:
+    root = cache_dir()
+    return None if root is None else root / kind / f"{key[:32]}.npz"
+
+
+def load_arrays(kind: str, key: str, names: tuple[str, ...]) -> dict[str, np.ndarray] | None:
+    """The arrays ``names`` saved under ``key`` by :func:`save_arrays`, or None if absent,
+    of another key or unreadable (the caller checks that they are consistent)."""
+    path = _arrays_path(kind, key)
+    if path is None or not path.is_file():
+        return None
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            if str(f["key"]) != key:
+                return None
+            return {name: f[name] for name in names}
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+        return None
+
+
+def save_arrays(kind: str, key: str, arrays: dict[str, np.ndarray]) -> None:
+    """Write named arrays under ``key`` atomically; a failure to write only costs the next
+    process a rebuild."""
+    path = _arrays_path(kind, key)
+    if path is None:
+        return
+    buffer = io.BytesIO()
+    named: dict[str, Any] = {"key": np.array(key), **arrays}
+    np.savez(buffer, **named)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_atomic(path, buffer.getvalue())
+    except OSError:
+        pass
 
 
 def save_table(key: str, viewpoint: int, b: sparse.csr_matrix, ev: sparse.csr_matrix,
