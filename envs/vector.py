@@ -186,6 +186,27 @@ class ObjectSearchVectorEnv:
         }
         return self._buf, rewards, done, np.zeros(b, dtype=bool), infos
 
+    def reset_copies(self, indices: Any, options: dict | None = None) -> dict[str, np.ndarray]:
+        """Start a new episode in the copies ``indices`` only (each from its own RNG, as its
+        auto-reset does); returns the observations of every copy (for libraries that reset
+        finished copies themselves, e.g. TorchRL)."""
+        if not self._started:
+            raise RuntimeError("call reset() before reset_copies()")
+        ks = [int(k) for k in np.asarray(indices, dtype=np.int64).ravel()]
+        bad = [k for k in ks if not 0 <= k < self.num_envs]
+        if bad:
+            raise ValueError(f"copy index {bad[0]} is not in [0, {self.num_envs})")
+        if self.copy and ks:
+            self._buf = {key: buf.copy() for key, buf in self._buf.items()}
+            self._occupancy_owned = True
+        for k in ks:
+            self._reset_copy(k, None, options)
+        return self._buf
+
+    def observations(self) -> dict[str, np.ndarray]:
+        """The current observation of every copy's slot (the arrays the last call returned)."""
+        return self._buf
+
     def action_masks(self) -> np.ndarray:
         """(num_envs, n_actions) bool: the action mask of every copy's agent due."""
         return self._buf["action_mask"].astype(bool)

@@ -240,3 +240,80 @@ def test_torchrl_takes_multidiscrete_on_the_flat_layout():
     assert flat_mask.shape[-1] == 9 + 4 + 2 + 2 + 1  # moves, pans, tilts, zooms, recognizers
     assert set(flat_mask.unique().tolist()) == {0.0, 1.0}
     assert td.batch_size[0] >= 2
+
+
+def test_torchrl_batched_env_is_the_batched_engine_step_for_step():
+    """cosearch.integrations.torchrl: TorchRL's own spec check, then step_and_maybe_reset
+    with masked random actions shows what the batched engine (itself a single env per
+    copy, bit for bit) shows: the last observation at a done step, the next episode's first
+    after TorchRL's partial reset."""
+    pytest.importorskip("torchrl")
+    from torchrl.envs.utils import check_env_specs
+
+    from cosearch.envs.vector import ObjectSearchVectorEnv
+    from cosearch.integrations.torchrl import ObjectSearchBatchedEnv
+
+    env = ObjectSearchBatchedEnv(3, "tiny")
+    check_env_specs(env)
+    env.set_seed(4)
+    vec = ObjectSearchVectorEnv(3, "tiny")
+    expected, _ = vec.reset(seed=4)
+    td = env.reset()
+    rng = np.random.default_rng(0)
+    dones = 0
+    for _ in range(120):
+        for key, value in expected.items():
+            assert np.array_equal(td[key].numpy(), value.astype(td[key].numpy().dtype)), key
+        mask = td["action_mask"].numpy()
+        actions = (rng.random(mask.shape) * mask).argmax(axis=1)
+        td["action"] = torch.as_tensor(actions)
+        out, td = env.step_and_maybe_reset(td)
+        expected, rewards, done, _, infos = vec.step(actions)
+        assert np.allclose(out["next", "reward"].numpy().ravel(), rewards.astype(np.float32))
+        assert np.array_equal(out["next", "done"].numpy().ravel(), done)
+        for k in np.flatnonzero(done):
+            dones += 1
+            for key, value in infos["final_observation"][k].items():
+                got = out["next", key][k].numpy()
+                assert np.array_equal(got, value.astype(got.dtype)), key
+    assert dones >= 5
+
+
+def test_torchrl_batched_env_with_a_collector_never_takes_a_masked_action():
+    pytest.importorskip("torchrl")
+    from tensordict.nn import TensorDictModule
+    from torchrl.collectors import Collector
+    from torchrl.modules import MaskedCategorical, ProbabilisticActor
+
+    from cosearch.integrations.torchrl import ObjectSearchBatchedEnv
+
+    def make():
+        env = ObjectSearchBatchedEnv(4, "tiny")
+        env.set_seed(0)
+        return env
+
+    env = make()
+    n_vec, n_actions = env.observation_spec["vector"].shape[-1], env.action_spec.space.n
+    net = TensorDictModule(
+        torch.nn.Sequential(
+            torch.nn.Linear(n_vec, 32), torch.nn.Tanh(), torch.nn.Linear(32, n_actions)
+        ),
+        in_keys=["vector"],
+        out_keys=["logits"],
+    )
+    actor = ProbabilisticActor(
+        net,
+        in_keys={"logits": "logits", "mask": "action_mask"},
+        out_keys=["action"],
+        distribution_class=MaskedCategorical,
+        return_log_prob=True,
+        spec=env.action_spec,
+    )
+    collector = Collector(make, actor, frames_per_batch=200, total_frames=600)
+    episodes = 0
+    for batch in collector:
+        chosen = batch["action_mask"].gather(-1, batch["action"].unsqueeze(-1))
+        assert bool(chosen.all())
+        episodes += int(batch["next", "done"].sum())
+    collector.shutdown()
+    assert episodes >= 10
