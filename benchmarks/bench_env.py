@@ -54,28 +54,37 @@ def drive(env, steps: int, seed: int = 0, counts: list | None = None) -> float:
     return steps / clock
 
 
-def versions(model, steps: int, refs: dict[str, float]) -> None:
+def versions(model, steps: int, refs: dict[str, float], pairs: int = 7) -> None:
     """v1 beside v0 on one scenario: decisions/s (v0: env-steps/s x agents deciding per
-    step), best of 3 runs each, interleaved so machine noise hits both alike."""
+    step) over ``pairs`` interleaved pairs of runs, so machine noise hits both alike: the
+    best of each, and the median and range of the pairs' ratios."""
     v0, v1 = object_search_v0.parallel_env(model), object_search_v1.parallel_env(model)
     drive(v0, steps // 4)
     drive(v1, steps // 4)
     best = {"v0": (0.0, 0.0), "v1": (0.0, 0.0)}
-    for _ in range(3):
+    ratios = []
+    for _ in range(pairs):
+        rates = {}
         for name, env, n in (("v0", v0, steps), ("v1", v1, steps * model.m)):
             counts: list[int] = []
             rate = drive(env, n, counts=counts)
             per_step = counts[0] / n
+            rates[name] = rate * per_step
             if rate * per_step > best[name][0] * best[name][1]:
                 best[name] = (rate, per_step)
+        ratios.append(rates["v1"] / rates["v0"])
     for name, (rate, per_step) in best.items():
-        ratios = "  ".join(f"{rate / r:5.2f}x {k}" for k, r in refs.items())
+        against = "  ".join(f"{rate / r:5.2f}x {k}" for k, r in refs.items())
         print(
             f"  {name}: {rate:8.0f} env-steps/s x {per_step:.2f} decisions/step = "
-            f"{rate * per_step:8.0f} decisions/s   (env-steps/s {ratios})"
+            f"{rate * per_step:8.0f} decisions/s   (env-steps/s {against})"
         )
     d0, d1 = (best[k][0] * best[k][1] for k in ("v0", "v1"))
-    print(f"  v1 / v0 decisions/s: {d1 / d0:.2f} (goal >= 0.9)")
+    print(f"  v1 / v0 decisions/s: {d1 / d0:.2f} best against best (goal >= 0.9)")
+    print(
+        f"  v1 / v0 decisions/s over {pairs} interleaved pairs: median "
+        f"{float(np.median(ratios)):.2f}, range {min(ratios):.2f}-{max(ratios):.2f}"
+    )
 
 
 class Split:

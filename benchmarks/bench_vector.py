@@ -43,6 +43,39 @@ def drive_vector(vec: ObjectSearchVectorEnv, decisions: int, seed: int = 0) -> f
     return steps * vec.num_envs / clock
 
 
+def breakdown(vec: ObjectSearchVectorEnv, decisions: int) -> dict[str, float]:
+    """Microseconds per decision in each part of a vector step (wrapped timers, which add
+    a little to each): the core's decision, the maps written into the batch row, the
+    vector and mask, the auto-resets, and the whole step."""
+    from cosearch.events import EventSearch
+
+    acc: dict[str, float] = {}
+    parts = [(EventSearch, "decide"), (type(vec.envs[0]), "_maps")]
+    parts += [(type(vec.envs[0]), "_vector"), (type(vec.envs[0]), "_action_mask")]
+    parts += [(type(vec), "_reset_copy"), (type(vec), "step")]
+    saved = [(cls, name, getattr(cls, name)) for cls, name in parts]
+
+    def timed(name, f):
+        def g(*args, **kwargs):
+            t = time.perf_counter()
+            try:
+                return f(*args, **kwargs)
+            finally:
+                acc[name] = acc.get(name, 0.0) + time.perf_counter() - t
+
+        return g
+
+    for cls, name, f in saved:
+        setattr(cls, name, timed(name, f))
+    try:
+        n = max(1, decisions // vec.num_envs) * vec.num_envs
+        drive_vector(vec, n)
+    finally:
+        for cls, name, f in saved:
+            setattr(cls, name, f)
+    return {k: v / n * 1e6 for k, v in acc.items()}
+
+
 def traced_bytes(build) -> int:
     """Bytes still allocated after ``build()`` (its result kept alive), by tracemalloc."""
     tracemalloc.start()
@@ -93,6 +126,10 @@ def main() -> None:
 
         return build
 
+    print("  where a decision's time goes (us per decision, wrapped timers):")
+    for b in vecs:
+        parts = breakdown(vecs[b], args.decisions)
+        print(f"    B = {b:3d}: " + ", ".join(f"{k} {v:.1f}" for k, v in parts.items()))
     b = max(args.copies)
     one = traced_bytes(build_single)
     per_copy = traced_bytes(build_vector(b)) / b

@@ -88,7 +88,11 @@ def test_bad_vector_input_is_named():
     vec = ObjectSearchVectorEnv(2, "tiny")
     with pytest.raises(RuntimeError, match="reset"):
         vec.step([0, 0])
+    with pytest.raises(RuntimeError, match="reset"):
+        vec.reset_copies([0])
     vec.reset(seed=0)
+    with pytest.raises(ValueError, match=r"copy index 2 is not in \[0, 2\)"):
+        vec.reset_copies([2])
     with pytest.raises(ValueError, match="2 integers"):
         vec.step([0])
     with pytest.raises(ValueError, match="2 integers"):
