@@ -7,6 +7,7 @@ import math
 import os
 import warnings
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -40,6 +41,24 @@ def vector_slices(m: int, due: bool) -> dict[str, slice]:
     if due:
         out["due"] = slice(own + 2 * (m - 1), own + 2 * (m - 1) + 1)
     return out
+
+
+def scenario_source(scenario: Any, overrides: Mapping[str, Any]) -> SearchModel | LayoutSet:
+    """The model (or layout family) an env's ``scenario`` argument names: a shipped name or
+    YAML path with ``overrides`` merged in, or a built model or family as it is."""
+    if not isinstance(scenario, str | os.PathLike | SearchModel | LayoutSet):
+        raise ValueError(
+            "scenario must be a shipped scenario name, a YAML path, a SearchModel or a "
+            f"LayoutSet, got {scenario!r} of type {type(scenario).__name__}"
+        )
+    if isinstance(scenario, SearchModel | LayoutSet):
+        if overrides:
+            raise ValueError(
+                f"overrides {sorted(overrides)} need a scenario name or path, not a model"
+            )
+        return scenario
+    path = scenario if isinstance(scenario, str) else Path(scenario)  # a PathLike is a path
+    return search_models(load_scenario(path, **overrides))
 
 
 RESET_OPTIONS = ("target", "layout")
@@ -235,20 +254,7 @@ class ObjectSearchEnv(ParallelEnv):
         self.action_encoding = action_encoding
         self.map_view = map_view
         self.reward_mode = reward
-        if not isinstance(scenario, str | os.PathLike | SearchModel | LayoutSet):
-            raise ValueError(
-                "scenario must be a shipped scenario name, a YAML path, a SearchModel or a "
-                f"LayoutSet, got {scenario!r} of type {type(scenario).__name__}"
-            )
-        source: SearchModel | LayoutSet
-        if isinstance(scenario, SearchModel | LayoutSet):
-            if overrides:
-                raise ValueError(
-                    f"overrides {sorted(overrides)} need a scenario name or path, not a model"
-                )
-            source = scenario
-        else:
-            source = search_models(load_scenario(scenario, **overrides))
+        source = scenario_source(scenario, overrides)
         # a layout family: every reset draws one of its layouts (``layout`` says which)
         self.layouts: LayoutSet | None = source if isinstance(source, LayoutSet) else None
         self.layout = 0 if self.layouts is not None else None

@@ -9,10 +9,8 @@ import numpy as np
 from gymnasium import spaces
 
 from cosearch._checks import BOOLS, INTEGERS
+from cosearch.envs.object_search import scenario_source
 from cosearch.envs.object_search_async import ObjectSearchV1Env
-from cosearch.layouts import LayoutSet, search_models
-from cosearch.model import SearchModel
-from cosearch.scenario import load_scenario
 
 # the ObjectSearchV1Env arguments a copy takes (rendering is per env, not batched)
 ENV_OPTIONS = ("action_encoding", "map_view", "reward", "fusion_weights", "action_features")
@@ -66,15 +64,7 @@ class ObjectSearchVectorEnv:
                 f"must be 'discrete', got {kwargs['action_encoding']!r}"
             )
         options = {k: kwargs.pop(k) for k in ENV_OPTIONS if k in kwargs}
-        source: SearchModel | LayoutSet
-        if isinstance(scenario, SearchModel | LayoutSet):
-            if kwargs:
-                raise ValueError(
-                    f"overrides {sorted(kwargs)} need a scenario name or path, not a model"
-                )
-            source = scenario
-        else:
-            source = search_models(load_scenario(scenario, **kwargs))
+        source = scenario_source(scenario, kwargs)  # one model shared by every copy
         self.envs = [ObjectSearchV1Env(source, **options) for _ in range(int(num_envs))]
         self.num_envs = len(self.envs)
         self.copy = bool(copy)
