@@ -94,6 +94,7 @@ def bench_detection() -> None:
 
 
 def main() -> None:
+    _kernels.use_numba()  # the compiled kernels now, not after SWITCH_AFTER calls
     compiled = _kernels.update
     _kernels.update = _kernels.update_numpy  # Belief.update looks the kernel up per call
     bench_bayes(np.random.default_rng(0), label="numpy path (the core without extras)")

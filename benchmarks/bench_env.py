@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from cosearch import SearchModel, load_scenario
+from cosearch import SearchModel, _kernels, load_scenario
 from cosearch.agents.evaluation import acting
 from cosearch.envs import object_search_v0, object_search_v1
 
@@ -209,6 +209,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=3000)
     args = parser.parse_args()
+    _kernels.use_numba()  # warm speed: the compiled kernels from the start
     print("references (same run):")
     refs = references(args.steps)
     for k, v in refs.items():

@@ -17,7 +17,7 @@ import tracemalloc
 import numpy as np
 from bench_env import drive
 
-from cosearch import SearchModel, load_scenario
+from cosearch import SearchModel, _kernels, load_scenario
 from cosearch.envs import object_search_v1
 from cosearch.envs.vector import ObjectSearchVectorEnv
 
@@ -94,6 +94,7 @@ def main() -> None:
     parser.add_argument("--decisions", type=int, default=20000)
     parser.add_argument("--copy", choices=("true", "false"), default="true")
     args = parser.parse_args()
+    _kernels.use_numba()  # warm speed: the compiled kernels from the start
     model = SearchModel(load_scenario(args.scenario))
     single = object_search_v1.parallel_env(model)
     vecs = {b: ObjectSearchVectorEnv(b, model, copy=args.copy == "true") for b in args.copies}

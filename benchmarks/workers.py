@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from cosearch import SearchModel, load_scenario
+from cosearch import SearchModel, _kernels, load_scenario
 from cosearch.agents.ppo import TrainConfig, train
 from cosearch.agents.sb3_env import DecisionVecEnv, ProcessVecEnv
 from cosearch.envs import object_search_v1
@@ -40,6 +40,7 @@ def main() -> None:
     parser.add_argument("--copies", type=int, default=8)
     parser.add_argument("--train_steps", type=int, default=8192, help="PPO agent-steps")
     args = parser.parse_args()
+    _kernels.use_numba()  # warm speed: the compiled kernels from the start
     model = SearchModel(load_scenario("office"))
 
     def make():  # as configs/train/office_ppo.yaml builds it

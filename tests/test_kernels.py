@@ -1,4 +1,4 @@
-"""The numba and numpy paths of the hot loops agree (cosearch._kernels)."""
+"""The numba and numpy paths of the hot loops agree bit for bit (cosearch._kernels)."""
 
 import json
 import os
@@ -13,6 +13,13 @@ from cosearch import _kernels
 pytestmark = pytest.mark.skipif(not _kernels.HAVE_NUMBA, reason="numba is not installed")
 
 
+@pytest.fixture(autouse=True)
+def numba_kernels():
+    """The comparisons below need the compiled kernels, which a process loads only after
+    SWITCH_AFTER calls."""
+    assert _kernels.use_numba()
+
+
 def test_update_kernels_agree():
     rng = np.random.default_rng(0)
     for _ in range(50):
@@ -24,7 +31,7 @@ def test_update_kernels_agree():
         a, b = w.copy(), w.copy()
         ra = _kernels.update_numpy(a, idx, vals, 1 - vals, float(w.sum()))
         rb = _kernels.update(b, idx, vals, 1 - vals, float(w.sum()))
-        assert ra == pytest.approx(rb, rel=1e-12, abs=1e-300)
+        assert ra == rb  # bit for bit: both sum in index order
         np.testing.assert_array_equal(a, b)
     full = np.array([0.5, 0.5, 0.0])
     for fn in (_kernels.update_numpy, _kernels.update):  # a certain detection changes nothing
@@ -71,9 +78,14 @@ def test_broadcast_kernels_agree():
 
 
 ROLLOUT = """
-import json, numpy as np
+import json, os, sys, numpy as np
 from cosearch import _kernels
 from cosearch.envs import object_search_v0
+switch = int(os.environ.get("SWITCH_AFTER", "0"))
+if switch:
+    _kernels.SWITCH_AFTER = switch
+elif not os.environ.get("COSEARCH_NUMPY_KERNELS"):
+    _kernels.use_numba()
 env = object_search_v0.parallel_env("office")
 rng = np.random.default_rng(0)
 out = []
@@ -86,22 +98,32 @@ for ep in range(3):
     top = float(s.beliefs[0].probabilities()[:-1].max())
     out.append([s.team_detection_probability, s.area, float(s.clocks.sum()),
                 int(s.exam.total.sum()), s.found_by, top])
-print(json.dumps({"numba": _kernels.HAVE_NUMBA, "out": out}))
+used = _kernels._state["numba"]
+print(json.dumps({"numba": used, "calls": _kernels._state["calls"], "out": out,
+                  "loaded": "numba" in sys.modules}))
 """
 
 
-def test_env_rollouts_agree_with_and_without_numba():
-    results = {}
-    for flag in ("", "1"):
-        env = dict(os.environ, COSEARCH_NUMPY_KERNELS=flag)
-        if not flag:
-            env.pop("COSEARCH_NUMPY_KERNELS")
-        out = subprocess.run(
-            [sys.executable, "-c", ROLLOUT], env=env, capture_output=True, text=True, check=True
-        )
-        data = json.loads(out.stdout)
-        results[data["numba"]] = data["out"]
-    assert set(results) == {True, False}
-    for a, b in zip(results[True], results[False], strict=True):
-        assert a[4] == b[4] and a[3] == b[3]  # same finder, same broadcast counts
-        np.testing.assert_allclose(a[:3] + a[5:], b[:3] + b[5:], rtol=1e-12)
+def _rollout(**env_vars: str) -> dict:
+    env = {k: v for k, v in os.environ.items() if k != "COSEARCH_NUMPY_KERNELS"}
+    out = subprocess.run(
+        [sys.executable, "-c", ROLLOUT],
+        env={**env, **env_vars},
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return json.loads(out.stdout)
+
+
+def test_env_rollouts_are_the_same_bit_for_bit_with_numba_without_it_and_switching():
+    """Three office episodes: numba kernels from the start, numpy throughout, and numpy
+    until the 200th kernel call, numba after it (in the first episode) give the same numbers
+    exactly; numba is not even imported by a process that never switches."""
+    compiled = _rollout()
+    numpy_only = _rollout(COSEARCH_NUMPY_KERNELS="1")
+    switching = _rollout(SWITCH_AFTER="200")
+    assert compiled["numba"] and not numpy_only["numba"] and switching["numba"]
+    assert not numpy_only["loaded"]
+    assert switching["calls"] == 200  # counted up to the switch, then numba's
+    assert compiled["out"] == numpy_only["out"] == switching["out"]

@@ -1,12 +1,15 @@
 """The per-operation hot loops, in numba when it is installed, else in numpy.
 
-Both paths compute the same thing (tests/test_kernels.py checks they agree); numba fuses
-each into one pass and saves the ~1 us dispatch of every numpy call. Set the environment
-variable COSEARCH_NUMPY_KERNELS=1 to force the numpy path.
+Both paths compute the same thing bit for bit (the same operations in the same order;
+tests/test_kernels.py checks it); numba fuses each into one pass and saves the ~1 us
+dispatch of every numpy call. A process starts on the numpy path and loads numba after
+SWITCH_AFTER kernel calls (or at :func:`use_numba`). Set the environment variable
+COSEARCH_NUMPY_KERNELS=1 to stay on the numpy path.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import os
 from collections.abc import Callable
 from typing import Any
@@ -22,7 +25,9 @@ def update_numpy(
     """removed = sum(w[idx] * vals); unless that empties the ``total`` (then w is left as
     it is), w[idx] *= miss with weights below FLUSH set to 0. Returns removed."""
     old = w[idx]
-    removed = float(old @ vals)
+    # summed in index order, as numba's loop does: the two paths agree bit for bit (a dot
+    # product's blocked sums would not)
+    removed = float(np.cumsum(old * vals)[-1]) if old.size else 0.0
     if removed >= total:
         return removed
     new = old * miss
@@ -116,24 +121,62 @@ def _compile() -> tuple[Kernel, Kernel, Kernel, Kernel] | tuple[None, None, None
 
 
 _LAZY = ("HAVE_NUMBA", "INDEX", "update", "broadcast", "deliver", "update3")
+_NAMES = ("update", "broadcast", "deliver", "update3")
+_NUMPY: dict[str, Kernel] = {
+    "update": update_numpy,
+    "broadcast": broadcast_numpy,
+    "deliver": deliver_numpy,
+    "update3": update3_numpy,
+}
+# Kernel calls on the numpy path before numba is loaded (importing it and loading its cached
+# kernels costs ~0.6 s, more than 50,000 numpy calls lose against it): a short process never
+# pays it, a long one switches early. The two paths agree bit for bit, so when the switch
+# happens changes no result.
+SWITCH_AFTER = 50_000
+_state = {"calls": 0, "numba": False}
+
+
+def _counted(name: str) -> Kernel:
+    fn = _NUMPY[name]
+
+    def kernel(*args: Any) -> Any:
+        if _state["numba"]:  # a caller that kept this function: hand it on
+            return globals()[name](*args)
+        _state["calls"] += 1
+        if _state["calls"] >= SWITCH_AFTER:
+            use_numba()
+        return fn(*args)
+
+    kernel.__name__ = kernel.__qualname__ = f"{name}_until_numba"
+    return kernel
 
 
 def _load() -> None:
-    """Pick the kernels on first use: importing numba costs ~0.16 s, which
-    ``import cosearch.envs`` should not pay."""
+    """Pick the kernels on first use: numpy's at first, counted, where numba is installed
+    and not switched off (COSEARCH_NUMPY_KERNELS); ``import cosearch.envs`` pays neither."""
     off = os.environ.get("COSEARCH_NUMPY_KERNELS")
-    update, broadcast, deliver, update3 = (None, None, None, None) if off else _compile()
-    have = update is not None
+    have = not off and importlib.util.find_spec("numba") is not None
     globals().update(
         HAVE_NUMBA=have,
         # Index dtype of the detection rows: numba loops read int32 as fast as int64 (half
         # the bytes), numpy's fancy indexing is ~2x slower on int32 (it converts to intp).
         INDEX=np.int32 if have else np.intp,
-        update=update or update_numpy,
-        broadcast=broadcast or broadcast_numpy,
-        deliver=deliver or deliver_numpy,
-        update3=update3 or update3_numpy,
+        **{name: _counted(name) if have else _NUMPY[name] for name in _NAMES},
     )
+
+
+def use_numba() -> bool:
+    """Load the numba kernels now (benchmarks of warm speed call this first); False where
+    numba is not installed or switched off. Idempotent."""
+    if "HAVE_NUMBA" not in globals():
+        _load()
+    if not globals()["HAVE_NUMBA"]:
+        return False
+    if not _state["numba"]:
+        update, broadcast, deliver, update3 = _compile()
+        globals().update(update=update, broadcast=broadcast, deliver=deliver, update3=update3)
+        _state["numba"] = True
+    return True
 
 
 def __getattr__(name: str) -> Any:
