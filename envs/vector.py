@@ -39,9 +39,9 @@ class ObjectSearchVectorEnv:
     ``truncations`` is always False.
 
     With ``copy=True`` (default) a returned observation array is never written again (each
-    step writes new arrays; ``occupancy``, which changes only with a copy's layout, is
-    shared read-only between steps until a reset changes it); with ``copy=False`` they
-    are the env's own buffers, overwritten by the next step.
+    step writes new arrays; ``occupancy``, which changes only with a copy's layout, is the
+    same array from step to step until a reset changes a layout: do not write to it); with
+    ``copy=False`` they are the env's own buffers, overwritten by the next step.
 
     ``scenario`` and ``**overrides`` as object_search_v1's; every copy shares one model (and
     so one detection cache). ``action_encoding`` must be ``"discrete"``.
@@ -72,7 +72,6 @@ class ObjectSearchVectorEnv:
         self.agent_names = list(first.possible_agents)
         self.single_observation_space: spaces.Dict = first.observation_space(self.agent_names[0])
         self.single_action_space: spaces.Space = first.action_space(self.agent_names[0])
-        self._n_looks = first.model.detection.n_looks
         b = self.num_envs
         self._buf = {
             key: np.zeros((b, *space.shape), dtype=space.dtype)
