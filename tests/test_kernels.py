@@ -127,3 +127,13 @@ def test_env_rollouts_are_the_same_bit_for_bit_with_numba_without_it_and_switchi
     assert not numpy_only["loaded"]
     assert switching["calls"] == 200  # counted up to the switch, then numba's
     assert compiled["out"] == numpy_only["out"] == switching["out"]
+
+
+def test_a_numba_that_does_not_import_leaves_the_numpy_kernels():
+    code = (
+        "from cosearch import _kernels; _kernels._compile = lambda: (None,) * 4; "
+        "print(_kernels.use_numba(), _kernels.HAVE_NUMBA, "
+        "_kernels.update3 is _kernels.update3_numpy)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "False", "True"]

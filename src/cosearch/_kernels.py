@@ -174,6 +174,9 @@ def use_numba() -> bool:
         return False
     if not _state["numba"]:
         update, broadcast, deliver, update3 = _compile()
+        if update is None:  # found but not importable (a broken install): stay on numpy
+            globals().update(HAVE_NUMBA=False, **_NUMPY)
+            return False
         globals().update(update=update, broadcast=broadcast, deliver=deliver, update3=update3)
         _state["numba"] = True
     return True
