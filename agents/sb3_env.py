@@ -39,6 +39,22 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 MASK_KEY = "action_mask"
 
 
+def _slot_space(full: spaces.Dict) -> spaces.Dict:
+    """An agent's observation space less the action mask (``action_masks`` serves it)."""
+    return spaces.Dict({k: v for k, v in full.spaces.items() if k != MASK_KEY})
+
+
+def _end_episode(
+    info: dict, last: dict, truncated: bool, success: bool, ret: float, length: int
+) -> None:
+    """What SB3 reads at a slot's done: the last observation (it bootstraps a truncation
+    from it), the truncation flag, success, and the episode's return and length."""
+    info["terminal_observation"] = last
+    info["TimeLimit.truncated"] = truncated
+    info["is_success"] = success
+    info["episode"] = {"r": float(ret), "l": int(length)}
+
+
 class _CopiesVecEnv(VecEnv):
     """What both adapters share: env copies behind slots, SB3's attribute and method
     plumbing, and the masks sb3-contrib's MaskablePPO asks for. ``slot_copy(i)`` is the env
@@ -61,8 +77,7 @@ class _CopiesVecEnv(VecEnv):
         self.envs = [make_env() for _ in range(n_copies)]
         first = self.envs[0]
         self.agent_names = list(first.possible_agents)
-        full = first.observation_space(self.agent_names[0])
-        obs_space = spaces.Dict({k: v for k, v in full.spaces.items() if k != MASK_KEY})
+        obs_space = _slot_space(first.observation_space(self.agent_names[0]))
         return first, obs_space, first.action_space(self.agent_names[0])
 
     @staticmethod
@@ -200,13 +215,14 @@ class SharedParameterVecEnv(_CopiesVecEnv):
                 info = self._slot_info(inf[a])
                 if term[a] or trunc[a]:
                     dones[slot] = True
-                    info["terminal_observation"] = self._slot_obs(obs[a])
-                    info["TimeLimit.truncated"] = bool(trunc[a] and not term[a])
-                    info["is_success"] = info.get("found_by") is not None
-                    info["episode"] = {
-                        "r": float(self._returns[slot]),
-                        "l": int(self._lengths[slot]),
-                    }
+                    _end_episode(
+                        info,
+                        self._slot_obs(obs[a]),
+                        bool(trunc[a] and not term[a]),
+                        info.get("found_by") is not None,
+                        self._returns[slot],
+                        self._lengths[slot],
+                    )
                     self._obs[slot] = dict(self._zero)
                     self._masks[slot] = self._wait_mask
                     self._waiting[slot] = True
@@ -289,10 +305,9 @@ class DecisionVecEnv(_CopiesVecEnv):
             if not env.agents:
                 dones[k] = True
                 last = self._obs[k] if agent not in obs else obs[agent]
-                info["terminal_observation"] = {key: last[key] for key in self._keys}
-                info["TimeLimit.truncated"] = False
-                info["is_success"] = info["found_by"] >= 0
-                info["episode"] = {"r": float(self._returns[k]), "l": int(self._lengths[k])}
+                last_obs = {key: last[key] for key in self._keys}
+                success = info["found_by"] >= 0
+                _end_episode(info, last_obs, False, success, self._returns[k], self._lengths[k])
                 self._reset_copy(k)
             else:
                 self._take(k, obs, inf)
@@ -490,8 +505,7 @@ class BatchedDecisionVecEnv(_CopiesVecEnv):
             raise ValueError("BatchedDecisionVecEnv needs the engine's copy=True (SB3 keeps obs)")
         self.envs = self.vec.envs
         self.agent_names = list(self.vec.agent_names)
-        full = self.vec.single_observation_space
-        obs_space = spaces.Dict({k: v for k, v in full.spaces.items() if k != MASK_KEY})
+        obs_space = _slot_space(self.vec.single_observation_space)
         super().__init__(n_copies, obs_space, self.vec.single_action_space)
         self._keys = list(obs_space.spaces)
         self._actions = np.zeros(0, np.int64)
@@ -532,13 +546,9 @@ class BatchedDecisionVecEnv(_CopiesVecEnv):
             }
             if dones[k]:
                 final = inf["final_observation"][k]
-                info["terminal_observation"] = {key: final[key] for key in self._keys}
-                info["TimeLimit.truncated"] = False
-                info["is_success"] = info["found_by"] >= 0
-                info["episode"] = {
-                    "r": float(inf["episode_return"][k]),
-                    "l": int(inf["episode_length"][k]),
-                }
+                last_obs = {key: final[key] for key in self._keys}
+                ret, length = inf["episode_return"][k], inf["episode_length"][k]
+                _end_episode(info, last_obs, False, info["found_by"] >= 0, ret, length)
             infos.append(info)
         slots = {key: obs[key] for key in self._keys}
         return slots, rewards.astype(np.float32), dones, infos

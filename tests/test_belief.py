@@ -151,3 +151,18 @@ def test_belief_over_a_support_rejects_bad_cells():
     small = Belief(np.array([0.5, 0.0, 0.25, 0.25]), np.array([0, 2]))
     B = sparse.csr_matrix(np.array([[0.5, 1.0, 0.2]]))
     np.testing.assert_allclose(small.score(B), [0.25 + 0.05])
+
+
+@pytest.mark.parametrize("cells", [None, np.array([0, 2, 3])])
+def test_cell_probabilities_written_into_a_row_equal_a_new_array(cells):
+    p = np.array([0.2, 0.0, 0.3, 0.1, 0.4]) if cells is not None else np.full(5, 0.2)
+    belief = Belief(p, cells)
+    rows = np.full((2, 2, 2), 7.0, dtype=np.float32)  # stale values the write must clear
+    row = rows[1]
+    assert belief.cell_probabilities(np.float32, out=row) is row
+    np.testing.assert_array_equal(rows[1].ravel(), belief.cell_probabilities(np.float32))
+    assert (rows[0] == 7.0).all()  # only the given row was written
+    with pytest.raises(ValueError, match="4 contiguous values, got shape"):
+        belief.cell_probabilities(np.float32, out=np.zeros((2, 2), np.float32).T)
+    with pytest.raises(ValueError, match="4 contiguous values, got shape"):
+        belief.cell_probabilities(np.float32, out=np.zeros(5, np.float32))

@@ -121,17 +121,11 @@ class Belief:
         """The normalised belief over the n cells (c_out left out), as a new ``dtype`` array
         or written into ``out`` (n contiguous values of its own dtype, e.g. a batch row)."""
         if out is None:
-            fresh: np.ndarray
-            if self._cells is None:
-                fresh = self._w[:-1].astype(dtype)
-                fresh *= fresh.dtype.type(1.0 / self._total)
-                return fresh
-            fresh = np.zeros(self._n, dtype)
-            fresh[self._cells] = self._w[:-1] * (1.0 / self._total)
-            return fresh
-        flat = out.reshape(-1)  # a view: out is contiguous
-        if flat.size != self._n or not np.shares_memory(flat, out):
-            raise ValueError(f"out must be {self._n} contiguous values, got shape {out.shape}")
+            flat = out = np.empty(self._n, dtype)
+        else:
+            flat = out.reshape(-1)  # a view when out is contiguous, else a copy
+            if flat.size != self._n or not np.may_share_memory(flat, out):
+                raise ValueError(f"out must be {self._n} contiguous values, got shape {out.shape}")
         if self._cells is None:
             np.copyto(flat, self._w[:-1], casting="same_kind")
             flat *= flat.dtype.type(1.0 / self._total)

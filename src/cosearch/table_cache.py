@@ -137,12 +137,16 @@ def load_arrays(kind: str, key: str, names: tuple[str, ...]) -> dict[str, np.nda
 def save_arrays(kind: str, key: str, arrays: dict[str, np.ndarray]) -> None:
     """Write named arrays under ``key`` atomically; a failure to write only costs the next
     process a rebuild."""
-    path = _arrays_path(kind, key)
+    _save_npz(_arrays_path(kind, key), {"key": np.array(key), **arrays})
+
+
+def _save_npz(path: Path | None, arrays: dict[str, Any]) -> None:
+    """np.savez of ``arrays`` to ``path`` (None: the cache is off), atomically; an OSError
+    is swallowed: a cache that cannot be written is only slower next time."""
     if path is None:
         return
     buffer = io.BytesIO()
-    named: dict[str, Any] = {"key": np.array(key), **arrays}
-    np.savez(buffer, **named)
+    np.savez(buffer, **arrays)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         write_atomic(path, buffer.getvalue())
@@ -154,26 +158,17 @@ def save_table(key: str, viewpoint: int, b: sparse.csr_matrix, ev: sparse.csr_ma
                sensed: np.ndarray) -> None:  # fmt: skip
     """Write a table atomically (temporary file, then rename); a failure to write only
     costs the next process a rebuild."""
-    path = _path(key, viewpoint)
-    if path is None:
-        return
-    buffer = io.BytesIO()
-    np.savez(
-        buffer,
-        key=np.array(key),
-        viewpoint=np.array(viewpoint),
-        b_data=b.data,
-        b_indices=b.indices,
-        b_indptr=b.indptr,
-        ev_indices=ev.indices,
-        ev_indptr=ev.indptr,
-        sensed=sensed,
-    )
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        write_atomic(path, buffer.getvalue())
-    except OSError:
-        pass
+    arrays = {
+        "key": np.array(key),
+        "viewpoint": np.array(viewpoint),
+        "b_data": b.data,
+        "b_indices": b.indices,
+        "b_indptr": b.indptr,
+        "ev_indices": ev.indices,
+        "ev_indptr": ev.indptr,
+        "sensed": sensed,
+    }
+    _save_npz(_path(key, viewpoint), arrays)
 
 
 def write_atomic(path: Path, data: bytes) -> None:
