@@ -318,34 +318,48 @@ class ObjectSearchV1Env(ObjectSearchEnv):
         values.append(1.0)  # due
         return np.array(values, np.float32)
 
+    _INFO_TEMPLATE: dict[str, Any] = {  # the keys of every info, in order; per-step values 0
+        "time": 0.0,
+        "elapsed": 0.0,
+        "due": False,
+        "p_detect": 0.0,
+        "found_by": -1,
+        "found_time": -1.0,
+        "completed": 0,
+        "messages_sent": 0,
+        "messages_delivered": 0,
+        "messages_dropped": 0,
+        "executed": False,
+        "invalid_move": False,
+        "ev_cells": 0,
+        "redundant_cells": 0,
+        "masked_action": False,
+    }
+
     def _infos(self, agents: list[str], decided: int, decision, completed: int) -> dict:
         """Per-agent infos: one dict of the team's figures copied per agent, then the
         clock of each, the due agent's and the decider's own entries."""
         s = self.search
-        found_by, found_time = s.found_by, s.found_time
-        team = {
-            "time": 0.0,
-            "elapsed": 0.0,
-            "due": False,
-            "p_detect": s.team_detection_probability,
-            "found_by": -1 if found_by is None else found_by,
-            "found_time": -1.0 if found_time is None else found_time,
-            "completed": completed,
-            "messages_sent": s.messages_sent,
-            "messages_delivered": s.messages_delivered,
-            "messages_dropped": s.messages_dropped,
-            "executed": False,
-            "invalid_move": False,
-            "ev_cells": 0,
-            "redundant_cells": 0,
-            "masked_action": False,
-        }
+        # a copy of the template and a few stores: cheaper than a 15-key literal
+        team = self._INFO_TEMPLATE.copy()
+        team["p_detect"] = s.team_detection_probability
+        if s.found_by is not None:
+            team["found_by"], team["found_time"] = s.found_by, s.found_time
+        team["completed"] = completed
+        team["messages_sent"] = s.messages_sent
+        team["messages_delivered"] = s.messages_delivered
+        team["messages_dropped"] = s.messages_dropped
         clocks = s.clocks.tolist()
         index = self._index
         infos = {}
-        for a in agents:
-            info = infos[a] = team.copy()
-            info["time"] = clocks[index[a]]
+        if len(agents) == len(clocks):  # every agent live: names and clocks in step
+            for a, clock in zip(agents, clocks, strict=True):
+                info = infos[a] = team.copy()
+                info["time"] = clock
+        else:
+            for a in agents:
+                info = infos[a] = team.copy()
+                info["time"] = clocks[index[a]]
         names = self.possible_agents
         due = s.due
         if due is not None and names[due] in infos:
