@@ -42,6 +42,7 @@ bench: setup
 	$(PY) -m pip install -q mpe2 "pettingzoo[sisl]"
 	$(PY) benchmarks/record.py benchmarks/bench_core.py
 	$(PY) benchmarks/record.py benchmarks/bench_env.py
+	$(PY) benchmarks/record.py benchmarks/instructions.py
 	$(PY) benchmarks/record.py benchmarks/bench_vector.py
 	$(PY) benchmarks/record.py benchmarks/cold_start.py
 	$(PY) benchmarks/record.py benchmarks/v1_invariants.py

@@ -15,20 +15,40 @@ import argparse
 import time
 
 import numpy as np
+from gymnasium import spaces
 
 from cosearch import SearchModel, _kernels, load_scenario
 from cosearch.agents.evaluation import acting
 from cosearch.envs import object_search_v0, object_search_v1
 
 
+def sample(space, mask, u: float):
+    """A uniform random valid action: for a Discrete space the entry of the uniform draw
+    ``u`` in [0, 1) among those ``mask`` allows (all, without a mask), else the space's own
+    ``sample`` (seeded by the caller)."""
+    if isinstance(space, spaces.Discrete):
+        if mask is None:
+            return int(space.start + int(u * space.n))
+        valid = np.flatnonzero(mask)
+        return int(space.start + valid[int(u * valid.size)])
+    return space.sample(mask=mask) if mask is not None else space.sample()
+
+
 def drive(env, steps: int, seed: int = 0, counts: list | None = None) -> float:
     """Env-steps per second over ``steps`` steps, resets included, sampling excluded.
 
     Only agents that act get an action: ``env.deciding`` where the env has it (v1, the
-    others are busy), else every live agent. ``counts`` (a list) receives the number of
-    decisions taken."""
-    rng = np.random.default_rng(seed)
-    decisions = 0
+    others are busy), else every live agent. Actions come from :func:`sample` with uniform
+    draws made before the clock starts. Sampling stays light because whatever runs between
+    two steps evicts part of the step's working set from the CPU caches: with gymnasium's
+    masked ``Discrete.sample`` and a space re-seeded per action (this script until
+    2026-12-14), office v1 measured 0.89-0.90 of v0's decisions/s although it executes
+    1.5 % fewer instructions per decision (valgrind, docs/performance.md), because v1 pays
+    that eviction once per decision and v0 once per four. ``counts`` (a list) receives the
+    number of decisions taken."""
+    uniform = np.random.default_rng(seed).random(steps * len(env.possible_agents)).tolist()
+    seeded: set[int] = set()  # spaces without a Discrete fast path, seeded once each
+    k = decisions = 0
     t = time.perf_counter()
     obs, infos = env.reset(seed=seed)
     clock = time.perf_counter() - t
@@ -38,14 +58,17 @@ def drive(env, steps: int, seed: int = 0, counts: list | None = None) -> float:
             obs, infos = env.reset()
             clock += time.perf_counter() - t
         actions = {}
-        decisions += len(acting(env))
         for a in acting(env):
             space = env.action_space(a)
-            space.seed(int(rng.integers(2**31)))
+            if not isinstance(space, spaces.Discrete) and id(space) not in seeded:
+                space.seed(seed + len(seeded))
+                seeded.add(id(space))
             o, info = obs[a], infos[a]
             mask = o.get("action_mask") if isinstance(o, dict) else None
             mask = info.get("action_mask", mask)
-            actions[a] = space.sample(mask=mask) if mask is not None else space.sample()
+            actions[a] = sample(space, mask, uniform[k])
+            k += 1
+        decisions += len(actions)
         t = time.perf_counter()
         obs, _, _, _, infos = env.step(actions)
         clock += time.perf_counter() - t
