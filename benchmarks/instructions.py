@@ -1,8 +1,10 @@
 """Instructions per decision of office v1 and v0, counted by valgrind: a figure that machine
-noise cannot move.
+noise hardly moves.
 
 Wall-clock rates on this shared machine move by 10-30 % between runs, which hides a
-difference of a few per cent; the instructions a decision executes do not move. Each env is
+difference of a few per cent; the instructions a decision executes move by ~1 % (four runs
+on 2026-12-14: v1 / v0 0.975-0.991). They do not show cache misses: they tell how much
+work a decision is, not how long it takes. Each env is
 driven as bench_env.py drives it (:func:`bench_env.drive`: resets included, the same light
 sampler) for a short and a long run in two valgrind (cachegrind) processes; the difference
 of their instruction counts over the difference of their decisions is the cost of one
@@ -14,6 +16,7 @@ Run: ``python benchmarks/instructions.py [--decisions N]`` (about two minutes).
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import shutil
 import subprocess
@@ -49,6 +52,7 @@ def count(version: str, steps: int) -> tuple[int, int]:
         capture_output=True,
         text=True,
         check=True,
+        env={**os.environ, "PYTHONHASHSEED": "0"},  # set and dict orders, so counts repeat
     )
     refs = re.search(r"I\s+refs:\s+([\d,]+)", proc.stderr)
     decisions = re.search(r"decisions (\d+)", proc.stdout)
