@@ -42,8 +42,8 @@ def drive(env, steps: int, seed: int = 0, counts: list | None = None) -> float:
     draws made before the clock starts. Sampling stays light because whatever runs between
     two steps evicts part of the step's working set from the CPU caches: with gymnasium's
     masked ``Discrete.sample`` and a space re-seeded per action (this script until
-    2026-12-14), office v1 measured 0.89-0.90 of v0's decisions/s although it executes
-    1.5 % fewer instructions per decision (valgrind, docs/performance.md), because v1 pays
+    2026-12-14), office v1 measured 0.88-0.91 of v0's decisions/s although it executes
+    1-2.5 % fewer instructions per decision (benchmarks/instructions.py), because v1 pays
     that eviction once per decision and v0 once per four. ``counts`` (a list) receives the
     number of decisions taken."""
     uniform = np.random.default_rng(seed).random(steps * len(env.possible_agents)).tolist()

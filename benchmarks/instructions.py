@@ -2,7 +2,7 @@
 noise hardly moves.
 
 Wall-clock rates on this shared machine move by 10-30 % between runs, which hides a
-difference of a few per cent; the instructions a decision executes move by ~1 % (four runs
+difference of a few per cent; the instructions a decision executes move by ~1 % (five runs
 on 2026-12-14: v1 / v0 0.975-0.991). They do not show cache misses: they tell how much
 work a decision is, not how long it takes. Each env is
 driven as bench_env.py drives it (:func:`bench_env.drive`: resets included, the same light

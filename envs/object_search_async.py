@@ -318,7 +318,7 @@ class ObjectSearchV1Env(ObjectSearchEnv):
         values.append(1.0)  # due
         return np.array(values, np.float32)
 
-    _INFO_TEMPLATE: dict[str, Any] = {  # the keys of every info, in order; per-step values 0
+    _INFO_TEMPLATE: dict[str, Any] = {  # every info's keys in order, with their defaults
         "time": 0.0,
         "elapsed": 0.0,
         "due": False,
