@@ -352,14 +352,9 @@ class ObjectSearchV1Env(ObjectSearchEnv):
         clocks = s.clocks.tolist()
         index = self._index
         infos = {}
-        if len(agents) == len(clocks):  # every agent live: names and clocks in step
-            for a, clock in zip(agents, clocks, strict=True):
-                info = infos[a] = team.copy()
-                info["time"] = clock
-        else:
-            for a in agents:
-                info = infos[a] = team.copy()
-                info["time"] = clocks[index[a]]
+        for a in agents:
+            info = infos[a] = team.copy()
+            info["time"] = clocks[index[a]]
         names = self.possible_agents
         due = s.due
         if due is not None and names[due] in infos:

@@ -232,8 +232,5 @@ class ObjectSearchVectorEnv:
 
     def _final_observation(self, buf: dict[str, np.ndarray], k: int) -> dict[str, np.ndarray]:
         """The slot's last observation as the decider sees it after deciding (``due`` 0,
-        only action 0 allowed), as the single env returns it."""
-        obs = {key: b[k].copy() for key, b in buf.items()}
-        obs["vector"][-1] = 0.0
-        obs["action_mask"] = self.envs[k]._busy_mask.copy()
-        return obs
+        only action 0 allowed, the read-only mask), as the single env returns it."""
+        return self.envs[k]._idle({key: b[k].copy() for key, b in buf.items()})
