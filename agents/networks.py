@@ -77,6 +77,7 @@ class MapFeatures(BaseFeaturesExtractor):
         self.vector = nn.Sequential(nn.Linear(n_vec, vector_hidden), nn.ReLU())
         self.head = nn.Sequential(nn.Linear(n_cnn + vector_hidden, features_dim), nn.ReLU())
         self._map_dims = tuple(range(1, len(shape) + 1))
+        self._memory_format = torch.channels_last if len(shape) == 2 else torch.channels_last_3d
         self._ny, self._nx = shape[-2], shape[-1]
 
     def _positions(self, xy: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
@@ -96,6 +97,8 @@ class MapFeatures(BaseFeaturesExtractor):
         own = self._positions(vec[:, None, self._own_xy], belief)
         mates = self._positions(vec[:, self._mates].reshape(vec.shape[0], -1, 2), belief)
         maps = torch.stack([belief / peak, obs["examined"], obs["occupancy"], own, mates], dim=1)
+        # oneDNN's convolutions run about twice as fast on channels-last input
+        maps = maps.contiguous(memory_format=self._memory_format)
         return self.head(torch.cat([self.cnn(maps), self.vector(vec)], dim=1))
 
 
@@ -136,19 +139,29 @@ class ActionScoringHead(nn.Module):
         self.latent_dim_vf = 64
 
     def _split(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The context and the action rows of ``features``. The rows are observations, with
+        no parameter upstream: detached, so backward neither carries their gradient through
+        the head nor writes a zero gradient for them (a third of an update's time)."""
         context = features[:, : self.context_dim]
-        return context, features[:, self.context_dim :].view(-1, *self.action_shape)
+        rows = features[:, self.context_dim :].detach().view(-1, *self.action_shape)
+        return context, rows
 
-    def forward_actor(self, features: torch.Tensor) -> torch.Tensor:
-        context, rows = self._split(features)
+    def _actor(self, context: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
         return torch.einsum("bah,bh->ba", self.embed(rows), self.weights(context))
 
+    def _critic(self, context: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
+        # max(dim).values, not amax: the same values, ~4x faster over the action axis
+        return self.critic(torch.cat([context, rows.max(dim=1).values, rows.mean(dim=1)], dim=1))
+
+    def forward_actor(self, features: torch.Tensor) -> torch.Tensor:
+        return self._actor(*self._split(features))
+
     def forward_critic(self, features: torch.Tensor) -> torch.Tensor:
-        context, rows = self._split(features)
-        return self.critic(torch.cat([context, rows.amax(dim=1), rows.mean(dim=1)], dim=1))
+        return self._critic(*self._split(features))
 
     def forward(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.forward_actor(features), self.forward_critic(features)
+        context, rows = self._split(features)
+        return self._actor(context, rows), self._critic(context, rows)
 
 
 class _ActionScoring:

@@ -91,6 +91,23 @@ def save_atomic(model, path: Path) -> None:
     write_atomic(path, buffer.getvalue())
 
 
+def keep_freed_memory() -> bool:
+    """Have glibc's malloc serve every block from its heap and keep freed memory for reuse
+    (mallopt M_MMAP_MAX 0, M_TRIM_THRESHOLD 2 GiB); returns whether it could (False off
+    glibc). By default each tensor over 32 MiB (an update's (512, 1296, 16) activations) is
+    a fresh mmap whose pages fault in one by one, and the pages of freed ones go back to the
+    OS: a quarter of an update's time. A setting of the process, like torch's threads; the
+    price is that the process keeps its peak heap."""
+    import ctypes
+
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):  # not glibc
+        return False
+    m_trim_threshold, m_mmap_max = -1, -4  # glibc's malloc.h
+    return bool(mallopt(m_mmap_max, 0)) and bool(mallopt(m_trim_threshold, 2**31 - 1))
+
+
 class TimeSplit:
     """Where a training run's wall time goes: stepping the env copies (simulation,
     observations, action features, auto-resets), the rest of the rollouts (the policy's
@@ -163,6 +180,7 @@ def train(config: TrainConfig, log=print) -> Path:
 
     run = run_directory(config)
     torch.set_num_threads(config.threads)
+    keep_freed_memory()
     torch.manual_seed(config.seed)
     model_data = search_models(config.load_scenario())
     kwargs = env_kwargs(config)
@@ -208,10 +226,13 @@ def train(config: TrainConfig, log=print) -> Path:
             self.times: list[float] = []
 
         def _on_rollout_start(self) -> None:
+            # rollouts run the policy on one sample per copy: a second thread only waits
+            torch.set_num_threads(1)
             split.rollout_start()
 
         def _on_rollout_end(self) -> None:
             split.rollout_end()
+            torch.set_num_threads(config.threads)
 
         def _on_step(self) -> bool:
             for info, done in zip(self.locals["infos"], self.locals["dones"], strict=True):

@@ -373,3 +373,58 @@ def test_a_scenario_override_trains_and_loads_with_its_run(tmp_path):
         TrainConfig(override="[1, 2]")
     with pytest.raises(ScenarioError, match="override: line 1: nests deeper than 32 levels"):
         TrainConfig(override="{a: " * 5000 + "1" + "}" * 5000)
+
+
+def test_the_scoring_network_computes_what_its_formula_says():
+    """The head's shortcuts (action rows detached, max(dim).values, channels-last maps)
+    leave the outputs and every parameter's gradient as the plain formula gives them."""
+    import torch
+
+    from cosearch.agents.networks import ActionScoringFeatures, ActionScoringHead
+    from cosearch.agents.sb3_env import _slot_space
+    from cosearch.envs import object_search_v1
+
+    env = object_search_v1.parallel_env("office", map_view="2d", action_features=True)
+    space = _slot_space(env.observation_space(env.possible_agents[0]))
+    space.seed(0)
+    torch.manual_seed(0)
+    extractor = ActionScoringFeatures(space, features_dim=16, channels=(4, 8), teammates=3)
+    head = ActionScoringHead(16, extractor.action_shape)
+    obs = {k: torch.as_tensor(np.stack([space[k].sample() for _ in range(6)])) for k in space}
+    params = [*extractor.parameters(), *head.parameters()]
+
+    def grads(logits, values):
+        loss = (logits.softmax(1) * torch.arange(logits.shape[1])).sum() + values.sum()
+        return torch.autograd.grad(loss, params)
+
+    features = extractor(obs)
+    logits, values = head(features)
+    fast = grads(logits, values)
+
+    # the formula without shortcuts: rows through autograd, amax, maps in default layout
+    belief, vec = obs["belief"], obs["vector"]
+    peak = belief.amax(dim=(1, 2), keepdim=True).clamp_min(1e-12)
+    own = extractor._positions(vec[:, None, extractor._own_xy], belief)
+    mates = extractor._positions(vec[:, extractor._mates].reshape(vec.shape[0], -1, 2), belief)
+    maps = torch.stack([belief / peak, obs["examined"], obs["occupancy"], own, mates], 1)
+    context = extractor.head(torch.cat([extractor.cnn(maps), extractor.vector(vec)], 1))
+    rows = obs["action_features"]
+    plain_logits = torch.einsum("bah,bh->ba", head.embed(rows), head.weights(context))
+    plain_values = head.critic(torch.cat([context, rows.amax(1), rows.mean(1)], 1))
+    plain = grads(plain_logits, plain_values)
+
+    torch.testing.assert_close(logits, plain_logits, rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(values, plain_values, rtol=1e-5, atol=1e-6)
+    assert all(g.abs().sum() > 0 for g in plain)  # every parameter is trained
+    for g_fast, g_plain in zip(fast, plain, strict=True):
+        torch.testing.assert_close(g_fast, g_plain, rtol=1e-4, atol=1e-7)
+
+
+@pytest.mark.skipif(
+    sys.platform != "linux" or __import__("platform").libc_ver()[0] != "glibc",
+    reason="mallopt is glibc's",
+)
+def test_training_keeps_freed_memory_on_glibc():
+    from cosearch.agents.ppo import keep_freed_memory
+
+    assert keep_freed_memory() is True
