@@ -47,6 +47,7 @@ bench: setup
 	$(PY) benchmarks/record.py benchmarks/cold_start.py
 	$(PY) benchmarks/record.py benchmarks/v1_invariants.py
 	$(PY) benchmarks/record.py benchmarks/workers.py
+	$(PY) benchmarks/record.py benchmarks/bench_train.py
 
 # The scenario mutation fuzz of the suite with more cases (the suite runs 300).
 FUZZ_EXAMPLES ?= 20000

@@ -296,6 +296,11 @@ def _plain(value):
     return list(value) if isinstance(value, tuple) else value
 
 
+def _schedule(start: float):
+    """SB3's learning-rate schedule: ``start`` times the fraction of training left."""
+    return lambda progress_remaining: start * progress_remaining
+
+
 def build_model(config: TrainConfig, env, teammates: int, tensorboard_log: str | None = None):
     """The SB3 model a run's config describes, on the SB3 VecEnv ``env``, fresh weights."""
     from .networks import ActionScoringFeatures, MapFeatures, scoring_policy
@@ -307,7 +312,7 @@ def build_model(config: TrainConfig, env, teammates: int, tensorboard_log: str |
         n_steps=config.n_steps,
         batch_size=config.batch_size,
         n_epochs=config.n_epochs,
-        learning_rate=config.learning_rate,
+        learning_rate=_schedule(config.learning_rate) if config.anneal_lr else config.learning_rate,
         gamma=config.gamma,
         gae_lambda=config.gae_lambda,
         clip_range=config.clip_range,

@@ -61,6 +61,8 @@ class TrainConfig:
     """epochs per update"""
     learning_rate: float = 5e-4
     """Adam step size"""
+    anneal_lr: bool = False
+    """decay the step size linearly from learning_rate to 0 over total_timesteps"""
     gamma: float = 0.995
     """discount"""
     gae_lambda: float = 0.95

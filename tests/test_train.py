@@ -417,7 +417,9 @@ def test_the_scoring_network_computes_what_its_formula_says():
     torch.testing.assert_close(values, plain_values, rtol=1e-5, atol=1e-6)
     assert all(g.abs().sum() > 0 for g in plain)  # every parameter is trained
     for g_fast, g_plain in zip(fast, plain, strict=True):
-        torch.testing.assert_close(g_fast, g_plain, rtol=1e-4, atol=1e-7)
+        # float32 sums in another order: within 1e-5 of each gradient's largest entry
+        scale = float(g_plain.abs().max())
+        torch.testing.assert_close(g_fast, g_plain, rtol=1e-4, atol=1e-5 * scale)
 
 
 @pytest.mark.skipif(
@@ -428,3 +430,15 @@ def test_training_keeps_freed_memory_on_glibc():
     from cosearch.agents.ppo import keep_freed_memory
 
     assert keep_freed_memory() is True
+
+
+@pytest.mark.parametrize("anneal", [False, True])
+def test_anneal_lr_decays_the_step_size_to_zero_over_the_run(tmp_path, anneal):
+    from cosearch.agents.ppo import _config_vec_env, build_model
+
+    config = small(scenario="tiny", n_steps=8, batch_size=8, anneal_lr=anneal)
+    model = build_model(config, _config_vec_env(config), 1)
+    model.learn(2 * 8)  # two rollouts of one slot: updates at 1/2 and 0 of the run left
+    lr = model.policy.optimizer.param_groups[0]["lr"]
+    assert lr == (0.0 if anneal else config.learning_rate)
+    assert model.lr_schedule(0.25) == (0.25 if anneal else 1.0) * config.learning_rate
