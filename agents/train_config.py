@@ -85,7 +85,8 @@ class TrainConfig:
     run_name: str = ""
     """name of the run directory (empty: {scenario}__{algo}__{seed}__{time})"""
     threads: int = 1
-    """torch threads (two threads were ~30x slower on a busy 2-core machine)"""
+    """torch threads of the updates (rollouts run on one); on a 2-core machine two were
+    1.36x faster when it was quiet, 1.4x slower than one beside a busy process"""
     resume: str = ""
     """checkpoint .zip to continue from (empty: start fresh)"""
 
