@@ -141,7 +141,7 @@ class ActionScoringHead(nn.Module):
     def _split(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The context and the action rows of ``features``. The rows are observations, with
         no parameter upstream: detached, so backward neither carries their gradient through
-        the head nor writes a zero gradient for them (a third of an update's time)."""
+        the head nor writes a zero gradient for them (a quarter of an update's time)."""
         context = features[:, : self.context_dim]
         rows = features[:, self.context_dim :].detach().view(-1, *self.action_shape)
         return context, rows

@@ -96,8 +96,8 @@ def keep_freed_memory() -> bool:
     (mallopt M_MMAP_MAX 0, M_TRIM_THRESHOLD 2 GiB); returns whether it could (False off
     glibc). By default each tensor over 32 MiB (an update's (512, 1296, 16) activations) is
     a fresh mmap whose pages fault in one by one, and the pages of freed ones go back to the
-    OS: a quarter of an update's time. A setting of the process, like torch's threads; the
-    price is that the process keeps its peak heap."""
+    OS: ~18 % of an update's time (benchmarks/bench_train.py). A setting of the process,
+    like torch's threads; the price is that the process keeps its peak heap."""
     import ctypes
 
     try:

@@ -62,7 +62,8 @@ class TrainConfig:
     learning_rate: float = 5e-4
     """Adam step size"""
     anneal_lr: bool = False
-    """decay the step size linearly from learning_rate to 0 over total_timesteps"""
+    """decay the step size linearly from learning_rate to 0 over the run (resumed: over the
+    steps already taken and total_timesteps more, as SB3 counts progress)"""
     gamma: float = 0.995
     """discount"""
     gae_lambda: float = 0.95
