@@ -4,6 +4,7 @@ import re
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -377,7 +378,8 @@ def test_a_scenario_override_trains_and_loads_with_its_run(tmp_path):
 
 def test_the_scoring_network_computes_what_its_formula_says():
     """The head's shortcuts (action rows detached, max(dim).values, channels-last maps)
-    leave the outputs and every parameter's gradient as the plain formula gives them."""
+    leave the outputs and every parameter's gradient as the plain formula gives them (the
+    reference bench_train.py times the shipped network against)."""
     import torch
 
     from cosearch.agents.networks import ActionScoringFeatures, ActionScoringHead
@@ -401,16 +403,13 @@ def test_the_scoring_network_computes_what_its_formula_says():
     logits, values = head(features)
     fast = grads(logits, values)
 
-    # the formula without shortcuts: rows through autograd, amax, maps in default layout
-    belief, vec = obs["belief"], obs["vector"]
-    peak = belief.amax(dim=(1, 2), keepdim=True).clamp_min(1e-12)
-    own = extractor._positions(vec[:, None, extractor._own_xy], belief)
-    mates = extractor._positions(vec[:, extractor._mates].reshape(vec.shape[0], -1, 2), belief)
-    maps = torch.stack([belief / peak, obs["examined"], obs["occupancy"], own, mates], 1)
-    context = extractor.head(torch.cat([extractor.cnn(maps), extractor.vector(vec)], 1))
-    rows = obs["action_features"]
-    plain_logits = torch.einsum("bah,bh->ba", head.embed(rows), head.weights(context))
-    plain_values = head.critic(torch.cat([context, rows.amax(1), rows.mean(1)], 1))
+    # the formula without shortcuts (rows through autograd, amax, maps in default layout),
+    # as benchmarks/bench_train.py times it
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from bench_train import plain_network
+
+    plain_network(SimpleNamespace(features_extractor=extractor, mlp_extractor=head))
+    plain_logits, plain_values = head(extractor(obs))
     plain = grads(plain_logits, plain_values)
 
     torch.testing.assert_close(logits, plain_logits, rtol=1e-5, atol=1e-6)
