@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from cosearch import _kernels
 from cosearch.team import DeliveredExamination, ExaminationMaps
 
 
@@ -24,17 +25,19 @@ class ExaminedEncoding:
     ) -> np.ndarray:
         """The agent's examined map now: a new array, or copied into ``out`` (n values)."""
         frac = self._fraction[agent]
+        if out is None:
+            out = np.empty_like(frac)
+        flat = out.reshape(-1)  # a view when out is contiguous (e.g. a batch row), else a copy
+        if flat.size != frac.size or not np.may_share_memory(flat, out):
+            raise ValueError(f"out must be {frac.size} contiguous values, got shape {out.shape}")
         changes = exam.changes(agent)
         if changes is None:
             np.copyto(frac, exam.others(agent), casting="unsafe")
             np.divide(frac, frac + np.float32(1.0), out=frac)
-        elif changes[0].size:
+            np.copyto(flat, frac)
+        else:
             # E changes only where a teammate broadcast; repeated cells are harmless
-            cells, e = changes[0], changes[1].astype(np.float32)
-            frac[cells] = e / (e + np.float32(1.0))
-        if out is None:
-            return frac.copy()
-        np.copyto(out, frac.reshape(out.shape))
+            _kernels.examined_fraction(frac, changes[0], changes[1], flat)
         return out
 
     @staticmethod

@@ -65,3 +65,33 @@ def test_sample_target_follows_distribution():
     draws = np.array([sample_target(p, rng) for _ in range(2000)])
     assert not (draws == 1).any()
     assert abs((draws == 2).mean() - 0.3) < 0.04
+
+
+def test_batched_priors_equal_one_make_prior_per_agent_value_for_value():
+    """sample_episode builds every agent's prior in one pass (misleading_rows, prior_rows);
+    each row must be exactly what misleading_weights and make_prior give for that agent
+    from the same draws, so the batching changes no episode."""
+    from cosearch.distributions import (
+        misleading_picks,
+        misleading_rows,
+        misleading_weights,
+        prior_rows,
+    )
+
+    rng = np.random.default_rng(4)
+    centres = rng.random((300, 3)) * [20.0, 15.0, 2.0]  # distances far enough for exp to underflow
+    truth = np.append(rng.random(300), 0.3)
+    truth /= truth.sum()
+    rels, p_outs = [0.0, 0.4, 1.0], [0.1, 0.5, 0.0]
+    draws = np.random.default_rng(9)
+    picks = np.stack([misleading_picks(centres, draws) for _ in rels])
+    rows = misleading_rows(np.ascontiguousarray(centres.T), picks)
+    singles = np.random.default_rng(9)
+    t = truth[:-1] / truth[:-1].sum()
+    priors = prior_rows(t, rows, rels, p_outs)
+    for r, (rel, p_out) in enumerate(zip(rels, p_outs, strict=True)):
+        wrong = misleading_weights(centres, singles)
+        np.testing.assert_array_equal(rows[r], wrong)
+        np.testing.assert_array_equal(priors[r], make_prior(truth, wrong, rel, p_out))
+    assert (rows == 0).any()  # the far cells' exp underflowed to 0 (the skipped range)
+    assert np.all(priors >= 0) and np.allclose(priors.sum(axis=1), 1.0)

@@ -131,9 +131,63 @@ def test_env_rollouts_are_the_same_bit_for_bit_with_numba_without_it_and_switchi
 
 def test_a_numba_that_does_not_import_leaves_the_numpy_kernels():
     code = (
-        "from cosearch import _kernels; _kernels._compile = lambda: (None,) * 4; "
+        "from cosearch import _kernels; _kernels._compile = lambda: None; "
         "print(_kernels.use_numba(), _kernels.HAVE_NUMBA, "
         "_kernels.update3 is _kernels.update3_numpy)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False", "True"]
+
+
+def test_map_kernels_agree():
+    """The observation maps' kernels: a support belief scattered into float32 cells, and the
+    examined fraction E / (1 + E) refreshed at changed cells (repeats included) and copied."""
+    rng = np.random.default_rng(3)
+    n = 500
+    cells = np.sort(rng.choice(n, size=120, replace=False)).astype(np.intp)
+    w = rng.random(cells.size + 1)
+    outs = [np.full(n, 7.0, np.float32) for _ in range(2)]
+    _kernels.scatter_scaled_numpy(outs[0], cells, w, 1.0 / 3.7)
+    _kernels.scatter_scaled(outs[1], cells, w, 1.0 / 3.7)
+    np.testing.assert_array_equal(outs[0], outs[1])
+    assert not outs[0][np.setdiff1d(np.arange(n), cells)].any()
+    np.testing.assert_array_equal(outs[0][cells], (w[:-1] / 3.7).astype(np.float32))
+    changed = rng.integers(0, n, 80).astype(np.intp)  # repeats carry equal counts
+    counts = (changed % 5).astype(np.int32)
+    frac = rng.random(n).astype(np.float32)
+    fracs = [frac.copy(), frac.copy()]
+    maps = [np.empty(n, np.float32) for _ in range(2)]
+    _kernels.examined_fraction_numpy(fracs[0], changed, counts, maps[0])
+    _kernels.examined_fraction(fracs[1], changed, counts, maps[1])
+    np.testing.assert_array_equal(fracs[0], fracs[1])
+    np.testing.assert_array_equal(maps[0], maps[1])
+    e = counts.astype(np.float32)
+    np.testing.assert_array_equal(maps[0][changed], e / (e + np.float32(1.0)))
+    np.testing.assert_array_equal(maps[0], fracs[0])
+
+
+def test_look_sums_equal_scipys_product_bit_for_bit():
+    """P(f) of every look by the compiled CSR kernel and by scipy's product: the same sums
+    in the same order, on random matrices (empty rows included) and on an office table."""
+    from scipy import sparse
+
+    from cosearch import SearchModel, load_scenario
+
+    rng = np.random.default_rng(5)
+    office = SearchModel(load_scenario("office")).detection.table(3).b_support
+    mats = [office]
+    for _ in range(5):
+        m = sparse.random(40, 90, density=0.2, format="csr", random_state=rng)
+        keep = np.ones(40)
+        keep[3] = 0.0  # an empty row
+        m = (sparse.diags(keep) @ m).tocsr()
+        m.eliminate_zeros()
+        mats.append(m)
+    assert office.nnz > 1000 and mats[1].indptr[3] == mats[1].indptr[4]
+    for m in mats:
+        weights = rng.random((m.shape[1], 2)) * (rng.random((m.shape[1], 1)) < 0.9)
+        a, b = np.full((m.shape[0], 2), np.nan), np.full((m.shape[0], 2), np.nan)
+        _kernels.look_sums_numpy(m, weights, a)
+        _kernels.look_sums(m, weights, b)
+        np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(a, m @ weights)

@@ -140,7 +140,12 @@ def test_others_fraction_stays_equal_to_a_fresh_computation():
         i = int(rng.integers(m))  # agents read at irregular times, some rarely
         if rng.random() < 0.5:
             e = exam.others(i).astype(np.float64)
-            np.testing.assert_allclose(enc.read(exam, i), e / (1 + e), rtol=1e-6)
+            if rng.random() < 0.5:
+                got = enc.read(exam, i)
+            else:  # into a row of a batch, as the vector env reads it
+                got = np.full((3, n), np.nan, np.float32)[1]
+                assert enc.read(exam, i, out=got) is got
+            np.testing.assert_allclose(got, e / (1 + e), rtol=1e-6)
     for i in range(m):
         e = exam.others(i).astype(np.float64)
         np.testing.assert_allclose(enc.read(exam, i), e / (1 + e), rtol=1e-6)
@@ -150,3 +155,19 @@ def test_others_fraction_stays_equal_to_a_fresh_computation():
     e = exam.others(0).astype(np.float64)
     np.testing.assert_allclose(enc.read(exam, 0), e / (1 + e), rtol=1e-6)
     assert exam._stale[0] == []
+
+
+def test_examined_map_refuses_an_out_it_cannot_write_through():
+    from cosearch.envs.encoding import ExaminedEncoding
+
+    exam = ExaminationMaps(2, 6)
+    enc = ExaminedEncoding(2, 6)
+    exam.receive(0, np.array([1, 2]))
+    split = np.zeros((2, 6), np.float32)[:, :3]  # 6 values in two pieces: a reshape copies
+    with pytest.raises(ValueError, match=r"out must be 6 contiguous values, got shape \(2, 3\)"):
+        enc.read(exam, 1, out=split)
+    with pytest.raises(ValueError, match=r"got shape \(5,\)"):
+        enc.read(exam, 1, out=np.zeros(5, np.float32))
+    strided = np.zeros((6, 2), np.float32)[:, 0]  # one axis, strided: written through
+    enc.read(exam, 1, out=strided)
+    np.testing.assert_array_equal(strided, [0, 0.5, 0.5, 0, 0, 0])  # nothing was consumed

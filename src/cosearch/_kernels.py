@@ -70,14 +70,37 @@ def deliver_numpy(counts: np.ndarray, receivers: np.ndarray, ev: np.ndarray) -> 
         counts[j, ev] += 1
 
 
+def scatter_scaled_numpy(out: np.ndarray, cells: np.ndarray, w: np.ndarray, scale: float) -> None:
+    """out[:] = 0, then out[cells] = w[:-1] * scale (the product in float64, stored in
+    out's dtype): a belief over a support written as a map of all n cells."""
+    out[:] = 0
+    out[cells] = w[:-1] * scale
+
+
+def examined_fraction_numpy(
+    frac: np.ndarray, cells: np.ndarray, counts: np.ndarray, out: np.ndarray
+) -> None:
+    """frac[cells] = E / (1 + E) in float32 for the counts E there (cells may repeat, with
+    equal counts), then out[:] = frac."""
+    e = counts.astype(np.float32)
+    frac[cells] = e / (e + np.float32(1.0))
+    out[:] = frac
+
+
+def look_sums_numpy(matrix: Any, weights: np.ndarray, out: np.ndarray) -> None:
+    """out[:] = matrix @ weights for a CSR ``matrix`` (rows, cols) and float64 ``weights``
+    (cols, k): each entry summed over the row's entries in index order, as scipy does."""
+    out[:] = matrix @ weights
+
+
 Kernel = Callable[..., Any]
 
 
-def _compile() -> tuple[Kernel, Kernel, Kernel, Kernel] | tuple[None, None, None, None]:
+def _compile() -> dict[str, Kernel] | None:
     try:
         import numba
     except ImportError:
-        return None, None, None, None
+        return None
 
     @numba.njit(cache=True, nogil=True)
     def update(w, idx, vals, miss, total):  # type: ignore[no-untyped-def]  # pragma: no cover
@@ -117,17 +140,55 @@ def _compile() -> tuple[Kernel, Kernel, Kernel, Kernel] | tuple[None, None, None
             for k in range(ev.size):
                 counts[j, ev[k]] += 1
 
-    return update, broadcast, deliver, update3
+    @numba.njit(cache=True, nogil=True)
+    def scatter_scaled(out, cells, w, scale):  # type: ignore[no-untyped-def]  # pragma: no cover
+        out[:] = 0
+        for k in range(cells.size):
+            out[cells[k]] = w[k] * scale
+
+    @numba.njit(cache=True, nogil=True)
+    def examined_fraction(frac, cells, counts, out):  # type: ignore[no-untyped-def]  # pragma: no cover
+        one = np.float32(1.0)
+        for k in range(cells.size):
+            e = np.float32(counts[k])
+            frac[cells[k]] = e / (e + one)
+        out[:] = frac
+
+    @numba.njit(cache=True, nogil=True)
+    def csr_sums(indptr, indices, data, weights, out):  # type: ignore[no-untyped-def]  # pragma: no cover
+        for i in range(out.shape[0]):
+            for k in range(out.shape[1]):
+                out[i, k] = 0.0
+            for jj in range(indptr[i], indptr[i + 1]):
+                j, a = indices[jj], data[jj]
+                for k in range(out.shape[1]):
+                    out[i, k] += a * weights[j, k]
+
+    def look_sums(matrix, weights, out):  # type: ignore[no-untyped-def]
+        csr_sums(matrix.indptr, matrix.indices, matrix.data, weights, out)
+
+    return {
+        "update": update,
+        "broadcast": broadcast,
+        "deliver": deliver,
+        "update3": update3,
+        "scatter_scaled": scatter_scaled,
+        "examined_fraction": examined_fraction,
+        "look_sums": look_sums,
+    }
 
 
-_LAZY = ("HAVE_NUMBA", "INDEX", "update", "broadcast", "deliver", "update3")
-_NAMES = ("update", "broadcast", "deliver", "update3")
 _NUMPY: dict[str, Kernel] = {
     "update": update_numpy,
     "broadcast": broadcast_numpy,
     "deliver": deliver_numpy,
     "update3": update3_numpy,
+    "scatter_scaled": scatter_scaled_numpy,
+    "examined_fraction": examined_fraction_numpy,
+    "look_sums": look_sums_numpy,
 }
+_NAMES = tuple(_NUMPY)
+_LAZY = ("HAVE_NUMBA", "INDEX", *_NAMES)
 # Kernel calls on the numpy path before numba is loaded (importing it and loading its cached
 # kernels costs ~0.6 s, more than 50,000 numpy calls lose against it): a short process never
 # pays it, a long one switches early. The two paths agree bit for bit, so when the switch
@@ -173,11 +234,11 @@ def use_numba() -> bool:
     if not globals()["HAVE_NUMBA"]:
         return False
     if not _state["numba"]:
-        update, broadcast, deliver, update3 = _compile()
-        if update is None:  # found but not importable (a broken install): stay on numpy
+        compiled = _compile()
+        if compiled is None:  # found but not importable (a broken install): stay on numpy
             globals().update(HAVE_NUMBA=False, **_NUMPY)
             return False
-        globals().update(update=update, broadcast=broadcast, deliver=deliver, update3=update3)
+        globals().update(compiled)
         _state["numba"] = True
     return True
 

@@ -130,8 +130,7 @@ class Belief:
             np.copyto(flat, self._w[:-1], casting="same_kind")
             flat *= flat.dtype.type(1.0 / self._total)
         else:
-            flat[:] = 0
-            flat[self._cells] = self._w[:-1] * (1.0 / self._total)
+            _kernels.scatter_scaled(flat, self._cells, self._w, 1.0 / self._total)
         return out
 
     def position_probabilities(self) -> np.ndarray:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from cosearch._checks import as_belief
@@ -10,7 +12,10 @@ from cosearch.region import FREE, WALL, Region
 __all__ = [
     "make_prior",
     "misleading_distribution",
+    "misleading_picks",
+    "misleading_rows",
     "misleading_weights",
+    "prior_rows",
     "sample_target",
     "surface_cells",
     "true_distribution",
@@ -71,13 +76,29 @@ def misleading_weights(
     """:func:`misleading_distribution` on the k resting cells with ``centres`` (k, 3): the
     largest of ``spots`` Gaussians of standard deviation ``width`` metres centred on cells
     drawn at random."""
+    centres = np.asarray(centres, dtype=np.float64)
+    return misleading_rows(centres.T, misleading_picks(centres, rng, spots)[None], width)[0]
+
+
+def misleading_picks(centres: np.ndarray, rng: np.random.Generator, spots: int = 3) -> np.ndarray:
+    """(spots, 3): the centres of :func:`misleading_weights`'s Gaussians, drawn from ``rng``
+    (the only draw it makes)."""
     k = len(centres)
-    picks = centres[rng.choice(k, size=min(spots, k), replace=False)]
-    x, y, z = np.asarray(centres, dtype=np.float64).T
-    d2 = np.full(k, np.inf)
-    for px, py, pz in picks:  # per axis: ~5x faster than broadcasting (k, spots, 3)
+    return centres[rng.choice(k, size=min(spots, k), replace=False)]
+
+
+def misleading_rows(xyz: np.ndarray, picks: np.ndarray, width: float = 0.5) -> np.ndarray:
+    """(a, k) :func:`misleading_weights` of a agents at once from the cells' coordinates
+    ``xyz`` (3, k) and each agent's ``picks`` (a, spots, 3); row r equals the single call
+    with picks[r], value for value."""
+    x, y, z = xyz
+    d2 = np.full((len(picks), x.size), np.inf)
+    for s in range(picks.shape[1]):  # per axis: ~5x faster than broadcasting (k, spots, 3)
+        px, py, pz = (picks[:, s, j, None] for j in range(3))
         np.minimum(d2, (x - px) ** 2 + (y - py) ** 2 + (z - pz) ** 2, out=d2)
-    return np.exp(-d2 / (2.0 * width * width))
+    arg = -d2 / (2.0 * width * width)
+    # exp is exactly 0 below -746 and ~13x slower there than on normal results: skip those
+    return np.exp(arg, out=np.zeros_like(arg), where=arg > -746.0)
 
 
 def make_prior(
@@ -94,8 +115,26 @@ def make_prior(
     if not 0.0 <= p_out < 1.0:
         raise ValueError(f"p_out must lie in [0, 1), got {p_out!r}")
     t = truth[:-1] / max(truth[:-1].sum(), 1e-300)
-    m = misleading / max(misleading.sum(), 1e-300)
-    return _with_outside(reliability * t + (1.0 - reliability) * m, p_out)
+    return prior_rows(t, np.asarray(misleading)[None], [reliability], [p_out])[0]
+
+
+def prior_rows(
+    truth_cells: np.ndarray,
+    misleading: np.ndarray,
+    reliabilities: Sequence[float],
+    p_outs: Sequence[float],
+) -> np.ndarray:
+    """(a, k + 1) :func:`make_prior` of a agents at once, unchecked: ``truth_cells`` the
+    truth over the k cells normalised to 1, ``misleading`` (a, k); row r equals the single
+    call with reliabilities[r] and p_outs[r], value for value."""
+    rel = np.asarray(reliabilities, dtype=np.float64)[:, None]
+    p_out = np.asarray(p_outs, dtype=np.float64)[:, None]
+    m = misleading / np.maximum(misleading.sum(axis=1, keepdims=True), 1e-300)
+    inside = rel * truth_cells + (1.0 - rel) * m
+    total = inside.sum(axis=1, keepdims=True)
+    if np.any(total <= 0):
+        raise ValueError("distribution has no mass inside the region")
+    return np.concatenate([inside * ((1.0 - p_out) / total), p_out], axis=1)
 
 
 def sample_target(p: np.ndarray, rng: np.random.Generator) -> int:

@@ -18,6 +18,7 @@ from typing import NamedTuple, overload
 
 import numpy as np
 
+from cosearch import _kernels
 from cosearch.camera import CameraState
 from cosearch.model import SearchModel
 from cosearch.terms import coordination, examined_sums
@@ -139,7 +140,8 @@ class Knowledge:
     def look_values(self, viewpoint: int) -> tuple[np.ndarray, np.ndarray]:
         """(P(f), P(f) on the unexamined cells) of every look at ``viewpoint``, eq (1):
         sum_c p(a_i, c) b(c, f), the second over the cells with E(c) = 0 (one product)."""
-        both = self.model.detection.table(viewpoint).b_support @ self._weights
+        both = np.empty((self.model.detection.n_looks, 2))
+        _kernels.look_sums(self.model.detection.table(viewpoint).b_support, self._weights, both)
         return both[:, 0], both[:, 1]
 
     def detection_probabilities(self, viewpoint: int) -> np.ndarray:
@@ -180,14 +182,16 @@ class Knowledge:
         """P(f), t(f) and feasibility of every action (move, look), and where the
         unexamined sensible probability lies; ``known_repeats`` ((moves, looks) bool) marks
         operations the agent knows the team already did, worth nothing."""
-        region = self.model.region
+        region, detection = self.model.region, self.model.detection
         dests = region.neighbours[self.state.viewpoint]
-        shape = (dests.size, self.model.detection.n_looks)
-        p_own, p_new, time = np.zeros(shape), np.zeros(shape), np.full(shape, np.inf)
+        both = np.zeros((dests.size, detection.n_looks, 2))  # P(f), P(f) unexamined
+        time = np.full(both.shape[:2], np.inf)
+        weights = self._weights
         for m, d in enumerate(dests.tolist()):
             if d >= 0:
-                p_own[m], p_new[m] = self.look_values(d)
+                _kernels.look_sums(detection.table(d).b_support, weights, both[m])
                 time[m] = self.look_times(d)
+        p_own, p_new = both[..., 0], both[..., 1]
         fits = self.fits(time)
         if known_repeats is not None:
             fits &= ~known_repeats

@@ -9,8 +9,9 @@ import numpy as np
 from cosearch.cost import CostModel
 from cosearch.detection import CACHE_BYTES, DetectionModel, Recognizer
 from cosearch.distributions import (
-    make_prior,
-    misleading_weights,
+    misleading_picks,
+    misleading_rows,
+    prior_rows,
     surface_cells,
     true_distribution,
 )
@@ -76,7 +77,10 @@ class SearchModel:
         # Priors and truth live on the surface cells (plus c_out): sample on that support.
         self._support = np.append(np.flatnonzero(self.surface), self.n)
         self._support_centres = self.region.cell_centres()[self._support[:-1]]
+        self._support_xyz = np.ascontiguousarray(self._support_centres.T)
         self._truth_support = self.truth[self._support]
+        t = self._truth_support[:-1]
+        self._truth_cells = t / max(t.sum(), 1e-300)  # make_prior's normalised truth
         self._truth_cdf = np.cumsum(self._truth_support)
         starts = scenario.agents.starts
         self.fixed_starts = None
@@ -119,12 +123,15 @@ class SearchModel:
 
     def sample_episode(self, rng: np.random.Generator) -> Episode:
         """Priors of the stated reliabilities, start viewpoints and the hidden target."""
+        specs = self.scenario.agents.priors
+        # every agent's draw first, in agent order (the draws misleading_weights makes),
+        # then all the priors in one pass: the same values as one make_prior per agent
+        picks = np.stack([misleading_picks(self._support_centres, rng) for _ in specs])
+        wrong = misleading_rows(self._support_xyz, picks)
         priors = np.zeros((self.m, self.n + 1))
-        for k, p in enumerate(self.scenario.agents.priors):
-            wrong = misleading_weights(self._support_centres, rng)
-            priors[k, self._support] = make_prior(
-                self._truth_support, wrong, p.reliability, p.p_out
-            )
+        priors[:, self._support] = prior_rows(
+            self._truth_cells, wrong, [p.reliability for p in specs], [p.p_out for p in specs]
+        )
         if self.fixed_starts is not None:
             starts = self.fixed_starts.copy()
         else:
