@@ -5,6 +5,8 @@ Prints figures (not a timed test). Both are driven with uniform random valid act
 outside the clock; the single env as benchmarks/bench_env.py drives it, the vector env with
 one action per copy per step. Memory per copy: traced allocations (tracemalloc) of building
 and resetting B copies, divided by B, beside one single env's.
+The env train.py steps (action features on, 8 copies) is measured beside them, with the
+split of its decision between the core's action values and the env's feature rows.
 Run: ``python benchmarks/bench_vector.py [--scenario office] [--copies 1 8 64] [--decisions N]``.
 """
 
@@ -76,6 +78,39 @@ def breakdown(vec: ObjectSearchVectorEnv, decisions: int) -> dict[str, float]:
     return {k: v / n * 1e6 for k, v in acc.items()}
 
 
+def feature_split(vec: ObjectSearchVectorEnv, decisions: int) -> dict[str, float]:
+    """Microseconds per decision of the action features' parts (wrapped timers): the core's
+    action values (P(f) of every look of every move, t(f), S_prob), the env's rows built
+    from them, and the whole step."""
+    from cosearch.envs import object_search
+    from cosearch.search import SearchBase
+
+    acc: dict[str, float] = {}
+    parts = [(SearchBase, "action_values", "action values")]
+    parts += [(object_search, "action_feature_rows", "feature rows"), (type(vec), "step", "step")]
+    saved = [(owner, name, getattr(owner, name)) for owner, name, _ in parts]
+
+    def timed(key, f):
+        def g(*args, **kwargs):
+            t = time.perf_counter()
+            try:
+                return f(*args, **kwargs)
+            finally:
+                acc[key] = acc.get(key, 0.0) + time.perf_counter() - t
+
+        return g
+
+    for (owner, name, key), (_, _, f) in zip(parts, saved, strict=True):
+        setattr(owner, name, timed(key, f))
+    try:
+        n = max(1, decisions // vec.num_envs) * vec.num_envs
+        drive_vector(vec, n)
+    finally:
+        for owner, name, f in saved:
+            setattr(owner, name, f)
+    return {k: v / n * 1e6 for k, v in acc.items()}
+
+
 def traced_bytes(build) -> int:
     """Bytes still allocated after ``build()`` (its result kept alive), by tracemalloc."""
     tracemalloc.start()
@@ -106,6 +141,10 @@ def main() -> None:
         best["single"] = max(best["single"], drive(single, args.decisions))
         for b, vec in vecs.items():
             best[b] = max(best[b], drive_vector(vec, args.decisions))
+    # the env train.py steps: action features on, its 8 copies (TrainConfig.n_copies)
+    featured = ObjectSearchVectorEnv(8, model, action_features=True)
+    drive_vector(featured, 800)
+    with_features = max(drive_vector(featured, args.decisions // 4) for _ in range(3))
     print(f"{args.scenario}, object_search_v1, random valid actions, best of 3 interleaved runs")
     print(f"  single env (parallel_env): {best['single']:9.0f} decisions/s")
     for b in vecs:
@@ -113,6 +152,14 @@ def main() -> None:
             f"  vector env, B = {b:3d}:      {best[b]:9.0f} decisions/s "
             f"({best[b] / best['single']:.2f}x the single env)"
         )
+
+    print(
+        f"  vector env, B =   8, action_features (train.py's env): {with_features:6.0f} "
+        f"decisions/s ({with_features / best['single']:.2f}x the single env without them)"
+    )
+    split = feature_split(featured, args.decisions // 4)
+    parts = ", ".join(f"{k} {v:.1f}" for k, v in split.items())
+    print(f"    its decision (us, wrapped timers): {parts}")
 
     def build_single():
         env = object_search_v1.parallel_env(model)

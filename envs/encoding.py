@@ -30,14 +30,14 @@ class ExaminedEncoding:
         flat = out.reshape(-1)  # a view when out is contiguous (e.g. a batch row), else a copy
         if flat.size != frac.size or not np.may_share_memory(flat, out):
             raise ValueError(f"out must be {frac.size} contiguous values, got shape {out.shape}")
-        changes = exam.changes(agent)
-        if changes is None:
+        cells = exam.changed_cells(agent)
+        if cells is None:
             np.copyto(frac, exam.others(agent), casting="unsafe")
             np.divide(frac, frac + np.float32(1.0), out=frac)
             np.copyto(flat, frac)
         else:
             # E changes only where a teammate broadcast; repeated cells are harmless
-            _kernels.examined_fraction(frac, changes[0], changes[1], flat)
+            _kernels.examined_fraction(frac, cells, *exam.terms(agent), flat)
         return out
 
     @staticmethod

@@ -152,17 +152,20 @@ def test_map_kernels_agree():
     np.testing.assert_array_equal(outs[0], outs[1])
     assert not outs[0][np.setdiff1d(np.arange(n), cells)].any()
     np.testing.assert_array_equal(outs[0][cells], (w[:-1] / 3.7).astype(np.float32))
-    changed = rng.integers(0, n, 80).astype(np.intp)  # repeats carry equal counts
-    counts = (changed % 5).astype(np.int32)
+    changed = rng.integers(0, n, 80).astype(np.intp)  # with repeats
+    minus = rng.integers(0, 3, n).astype(np.int32)
+    plus = minus + rng.integers(0, 5, n).astype(np.int32)  # E = plus - minus >= 0
     frac = rng.random(n).astype(np.float32)
     fracs = [frac.copy(), frac.copy()]
     maps = [np.empty(n, np.float32) for _ in range(2)]
-    _kernels.examined_fraction_numpy(fracs[0], changed, counts, maps[0])
-    _kernels.examined_fraction(fracs[1], changed, counts, maps[1])
+    _kernels.examined_fraction_numpy(fracs[0], changed, plus, minus, maps[0])
+    _kernels.examined_fraction(fracs[1], changed, plus, minus, maps[1])
     np.testing.assert_array_equal(fracs[0], fracs[1])
     np.testing.assert_array_equal(maps[0], maps[1])
-    e = counts.astype(np.float32)
+    e = (plus - minus)[changed].astype(np.float32)
     np.testing.assert_array_equal(maps[0][changed], e / (e + np.float32(1.0)))
+    untouched = np.setdiff1d(np.arange(n), changed)
+    np.testing.assert_array_equal(maps[0][untouched], frac[untouched])
     np.testing.assert_array_equal(maps[0], fracs[0])
 
 
@@ -191,3 +194,32 @@ def test_look_sums_equal_scipys_product_bit_for_bit():
         _kernels.look_sums(m, weights, b)
         np.testing.assert_array_equal(a, b)
         np.testing.assert_array_equal(a, m @ weights)
+
+
+def test_action_feature_rows_compiled_equal_numpy_bit_for_bit():
+    """The action features' compiled pass against the numpy reference: random values with
+    invalid moves, infeasible looks, no feasible look at all and no sensible mass left."""
+    from cosearch.envs.features import action_feature_rows, action_feature_rows_numpy
+    from cosearch.knowledge import ActionValues
+
+    rng = np.random.default_rng(8)
+    cases = 0
+    for trial in range(40):
+        moves, looks = 9, 24
+        dests = rng.integers(-1, 30, moves)
+        p_own = rng.random((moves, looks)) ** 3
+        p_new = p_own * (rng.random((moves, looks)) < 0.7)
+        time = 1.0 + rng.random((moves, looks)) * 20
+        time[dests < 0] = np.inf
+        fits = (dests >= 0)[:, None] & (rng.random((moves, looks)) < 0.8)
+        if trial % 10 == 0:
+            fits[:] = False  # nothing feasible
+        sensible = rng.random(30) * (trial % 7 != 0)  # sometimes no sensible mass
+        closer = rng.normal(0, 2.0, moves)
+        values = ActionValues(p_own, p_new, time, fits, sensible, closer)
+        got = action_feature_rows(values, dests, 1.5)
+        want = action_feature_rows_numpy(values, dests, 1.5)
+        assert got.dtype == want.dtype == np.float32 and got.shape == (moves * looks, 8)
+        np.testing.assert_array_equal(got, want)
+        cases += bool(fits.any()) and bool(sensible.max() > 0)
+    assert cases > 20

@@ -78,19 +78,32 @@ def scatter_scaled_numpy(out: np.ndarray, cells: np.ndarray, w: np.ndarray, scal
 
 
 def examined_fraction_numpy(
-    frac: np.ndarray, cells: np.ndarray, counts: np.ndarray, out: np.ndarray
+    frac: np.ndarray, cells: np.ndarray, plus: np.ndarray, minus: np.ndarray, out: np.ndarray
 ) -> None:
-    """frac[cells] = E / (1 + E) in float32 for the counts E there (cells may repeat, with
-    equal counts), then out[:] = frac."""
-    e = counts.astype(np.float32)
+    """frac[cells] = E / (1 + E) in float32 for the counts E = plus - minus there (cells may
+    repeat), then out[:] = frac."""
+    e = (plus[cells] - minus[cells]).astype(np.float32)
     frac[cells] = e / (e + np.float32(1.0))
     out[:] = frac
 
 
 def look_sums_numpy(matrix: Any, weights: np.ndarray, out: np.ndarray) -> None:
     """out[:] = matrix @ weights for a CSR ``matrix`` (rows, cols) and float64 ``weights``
-    (cols, k): each entry summed over the row's entries in index order, as scipy does."""
+    (cols, 2) (the belief and the belief on unexamined cells): each entry summed over the
+    row's entries in index order, as scipy does."""
     out[:] = matrix @ weights
+
+
+def move_look_sums_numpy(
+    detection: Any, dests: np.ndarray, weights: np.ndarray, out: np.ndarray
+) -> None:
+    """out[m] = :func:`look_sums_numpy` of the looks at viewpoint dests[m] (``detection`` a
+    DetectionModel), 0 where dests[m] < 0 (an invalid move): out (moves, looks, 2)."""
+    for m, d in enumerate(dests.tolist()):
+        if d >= 0:
+            look_sums_numpy(detection.table(d).b_support, weights, out[m])
+        else:
+            out[m] = 0.0
 
 
 Kernel = Callable[..., Any]
@@ -147,25 +160,48 @@ def _compile() -> dict[str, Kernel] | None:
             out[cells[k]] = w[k] * scale
 
     @numba.njit(cache=True, nogil=True)
-    def examined_fraction(frac, cells, counts, out):  # type: ignore[no-untyped-def]  # pragma: no cover
+    def examined_fraction(frac, cells, plus, minus, out):  # type: ignore[no-untyped-def]  # pragma: no cover
         one = np.float32(1.0)
         for k in range(cells.size):
-            e = np.float32(counts[k])
-            frac[cells[k]] = e / (e + one)
+            c = cells[k]
+            e = np.float32(plus[c] - minus[c])
+            frac[c] = e / (e + one)
         out[:] = frac
+
+    @numba.njit(cache=True, nogil=True)
+    def row_sums2(indptr, indices, data, weights, r, out, i):  # type: ignore[no-untyped-def]  # pragma: no cover
+        # two running sums in registers (out could alias the inputs, so sums kept in out
+        # would be stored at every step); the order of the additions is scipy's
+        s0 = s1 = 0.0
+        for jj in range(indptr[r], indptr[r + 1]):
+            j, a = indices[jj], data[jj]
+            s0 += a * weights[j, 0]
+            s1 += a * weights[j, 1]
+        out[i, 0] = s0
+        out[i, 1] = s1
 
     @numba.njit(cache=True, nogil=True)
     def csr_sums(indptr, indices, data, weights, out):  # type: ignore[no-untyped-def]  # pragma: no cover
         for i in range(out.shape[0]):
-            for k in range(out.shape[1]):
-                out[i, k] = 0.0
-            for jj in range(indptr[i], indptr[i + 1]):
-                j, a = indices[jj], data[jj]
-                for k in range(out.shape[1]):
-                    out[i, k] += a * weights[j, k]
+            row_sums2(indptr, indices, data, weights, i, out, i)
 
     def look_sums(matrix, weights, out):  # type: ignore[no-untyped-def]
         csr_sums(matrix.indptr, matrix.indices, matrix.data, weights, out)
+
+    @numba.njit(cache=True, nogil=True)
+    def block_sums(indptr, indices, data, dests, weights, out):  # type: ignore[no-untyped-def]  # pragma: no cover
+        looks = out.shape[1]
+        for m in range(dests.size):
+            d = dests[m]
+            if d < 0:
+                out[m] = 0.0
+            else:
+                for f in range(looks):
+                    row_sums2(indptr, indices, data, weights, d * looks + f, out[m], f)
+
+    def move_look_sums(detection, dests, weights, out):  # type: ignore[no-untyped-def]
+        b = detection.b_support_stacked
+        block_sums(b.indptr, b.indices, b.data, dests, weights, out)
 
     return {
         "update": update,
@@ -175,6 +211,7 @@ def _compile() -> dict[str, Kernel] | None:
         "scatter_scaled": scatter_scaled,
         "examined_fraction": examined_fraction,
         "look_sums": look_sums,
+        "move_look_sums": move_look_sums,
     }
 
 
@@ -186,6 +223,7 @@ _NUMPY: dict[str, Kernel] = {
     "scatter_scaled": scatter_scaled_numpy,
     "examined_fraction": examined_fraction_numpy,
     "look_sums": look_sums_numpy,
+    "move_look_sums": move_look_sums_numpy,
 }
 _NAMES = tuple(_NUMPY)
 _LAZY = ("HAVE_NUMBA", "INDEX", *_NAMES)
@@ -241,6 +279,12 @@ def use_numba() -> bool:
         globals().update(compiled)
         _state["numba"] = True
     return True
+
+
+def compiled() -> bool:
+    """Whether the numba kernels are in use now (after :func:`use_numba` or SWITCH_AFTER
+    calls): other modules' compiled passes follow the same switch."""
+    return bool(_state["numba"])
 
 
 def __getattr__(name: str) -> Any:

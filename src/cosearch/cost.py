@@ -46,6 +46,11 @@ class CostModel:
         n = len(self._path)
         return self._path[as_index(start, n, "start")][as_index(end, n, "end")]
 
+    def travel_times(self, start: int, ends: np.ndarray) -> np.ndarray:
+        """:meth:`travel_time` from ``start`` to each of ``ends`` (viewpoints, unchecked)."""
+        row = self._path[start]
+        return np.array([row[e] for e in ends.tolist()], dtype=np.float64)
+
     def look_times(self, state: CameraState) -> np.ndarray:
         """Time of every look (flat look index) from ``state``, travel excluded."""
         t = (

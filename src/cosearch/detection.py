@@ -377,6 +377,15 @@ class DetectionModel:
         )
 
     @functools.cached_property
+    def b_support_stacked(self) -> sparse.csr_matrix:
+        """Every viewpoint's :attr:`LookTable.b_support` stacked, (V * looks, support):
+        row ``v * n_looks + f`` is look f at v (builds every viewpoint's table once; kept
+        beside the bounded table cache), so one compiled call scores the looks of all of an
+        agent's moves."""
+        rows = [self.table(v).b_support for v in range(len(self.region.viewpoints))]
+        return sparse.vstack(rows, format="csr")
+
+    @functools.cached_property
     def sensed_support(self) -> sparse.csr_matrix:
         """:attr:`sensed_matrix` restricted to the support (columns in support order)."""
         cells = self.support_cells

@@ -184,14 +184,13 @@ class Knowledge:
         operations the agent knows the team already did, worth nothing."""
         region, detection = self.model.region, self.model.detection
         dests = region.neighbours[self.state.viewpoint]
-        both = np.zeros((dests.size, detection.n_looks, 2))  # P(f), P(f) unexamined
-        time = np.full(both.shape[:2], np.inf)
-        weights = self._weights
-        for m, d in enumerate(dests.tolist()):
-            if d >= 0:
-                _kernels.look_sums(detection.table(d).b_support, weights, both[m])
-                time[m] = self.look_times(d)
+        both = np.empty((dests.size, detection.n_looks, 2))  # P(f), P(f) unexamined
+        _kernels.move_look_sums(detection, dests, self._weights, both)
         p_own, p_new = both[..., 0], both[..., 1]
+        valid = dests >= 0
+        time = np.full(both.shape[:2], np.inf)
+        travel = self.model.costs[self.agent].travel_times(self.state.viewpoint, dests[valid])
+        time[valid] = self._state_look_times + travel[:, None]
         fits = self.fits(time)
         if known_repeats is not None:
             fits &= ~known_repeats

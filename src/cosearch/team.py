@@ -55,15 +55,24 @@ class _ExaminedView:
         its previous call (cells may repeat), or None when every cell may have (the first
         read of an episode, or after many changes: read :meth:`others`); the record then
         starts afresh."""
+        cells = self.changed_cells(agent)
+        return None if cells is None else (cells, self._others_at(agent, cells))
+
+    def changed_cells(self, agent: int) -> np.ndarray | None:
+        """:meth:`changes` without the counts: the cells alone (E(c) there is
+        ``plus[c] - minus[c]`` of :meth:`terms`)."""
         stale = self._stale[agent]
         self._stale[agent] = []
         if stale is None:
             return None
         if not stale:
-            cells = np.zeros(0, dtype=np.intp)
-        else:
-            cells = np.concatenate(stale) if len(stale) > 1 else stale[0]
-        return cells, self._others_at(agent, cells)
+            return np.zeros(0, dtype=np.intp)
+        return np.concatenate(stale) if len(stale) > 1 else stale[0]
+
+    def terms(self, agent: int) -> tuple[np.ndarray, np.ndarray]:
+        """(plus, minus), (n,) int32 each: E(c) = plus[c] - minus[c] as ``agent`` knows it
+        (read-only; a kernel reads the few cells it needs instead of a gathered copy)."""
+        raise NotImplementedError
 
     def reset(self) -> None:
         """A new episode: nobody has heard anything; every cell counts as changed."""
@@ -116,6 +125,10 @@ class ExaminationMaps(_ExaminedView):
     def _others_at(self, agent: int, cells: np.ndarray) -> np.ndarray:
         return self.total[cells] - self.counts[agent][cells]
 
+    def terms(self, agent: int) -> tuple[np.ndarray, np.ndarray]:
+        """(total, the agent's own row): E_i = total - own."""
+        return self.total, self.counts[agent]
+
     def reset(self) -> None:
         """Forget every broadcast (a new episode)."""
         super().reset()
@@ -134,6 +147,8 @@ class DeliveredExamination(_ExaminedView):
     def __init__(self, m: int, n: int) -> None:
         super().__init__(m, n)
         self.counts = np.zeros((m, n), dtype=np.int32)  # row i: what agent i has received
+        self._nothing = np.zeros(n, dtype=np.int32)  # the minus of :meth:`terms`
+        self._nothing.flags.writeable = False
 
     def deliver(self, receivers: list[int] | np.ndarray, ev_cells: np.ndarray) -> None:
         """Each of ``receivers`` records one teammate operation's EV(f) (distinct cells)."""
@@ -155,6 +170,10 @@ class DeliveredExamination(_ExaminedView):
 
     def _others_at(self, agent: int, cells: np.ndarray) -> np.ndarray:
         return self.counts[agent][cells]
+
+    def terms(self, agent: int) -> tuple[np.ndarray, np.ndarray]:
+        """(what the agent received, zeros)."""
+        return self.counts[agent], self._nothing
 
     def reset(self) -> None:
         """Forget every delivery (a new episode)."""
