@@ -14,6 +14,7 @@ from typing import Any
 import numpy as np
 import yaml
 
+from cosearch import _kernels
 from cosearch.table_cache import write_atomic
 
 from .ppo_policy import (
@@ -181,6 +182,9 @@ def train(config: TrainConfig, log=print) -> Path:
     run = run_directory(config)
     torch.set_num_threads(config.threads)
     keep_freed_memory()
+    # the compiled kernels from the first step: a short process saves numba's ~0.6 s load
+    # on the numpy path, a training run would spend its first ~10k decisions there
+    _kernels.use_numba()
     torch.manual_seed(config.seed)
     model_data = search_models(config.load_scenario())
     kwargs = env_kwargs(config)

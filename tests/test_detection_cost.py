@@ -69,6 +69,16 @@ def test_action_time_hand_computed(box_dict):
     times = cost.look_times(state)
     assert times[look] + cost.travel_time(a, b) == pytest.approx(cost.action_time(state, b, look))
     assert times[det.look_index(0, 0, 0, 0)] == pytest.approx(1.3)
+    # every pose's look times equal action_time's, kept once per pose and read-only
+    for pan, tilt, zoom in [(0, 0, 0), (3, 0, 1), (1, 0, 1)]:
+        pose = CameraState(viewpoint=b, pan=pan, tilt=tilt, zoom=zoom)
+        got = cost.look_times(pose)
+        assert cost.look_times(CameraState(a, pan, tilt, zoom)) is got and not got.flags.writeable
+        want = [cost.action_time(pose, b, f) for f in range(det.n_looks)]
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(
+        cost.travel_times(a, np.array([b, -1, a])), [cost.travel_time(a, b), np.inf, 0.0]
+    )
 
 
 def test_look_index_roundtrip(tiny):

@@ -35,6 +35,7 @@ class CostModel:
         self._zoom_time = np.abs(z[:, None] - z[None, :]) * camera.zoom_time
         self._rec_time = np.array([r.time for r in detection.recognizers])
         self._fixed = camera.picture_time + camera.update_time
+        self._look_times: dict[tuple[int, int, int], np.ndarray] = {}  # per camera pose
         # nested lists: scalar lookups in action_time are several times faster than numpy's
         self._lists = tuple(
             x.tolist() for x in (self._pan_time, self._tilt_time, self._zoom_time, self._rec_time)
@@ -47,20 +48,27 @@ class CostModel:
         return self._path[as_index(start, n, "start")][as_index(end, n, "end")]
 
     def travel_times(self, start: int, ends: np.ndarray) -> np.ndarray:
-        """:meth:`travel_time` from ``start`` to each of ``ends`` (viewpoints, unchecked)."""
+        """:meth:`travel_time` from ``start`` to each of ``ends`` (viewpoints, unchecked;
+        inf where an end is negative: an invalid move)."""
         row = self._path[start]
-        return np.array([row[e] for e in ends.tolist()], dtype=np.float64)
+        return np.array([row[e] if e >= 0 else math.inf for e in ends.tolist()])
 
     def look_times(self, state: CameraState) -> np.ndarray:
-        """Time of every look (flat look index) from ``state``, travel excluded."""
-        t = (
-            self._pan_time[state.pan][:, None, None, None]
-            + self._tilt_time[state.tilt][None, :, None, None]
-            + self._zoom_time[state.zoom][None, None, :, None]
-            + self._rec_time[None, None, None, :]
-            + self._fixed
-        )
-        return t.ravel()
+        """Time of every look (flat look index) from ``state``, travel excluded (read-only:
+        one array per camera pose, computed on first use)."""
+        pose = (state.pan, state.tilt, state.zoom)
+        t = self._look_times.get(pose)
+        if t is None:
+            t = (
+                self._pan_time[state.pan][:, None, None, None]
+                + self._tilt_time[state.tilt][None, :, None, None]
+                + self._zoom_time[state.zoom][None, None, :, None]
+                + self._rec_time[None, None, None, :]
+                + self._fixed
+            ).ravel()
+            t.flags.writeable = False
+            self._look_times[pose] = t
+        return t
 
     def action_time(self, state: CameraState, viewpoint: int, look: int) -> float:
         """t(f) of moving to ``viewpoint`` and taking ``look`` from ``state``."""

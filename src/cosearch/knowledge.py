@@ -187,10 +187,9 @@ class Knowledge:
         both = np.empty((dests.size, detection.n_looks, 2))  # P(f), P(f) unexamined
         _kernels.move_look_sums(detection, dests, self._weights, both)
         p_own, p_new = both[..., 0], both[..., 1]
-        valid = dests >= 0
-        time = np.full(both.shape[:2], np.inf)
-        travel = self.model.costs[self.agent].travel_times(self.state.viewpoint, dests[valid])
-        time[valid] = self._state_look_times + travel[:, None]
+        # t(f) = inf for the invalid moves: their travel time is inf
+        travel = self.model.costs[self.agent].travel_times(self.state.viewpoint, dests)
+        time = self._state_look_times + travel[:, None]
         fits = self.fits(time)
         if known_repeats is not None:
             fits &= ~known_repeats
