@@ -45,63 +45,25 @@ def drive_vector(vec: ObjectSearchVectorEnv, decisions: int, seed: int = 0) -> f
     return steps * vec.num_envs / clock
 
 
-def breakdown(vec: ObjectSearchVectorEnv, decisions: int) -> dict[str, float]:
-    """Microseconds per decision in each part of a vector step (wrapped timers, which add
-    a little to each): the core's decision, the maps written into the batch row, the
-    vector and mask, the auto-resets, and the whole step."""
-    from cosearch.events import EventSearch
-
+def timed_parts(vec: ObjectSearchVectorEnv, decisions: int, parts: list) -> dict[str, float]:
+    """Microseconds per decision spent in each of ``parts`` ((owner, attribute, label):
+    functions or methods wrapped by timers, which add a little to each) while
+    :func:`drive_vector` drives ``vec``; the originals are put back after."""
     acc: dict[str, float] = {}
-    parts = [(EventSearch, "decide"), (type(vec.envs[0]), "_maps")]
-    parts += [(type(vec.envs[0]), "_vector"), (type(vec.envs[0]), "_action_mask")]
-    parts += [(type(vec), "_reset_copy"), (type(vec), "step")]
-    saved = [(cls, name, getattr(cls, name)) for cls, name in parts]
-
-    def timed(name, f):
-        def g(*args, **kwargs):
-            t = time.perf_counter()
-            try:
-                return f(*args, **kwargs)
-            finally:
-                acc[name] = acc.get(name, 0.0) + time.perf_counter() - t
-
-        return g
-
-    for cls, name, f in saved:
-        setattr(cls, name, timed(name, f))
-    try:
-        n = max(1, decisions // vec.num_envs) * vec.num_envs
-        drive_vector(vec, n)
-    finally:
-        for cls, name, f in saved:
-            setattr(cls, name, f)
-    return {k: v / n * 1e6 for k, v in acc.items()}
-
-
-def feature_split(vec: ObjectSearchVectorEnv, decisions: int) -> dict[str, float]:
-    """Microseconds per decision of the action features' parts (wrapped timers): the core's
-    action values (P(f) of every look of every move, t(f), S_prob), the env's rows built
-    from them, and the whole step."""
-    from cosearch.envs import object_search
-    from cosearch.search import SearchBase
-
-    acc: dict[str, float] = {}
-    parts = [(SearchBase, "action_values", "action values")]
-    parts += [(object_search, "action_feature_rows", "feature rows"), (type(vec), "step", "step")]
     saved = [(owner, name, getattr(owner, name)) for owner, name, _ in parts]
 
-    def timed(key, f):
+    def timed(label, f):
         def g(*args, **kwargs):
             t = time.perf_counter()
             try:
                 return f(*args, **kwargs)
             finally:
-                acc[key] = acc.get(key, 0.0) + time.perf_counter() - t
+                acc[label] = acc.get(label, 0.0) + time.perf_counter() - t
 
         return g
 
-    for (owner, name, key), (_, _, f) in zip(parts, saved, strict=True):
-        setattr(owner, name, timed(key, f))
+    for (owner, name, label), (_, _, f) in zip(parts, saved, strict=True):
+        setattr(owner, name, timed(label, f))
     try:
         n = max(1, decisions // vec.num_envs) * vec.num_envs
         drive_vector(vec, n)
@@ -109,6 +71,29 @@ def feature_split(vec: ObjectSearchVectorEnv, decisions: int) -> dict[str, float
         for owner, name, f in saved:
             setattr(owner, name, f)
     return {k: v / n * 1e6 for k, v in acc.items()}
+
+
+def breakdown(vec: ObjectSearchVectorEnv, decisions: int) -> dict[str, float]:
+    """Microseconds per decision in each part of a vector step: the core's decision, the
+    maps written into the batch row, the vector and mask, the auto-resets, the whole step."""
+    from cosearch.events import EventSearch
+
+    env = type(vec.envs[0])
+    parts = [(EventSearch, "decide"), (env, "_maps"), (env, "_vector"), (env, "_action_mask")]
+    parts += [(type(vec), "_reset_copy"), (type(vec), "step")]
+    return timed_parts(vec, decisions, [(owner, name, name) for owner, name in parts])
+
+
+def feature_split(vec: ObjectSearchVectorEnv, decisions: int) -> dict[str, float]:
+    """Microseconds per decision of the action features' parts: the core's action values
+    (P(f) of every look of every move, t(f), S_prob), the env's rows built from them, and
+    the whole step."""
+    from cosearch.envs import object_search
+    from cosearch.search import SearchBase
+
+    parts = [(SearchBase, "action_values", "action values")]
+    parts += [(object_search, "action_feature_rows", "feature rows"), (type(vec), "step", "step")]
+    return timed_parts(vec, decisions, parts)
 
 
 def traced_bytes(build) -> int:
