@@ -6,7 +6,8 @@ outside the clock; the single env as benchmarks/bench_env.py drives it, the vect
 one action per copy per step. Memory per copy: traced allocations (tracemalloc) of building
 and resetting B copies, divided by B, beside one single env's.
 The env train.py steps (action features on, 8 copies) is measured beside them, with the
-split of its decision between the core's action values and the env's feature rows.
+split of its decision between the core's action values and the env's feature rows, and the
+maps written alone (no step between) give the floor of their cost at each B.
 Run: ``python benchmarks/bench_vector.py [--scenario office] [--copies 1 8 64] [--decisions N]``.
 """
 
@@ -96,6 +97,18 @@ def feature_split(vec: ObjectSearchVectorEnv, decisions: int) -> dict[str, float
     return timed_parts(vec, decisions, parts)
 
 
+def maps_alone(vec: ObjectSearchVectorEnv, rounds: int = 20) -> float:
+    """Microseconds per map write when only the maps are written, copy after copy, with no
+    step between (each copy's agent due, into its batch rows): the memory-bound floor of
+    the maps, to read beside their cost inside the step loop."""
+    buf = vec.observations()
+    t = time.perf_counter()
+    for _ in range(rounds):
+        for k, env in enumerate(vec.envs):
+            env._maps(int(vec._due[k]), buf["belief"][k], buf["examined"][k])
+    return (time.perf_counter() - t) / (rounds * vec.num_envs) * 1e6
+
+
 def traced_bytes(build) -> int:
     """Bytes still allocated after ``build()`` (its result kept alive), by tracemalloc."""
     tracemalloc.start()
@@ -163,6 +176,11 @@ def main() -> None:
     for b in vecs:
         parts = breakdown(vecs[b], args.decisions)
         print(f"    B = {b:3d}: " + ", ".join(f"{k} {v:.1f}" for k, v in parts.items()))
+    alone = {b: min(maps_alone(vec) for _ in range(3)) for b, vec in vecs.items()}
+    print(
+        "  maps alone, no step between (us per decision, best of 3): "
+        + ", ".join(f"B = {b}: {v:.1f}" for b, v in alone.items())
+    )
     b = max(args.copies)
     one = traced_bytes(build_single)
     per_copy = traced_bytes(build_vector(b)) / b
