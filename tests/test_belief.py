@@ -166,3 +166,19 @@ def test_cell_probabilities_written_into_a_row_equal_a_new_array(cells):
         belief.cell_probabilities(np.float32, out=np.zeros((2, 2), np.float32).T)
     with pytest.raises(ValueError, match="4 contiguous values, got shape"):
         belief.cell_probabilities(np.float32, out=np.zeros(5, np.float32))
+
+
+def test_a_reset_builds_the_team_belief_the_checked_constructor_would():
+    """The reset path skips Belief's O(n) checks (its prior is a distribution on the support
+    by construction); the weights and total must be those of the checked constructor."""
+    from cosearch import SearchModel, load_scenario
+    from cosearch.events import EventSearch
+
+    model = SearchModel(load_scenario("office"))
+    search = EventSearch(model)
+    for seed in range(3):
+        search.reset(np.random.default_rng(seed))
+        checked = Belief(search.p0, model.detection.support_cells)
+        np.testing.assert_array_equal(search.team._w, checked._w)
+        assert search.team._total == checked._total and search.team.mass == checked.mass
+        np.testing.assert_array_equal(search.team.probabilities(), checked.probabilities())

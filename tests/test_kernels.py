@@ -223,3 +223,22 @@ def test_action_feature_rows_compiled_equal_numpy_bit_for_bit():
         np.testing.assert_array_equal(got, want)
         cases += bool(fits.any()) and bool(sensible.max() > 0)
     assert cases > 20
+
+
+def test_nearest_square_distance_kernels_agree():
+    """The misleading priors' distances: each cell's squared distance to the nearest pick,
+    compiled and numpy, on contiguous and strided coordinates (and no picks: inf)."""
+    rng = np.random.default_rng(6)
+    centres = rng.random((250, 3)) * [20.0, 15.0, 2.0]
+    for xyz in (np.ascontiguousarray(centres.T), centres.T):
+        for spots in (3, 1, 0):
+            picks = rng.random((4, spots, 3)) * [20.0, 15.0, 2.0]
+            a, b = np.empty((4, 250)), np.empty((4, 250))
+            _kernels.nearest_square_distance_numpy(xyz, picks, a)
+            _kernels.nearest_square_distance(xyz, picks, b)
+            np.testing.assert_array_equal(a, b)
+            if spots:
+                d = ((xyz.T[None, :, None, :] - picks[:, None, :, :]) ** 2).sum(axis=-1)
+                np.testing.assert_allclose(a, d.min(axis=2), rtol=1e-12)
+            else:
+                assert np.isinf(a).all()

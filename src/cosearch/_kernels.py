@@ -106,6 +106,16 @@ def move_look_sums_numpy(
             out[m] = 0.0
 
 
+def nearest_square_distance_numpy(xyz: np.ndarray, picks: np.ndarray, out: np.ndarray) -> None:
+    """out[r, c] = min over s of the squared distance from cell c (coordinates ``xyz`` (3,
+    k)) to picks[r, s] ((a, spots, 3)), each square summed x + y + z; inf without picks."""
+    x, y, z = xyz
+    out[:] = np.inf
+    for s in range(picks.shape[1]):  # per axis: ~5x faster than broadcasting (k, spots, 3)
+        px, py, pz = (picks[:, s, j, None] for j in range(3))
+        np.minimum(out, (x - px) ** 2 + (y - py) ** 2 + (z - pz) ** 2, out=out)
+
+
 Kernel = Callable[..., Any]
 
 
@@ -203,6 +213,18 @@ def _compile() -> dict[str, Kernel] | None:
         b = detection.b_support_stacked
         block_sums(b.indptr, b.indices, b.data, dests, weights, out)
 
+    @numba.njit(cache=True, nogil=True)
+    def nearest_square_distance(xyz, picks, out):  # type: ignore[no-untyped-def]  # pragma: no cover
+        for r in range(out.shape[0]):
+            for c in range(out.shape[1]):
+                best = np.inf
+                for s in range(picks.shape[1]):
+                    dx = xyz[0, c] - picks[r, s, 0]
+                    dy = xyz[1, c] - picks[r, s, 1]
+                    dz = xyz[2, c] - picks[r, s, 2]
+                    best = min(best, dx * dx + dy * dy + dz * dz)
+                out[r, c] = best
+
     return {
         "update": update,
         "broadcast": broadcast,
@@ -212,6 +234,7 @@ def _compile() -> dict[str, Kernel] | None:
         "examined_fraction": examined_fraction,
         "look_sums": look_sums,
         "move_look_sums": move_look_sums,
+        "nearest_square_distance": nearest_square_distance,
     }
 
 
@@ -224,6 +247,7 @@ _NUMPY: dict[str, Kernel] = {
     "examined_fraction": examined_fraction_numpy,
     "look_sums": look_sums_numpy,
     "move_look_sums": move_look_sums_numpy,
+    "nearest_square_distance": nearest_square_distance_numpy,
 }
 _NAMES = tuple(_NUMPY)
 _LAZY = ("HAVE_NUMBA", "INDEX", *_NAMES)

@@ -91,6 +91,19 @@ class Belief:
         self._total = float(self._w.sum())
         self._log_scale = 0.0
 
+    @classmethod
+    def _trusted(cls, p0: np.ndarray, cells: np.ndarray | None) -> Belief:
+        """``Belief(p0, cells)`` without its O(n) checks, for a prior that is a
+        distribution on the support by construction (the fusion of the model's priors at
+        every reset); the same weights and total."""
+        out = cls.__new__(cls)
+        out._n = p0.shape[0] - 1
+        out._cells = None if cells is None else np.asarray(cells, dtype=np.intp)
+        out._w = p0.copy() if cells is None else np.append(p0[cells], p0[-1])
+        out._total = float(out._w.sum())
+        out._log_scale = 0.0
+        return out
+
     @property
     def n(self) -> int:
         """Number of cells in the region (c_out excluded)."""

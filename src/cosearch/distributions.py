@@ -6,6 +6,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from cosearch import _kernels
 from cosearch._checks import as_belief
 from cosearch.region import FREE, WALL, Region
 
@@ -91,11 +92,8 @@ def misleading_rows(xyz: np.ndarray, picks: np.ndarray, width: float = 0.5) -> n
     """(a, k) :func:`misleading_weights` of a agents at once from the cells' coordinates
     ``xyz`` (3, k) and each agent's ``picks`` (a, spots, 3); row r equals the single call
     with picks[r], value for value."""
-    x, y, z = xyz
-    d2 = np.full((len(picks), x.size), np.inf)
-    for s in range(picks.shape[1]):  # per axis: ~5x faster than broadcasting (k, spots, 3)
-        px, py, pz = (picks[:, s, j, None] for j in range(3))
-        np.minimum(d2, (x - px) ** 2 + (y - py) ** 2 + (z - pz) ** 2, out=d2)
+    d2 = np.empty((len(picks), xyz.shape[1]))
+    _kernels.nearest_square_distance(xyz, picks, d2)
     arg = -d2 / (2.0 * width * width)
     # exp is exactly 0 below -746 and ~13x slower there than on normal results: skip those
     return np.exp(arg, out=np.zeros_like(arg), where=arg > -746.0)

@@ -108,15 +108,21 @@ class SearchBase:
         if target is not None:  # cell n: outside the region
             ep = Episode(ep.priors, ep.starts, as_index(target, model.n + 1, "target"))
         self.episode = ep
-        # the model's priors are distributions by construction; the weights were checked above
-        self._start_episode(fuse_unchecked(ep.priors, self.fusion_weights), ep.starts)
+        # the model's priors are distributions on the support by construction; the weights
+        # were checked above
+        p0 = fuse_unchecked(ep.priors, self.fusion_weights)
+        self._start_episode(p0, ep.starts, trusted=True)
 
-    def _start_episode(self, p0: np.ndarray, starts: Sequence[int] | np.ndarray) -> None:
-        """The state of an episode at time 0 from its common prior and start viewpoints."""
+    def _start_episode(
+        self, p0: np.ndarray, starts: Sequence[int] | np.ndarray, trusted: bool = False
+    ) -> None:
+        """The state of an episode at time 0 from its common prior and start viewpoints
+        (``trusted``: p0 is the fusion of the model's priors, so its checks are skipped)."""
         m = self.model.m
         self.p0 = p0
+        cells = self.model.detection.support_cells
         # Belief refuses a prior with mass off the support (the rows skip those cells)
-        self.team = Belief(p0, self.model.detection.support_cells)
+        self.team = Belief._trusted(p0, cells) if trusted else Belief(p0, cells)
         self.beliefs = [self.team.copy() for _ in range(m)]
         self.area = 0.0
         # (t, P[F(t)]) after each committed operation: the detection-probability curve
