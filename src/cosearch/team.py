@@ -71,7 +71,8 @@ class _ExaminedView:
 
     def terms(self, agent: int) -> tuple[np.ndarray, np.ndarray]:
         """(plus, minus), (n,) int32 each: E(c) = plus[c] - minus[c] as ``agent`` knows it
-        (read-only; a kernel reads the few cells it needs instead of a gathered copy)."""
+        (the maps' own arrays, not to be written: a kernel reads the few cells it needs
+        instead of a gathered copy)."""
         raise NotImplementedError
 
     def reset(self) -> None:
