@@ -11,7 +11,7 @@ from cosearch.team import DeliveredExamination, ExaminationMaps
 
 class ExaminedEncoding:
     """One float32 E / (1 + E) map per agent, refreshed only at the cells the core reports
-    changed since that agent's previous read (:meth:`ExaminationMaps.changes`), so an
+    changed since that agent's previous read (:meth:`ExaminationMaps.changed_cells`), so an
     observation costs a copy instead of O(n) arithmetic."""
 
     def __init__(self, m: int, n: int) -> None:

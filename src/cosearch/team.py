@@ -12,7 +12,7 @@ __all__ = ["DeliveredExamination", "ExaminationMaps"]
 
 class _ExaminedView:
     """The examined map E(c) = sum_{j != i} E(a_j, c) that agent i knows, and which of its
-    cells changed since the agent's last read (:meth:`changes`), so that an encoding
+    cells changed since the agent's last read (:meth:`changed_cells`), so that an encoding
     of it (the env's float32 E / (1 + E)) is refreshed where it changed, not over all n."""
 
     _MAX_STALE = 256  # pending changes per agent before a full recompute is cheaper
@@ -50,17 +50,11 @@ class _ExaminedView:
             if len(stale) > self._MAX_STALE:  # an agent that seldom reads: redo it all
                 self._stale[agent] = None
 
-    def changes(self, agent: int) -> tuple[np.ndarray, np.ndarray] | None:
-        """(cells, E(c) there) for the cells where ``agent``'s E(c) may have changed since
-        its previous call (cells may repeat), or None when every cell may have (the first
-        read of an episode, or after many changes: read :meth:`others`); the record then
-        starts afresh."""
-        cells = self.changed_cells(agent)
-        return None if cells is None else (cells, self._others_at(agent, cells))
-
     def changed_cells(self, agent: int) -> np.ndarray | None:
-        """:meth:`changes` without the counts: the cells alone (E(c) there is
-        ``plus[c] - minus[c]`` of :meth:`terms`)."""
+        """The cells where ``agent``'s E(c) may have changed since its previous call (cells
+        may repeat; E(c) there is ``plus[c] - minus[c]`` of :meth:`terms`), or None when
+        every cell may have (the first read of an episode, or after many changes: read
+        :meth:`others`); the record then starts afresh."""
         stale = self._stale[agent]
         self._stale[agent] = []
         if stale is None:
