@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import torch
 from gymnasium import spaces
@@ -11,6 +11,8 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
 from cosearch.envs.object_search import vector_slices
+
+from . import fused_scoring
 
 try:  # sb3-contrib is part of the train extra; plain PPO does not need it
     from sb3_contrib.common.maskable.policies import MaskableMultiInputActorCriticPolicy
@@ -129,6 +131,8 @@ class ActionScoringHead(nn.Module):
 
     def __init__(self, context_dim: int, action_shape: tuple[int, int], hidden: int = 16):
         super().__init__()
+        # updates score through agents.fused_scoring where it applies (False: torch's ops)
+        self.fused = True
         self.context_dim = context_dim
         self.action_shape = tuple(action_shape)
         n_actions, n_features = self.action_shape
@@ -147,7 +151,13 @@ class ActionScoringHead(nn.Module):
         return context, rows
 
     def _actor(self, context: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
-        return torch.einsum("bah,bh->ba", self.embed(rows), self.weights(context))
+        u = self.weights(context)
+        linear = cast(nn.Linear, self.embed[0])
+        if self.fused and torch.is_grad_enabled() and fused_scoring.applies(rows, linear.weight, u):
+            # an update: the compiled pass (the same logits to float32 rounding, in a third
+            # of the time); rollouts and evaluations keep torch's ops, so they are unchanged
+            return fused_scoring.fused_scores(rows, linear.weight, linear.bias, u)
+        return torch.einsum("bah,bh->ba", self.embed(rows), u)
 
     def _critic(self, context: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
         # max(dim).values, not amax: the same values, ~4x faster over the action axis

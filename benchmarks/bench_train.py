@@ -3,12 +3,14 @@
 1. The update: milliseconds per 512-sample minibatch of the shipped action-scoring network
    (``model.train()`` over one 2,048-decision rollout of office: 4 epochs x 4 minibatches),
    for the network as it was (``plain``: the action rows through autograd, ``amax`` over the
-   action axis, maps in torch's default layout) and as shipped (``shipped``: rows detached,
-   ``max(dim).values``, channels-last maps), each with glibc's default malloc behaviour
-   (``default``: blocks over the dynamic mmap threshold, at most 32 MiB, mapped fresh) and
-   with :func:`cosearch.agents.ppo.keep_freed_memory` (``kept``); interleaved rounds, the
-   best of each, at one and two torch threads. Both networks compute the same outputs and
-   gradients (tests/test_train.py checks it).
+   action axis, maps in torch's default layout), with the fourth session's shortcuts
+   (``torch head``: rows detached, ``max(dim).values``, channels-last maps) and as shipped
+   (``shipped``: those and the logits through :mod:`cosearch.agents.fused_scoring`), each
+   with glibc's default malloc behaviour (``default``: blocks over the dynamic mmap
+   threshold, at most 32 MiB, mapped fresh) and with
+   :func:`cosearch.agents.ppo.keep_freed_memory` (``kept``); interleaved rounds, the
+   best of each, at one and two torch threads. The networks compute the same outputs and
+   gradients to float32 rounding (tests/test_train.py checks it).
 2. A short run of ``train()`` with the shipped defaults, which prints decisions per second
    and its split: env copies (simulation, observations, action features), the policy's
    forward pass and the buffer, and the updates.
@@ -85,10 +87,11 @@ def update_times(rounds: int, threads: int) -> dict[str, float]:
         lambda b: ObjectSearchVectorEnv(b, data, **kwargs), config.n_copies, 0
     )
     models = {}
-    for name in ("plain", "shipped"):
+    for name in ("plain", "torch head", "shipped"):
         model = build_model(config, venv, data.m - 1)
         if name == "plain":
             plain_network(model.policy)
+        model.policy.mlp_extractor.fused = name == "shipped"
         models[name] = model
     from stable_baselines3.common.callbacks import CallbackList
     from stable_baselines3.common.utils import configure_logger
@@ -127,7 +130,7 @@ def main() -> None:
         best = update_times(args.rounds, threads)
         ref = best["plain, default"]
         for key, ms in best.items():
-            print(f"  {threads} thread(s)  {key:17s} {ms:7.1f} ms  {ref / ms:4.2f}x")
+            print(f"  {threads} thread(s)  {key:20s} {ms:7.1f} ms  {ref / ms:4.2f}x")
     print(f"2. train() with the shipped defaults, {args.decisions} decisions")
     with tempfile.TemporaryDirectory() as tmp:
         train(TrainConfig(total_timesteps=args.decisions, run_dir=tmp), log=print)
