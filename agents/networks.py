@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, cast
+from typing import Any, NamedTuple, cast
 
 import torch
 from gymnasium import spaces
@@ -104,9 +104,19 @@ class MapFeatures(BaseFeaturesExtractor):
         return self.head(torch.cat([self.cnn(maps), self.vector(vec)], dim=1))
 
 
+class ScoringFeatures(NamedTuple):
+    """What :class:`ActionScoringFeatures` hands :class:`ActionScoringHead` (SB3 passes the
+    features extractor's output to the mlp_extractor as it is): the map context and the
+    action rows, apart, so neither is copied into one tensor and sliced out again (the copy,
+    and the zero gradient a slice's backward writes over the rows, cost ~15 % of an update)."""
+
+    context: torch.Tensor  # (batch, context_dim)
+    rows: torch.Tensor  # (batch, actions, features): observations, no gradient
+
+
 class ActionScoringFeatures(MapFeatures):
-    """:class:`MapFeatures` followed by the flattened ``action_features`` rows, passed
-    through untouched for :class:`ActionScoringHead` to score."""
+    """:class:`MapFeatures` and the ``action_features`` rows, passed through untouched for
+    :class:`ActionScoringHead` to score (a :class:`ScoringFeatures`)."""
 
     def __init__(self, observation_space: spaces.Dict, features_dim: int = 128, **kwargs) -> None:
         if "action_features" not in observation_space.spaces:
@@ -117,9 +127,8 @@ class ActionScoringFeatures(MapFeatures):
         self.action_shape = rows
         self._features_dim = features_dim + rows[0] * rows[1]
 
-    def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
-        context = super().forward(obs)
-        return torch.cat([context, obs["action_features"].flatten(1)], dim=1)
+    def forward(self, obs: dict[str, torch.Tensor]) -> ScoringFeatures:  # type: ignore[override]
+        return ScoringFeatures(super().forward(obs), obs["action_features"])
 
 
 class ActionScoringHead(nn.Module):
@@ -142,13 +151,11 @@ class ActionScoringHead(nn.Module):
         self.latent_dim_pi = n_actions
         self.latent_dim_vf = 64
 
-    def _split(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """The context and the action rows of ``features``. The rows are observations, with
-        no parameter upstream: detached, so backward neither carries their gradient through
-        the head nor writes a zero gradient for them (a quarter of an update's time)."""
-        context = features[:, : self.context_dim]
-        rows = features[:, self.context_dim :].detach().view(-1, *self.action_shape)
-        return context, rows
+    def _split(self, features: ScoringFeatures) -> tuple[torch.Tensor, torch.Tensor]:
+        """The context and the action rows. The rows are observations, with no parameter
+        upstream: detached, so backward carries no gradient into them."""
+        context, rows = features
+        return context, rows.detach()
 
     def _actor(self, context: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
         u = self.weights(context)
@@ -163,13 +170,13 @@ class ActionScoringHead(nn.Module):
         # max(dim).values, not amax: the same values, ~4x faster over the action axis
         return self.critic(torch.cat([context, rows.max(dim=1).values, rows.mean(dim=1)], dim=1))
 
-    def forward_actor(self, features: torch.Tensor) -> torch.Tensor:
+    def forward_actor(self, features: ScoringFeatures) -> torch.Tensor:
         return self._actor(*self._split(features))
 
-    def forward_critic(self, features: torch.Tensor) -> torch.Tensor:
+    def forward_critic(self, features: ScoringFeatures) -> torch.Tensor:
         return self._critic(*self._split(features))
 
-    def forward(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(self, features: ScoringFeatures) -> tuple[torch.Tensor, torch.Tensor]:
         context, rows = self._split(features)
         return self._actor(context, rows), self._critic(context, rows)
 

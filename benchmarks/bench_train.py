@@ -3,13 +3,13 @@
 1. The update: milliseconds per 512-sample minibatch of the shipped action-scoring network
    (``model.train()`` over one 2,048-decision rollout of office: 4 epochs x 4 minibatches),
    for the network as it was (``plain``: the action rows through autograd, ``amax`` over the
-   action axis, maps in torch's default layout), with the fourth session's shortcuts
-   (``torch head``: rows detached, ``max(dim).values``, channels-last maps) and as shipped
-   (``shipped``: those and the logits through :mod:`cosearch.agents.fused_scoring`), each
-   with glibc's default malloc behaviour (``default``: blocks over the dynamic mmap
-   threshold, at most 32 MiB, mapped fresh) and with
-   :func:`cosearch.agents.ppo.keep_freed_memory` (``kept``); interleaved rounds, the
-   best of each, at one and two torch threads. The networks compute the same outputs and
+   action axis, maps in torch's default layout, context and rows in one tensor), as shipped
+   with the logits in torch's ops (``torch head``: rows detached and apart from the context,
+   ``max(dim).values``, channels-last maps) and as shipped (``shipped``: the logits of an
+   update through :mod:`cosearch.agents.fused_scoring`), each with glibc's default malloc
+   behaviour (``default``: blocks over the dynamic mmap threshold, at most 32 MiB, mapped
+   fresh) and with :func:`cosearch.agents.ppo.keep_freed_memory` (``kept``); interleaved
+   rounds, the best of each, at one and two torch threads. The networks compute the same outputs and
    gradients to float32 rounding (tests/test_train.py checks it).
 2. A short run of ``train()`` with the shipped defaults, which prints decisions per second
    and its split: env copies (simulation, observations, action features), the policy's

@@ -11,7 +11,7 @@ torch = pytest.importorskip("torch")
 pytest.importorskip("numba")
 
 from cosearch.agents import fused_scoring  # noqa: E402
-from cosearch.agents.networks import ActionScoringHead  # noqa: E402
+from cosearch.agents.networks import ActionScoringHead, ScoringFeatures  # noqa: E402
 
 
 def reference(rows, weight, bias, u):
@@ -96,7 +96,7 @@ def test_nan_in_the_rows_reaches_the_logits():
 def test_the_head_scores_updates_fused_and_rollouts_with_torch(monkeypatch):
     head = ActionScoringHead(6, (37, 8))
     rows, *_ = inputs(3, batch=4)
-    features = torch.cat([torch.randn(4, 6), rows.reshape(4, -1)], dim=1)
+    features = ScoringFeatures(torch.randn(4, 6), rows)
     calls = []
     real = fused_scoring.fused_scores
     monkeypatch.setattr(fused_scoring, "fused_scores", lambda *a: calls.append(1) or real(*a))
@@ -113,7 +113,7 @@ def test_the_head_scores_updates_fused_and_rollouts_with_torch(monkeypatch):
     # float64 (a policy moved to double) falls back to torch's ops
     head.fused = True
     head.double()
-    head.forward_actor(features.double())
+    head.forward_actor(ScoringFeatures(*(t.double() for t in features)))
     assert not calls
 
 
