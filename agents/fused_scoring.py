@@ -50,6 +50,21 @@ def _threads() -> None:
     numba.set_num_threads(max(1, min(torch.get_num_threads(), most)))
 
 
+def _check_shapes(
+    rows: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor, u: torch.Tensor
+) -> None:
+    # the kernels index without bounds checks: a mismatch must not reach them
+    if rows.dim() != 3:
+        raise ValueError(f"rows must be (batch, actions, features), got shape {tuple(rows.shape)}")
+    n_b, _, n_f = rows.shape
+    if weight.dim() != 2 or weight.shape[1] != n_f or weight.shape[0] < 1:
+        raise ValueError(f"weight must be (hidden, {n_f}), got shape {tuple(weight.shape)}")
+    n_h = weight.shape[0]
+    for name, t, want in (("bias", bias, (n_h,)), ("u", u, (n_b, n_h))):
+        if tuple(t.shape) != want:
+            raise ValueError(f"{name} must have shape {want}, got {tuple(t.shape)}")
+
+
 class FusedScores(torch.autograd.Function):
     """logits = sum_h relu(rows @ weight.T + bias)[..., h] * u[:, h]; rows (B, A, F) float32
     carry no gradient; weight (H, F), bias (H,), u (B, H) do."""
@@ -59,6 +74,7 @@ class FusedScores(torch.autograd.Function):
         ctx: Any, rows: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor, u: torch.Tensor
     ) -> torch.Tensor:
         forward, _ = _kernels()
+        _check_shapes(rows, weight, bias, u)
         x = rows.detach()  # strided (a view into the features) is fine: no copy
         w_t = weight.detach().t().contiguous()
         c = bias.detach().contiguous()

@@ -142,3 +142,21 @@ def test_a_fresh_compile_and_numba_cache_give_the_same_bits(tmp_path):
     ]
     assert any(tmp_path.rglob("*.nbi"))  # the second run read what the first compiled
     assert runs[0] == runs[1]
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        (lambda r, w, c, u: (r[0], w, c, u), r"rows must be \(batch, actions, features\)"),
+        (
+            lambda r, w, c, u: (r, w[:, :7], c, u),
+            r"weight must be \(hidden, 8\), got shape \(16, 7\)",
+        ),
+        (lambda r, w, c, u: (r, w, c[:15], u), r"bias must have shape \(16,\), got \(15,\)"),
+        (lambda r, w, c, u: (r, w, c, u[:4]), r"u must have shape \(5, 16\)"),
+    ],
+)
+def test_mismatched_shapes_are_refused_before_the_kernels(change, message):
+    rows, weight, bias, u, _ = inputs(0)
+    with pytest.raises(ValueError, match=message):
+        fused_scoring.fused_scores(*change(rows, weight, bias, u))
