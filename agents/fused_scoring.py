@@ -46,8 +46,12 @@ def _threads() -> None:
     """numba's threads follow torch's (train() sets those for the updates)."""
     import numba
 
+    threads = torch.get_num_threads()
     most = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
-    numba.set_num_threads(max(1, min(torch.get_num_threads(), most)))
+    numba.set_num_threads(max(1, min(threads, most)))
+    # numba's OpenMP layer, started by its first use, sets the OpenMP runtime's thread count
+    # to all cores, and torch shares that runtime: without this, torch's one thread became two
+    torch.set_num_threads(threads)
 
 
 def _check_shapes(

@@ -117,11 +117,12 @@ def test_the_head_scores_updates_fused_and_rollouts_with_torch(monkeypatch):
     assert not calls
 
 
-def test_a_fresh_compile_and_numba_cache_give_the_same_bits(tmp_path):
+def test_a_fresh_compile_and_numba_cache_give_the_same_bits_on_torchs_threads(tmp_path):
     # LLVM may vectorise the sums differently where a kernel calls another compiled
     # function; every helper is inlined, so the first (compiling) run and a cached one agree
     script = (
         "import hashlib, torch\n"
+        "torch.set_num_threads(1)\n"
         "from cosearch.agents.fused_scoring import fused_scores\n"
         "g = torch.Generator().manual_seed(0)\n"
         "rows = torch.rand(8, 300, 10, generator=g)[:, :, 1:9]\n"
@@ -131,7 +132,7 @@ def test_a_fresh_compile_and_numba_cache_give_the_same_bits(tmp_path):
         "h = hashlib.sha256(out.detach().numpy().tobytes())\n"
         "for t in torch.autograd.grad(out, p, torch.randn(8, 300, generator=g)):\n"
         "    h.update(t.numpy().tobytes())\n"
-        "print(h.hexdigest())\n"
+        "print(h.hexdigest(), torch.get_num_threads())\n"
     )
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
     runs = [
@@ -142,6 +143,8 @@ def test_a_fresh_compile_and_numba_cache_give_the_same_bits(tmp_path):
     ]
     assert any(tmp_path.rglob("*.nbi"))  # the second run read what the first compiled
     assert runs[0] == runs[1]
+    # numba's OpenMP layer starting in the process left torch's thread count alone
+    assert runs[0].split()[1] == "1"
 
 
 @pytest.mark.parametrize(
