@@ -3,9 +3,10 @@
 logit(b, a) = sum_h relu(x[b, a] . W[h] + c[h]) u[b, h] is what
 ``einsum("bah,bh->ba", relu(Linear(x)), u)`` computes. Torch materialises the (batch,
 actions, hidden) embedding, its ReLU and their gradients (42 MB each for a 512-sample
-minibatch of office's 1,296 actions): over half of a PPO update went to moving them. Here the
-forward keeps the embedding in registers and the backward recomputes it, so neither writes
-it; the sums run in another order than torch's, so the values agree to float32 rounding
+minibatch of office's 1,296 actions): about a third of a PPO update's time went to them. Here
+each sample's embedding is built one hidden unit at a time over its actions (a few kB, in
+the CPU's first cache), by the forward and again by the backward, and never stored; the
+sums run in another order than torch's, so the values agree to float32 rounding
 (tests/test_fused_scoring.py compares them with torch's autograd).
 """
 
@@ -79,7 +80,7 @@ class FusedScores(torch.autograd.Function):
     ) -> torch.Tensor:
         forward, _ = _kernels()
         _check_shapes(rows, weight, bias, u)
-        x = rows.detach()  # strided (a view into the features) is fine: no copy
+        x = rows.detach()  # any strides: the kernels read them as they are, no copy
         w_t = weight.detach().t().contiguous()
         c = bias.detach().contiguous()
         uu = u.detach().contiguous()

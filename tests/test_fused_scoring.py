@@ -21,7 +21,7 @@ def reference(rows, weight, bias, u):
 
 def inputs(seed, batch=5, actions=37, features=8, hidden=16):
     g = torch.Generator().manual_seed(seed)
-    # a strided view, as the head's rows are (a slice of the features tensor)
+    # a strided view: the kernels read any layout
     wide = torch.rand(batch, actions, features + 3, generator=g)
     rows = wide[:, :, 1 : features + 1]
     weight = torch.randn(hidden, features, generator=g, requires_grad=True)
