@@ -12,13 +12,17 @@ sums run in another order than torch's, so the values agree to float32 rounding
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
 import torch
 
 
-def _compile() -> tuple[Any, Any] | None:
+@functools.cache
+def _compiled() -> tuple[Any, Any] | None:
+    """(forward, backward) kernels, or None without numba (imported once; each kernel
+    compiles, or loads from numba's cache, at its first call)."""
     try:
         from . import _fused_kernels
     except ImportError:  # pragma: no cover  # numba is part of the train extra
@@ -26,21 +30,16 @@ def _compile() -> tuple[Any, Any] | None:
     return _fused_kernels.forward, _fused_kernels.backward
 
 
-_KERNELS: dict[str, Any] = {}
-
-
 def available() -> bool:
-    """Whether the compiled kernels can run (numba installed; each compiles, or loads from
-    numba's cache, at its first call)."""
-    if "pair" not in _KERNELS:
-        _KERNELS["pair"] = _compile()
-    return _KERNELS["pair"] is not None
+    """Whether the compiled kernels can run (numba installed)."""
+    return _compiled() is not None
 
 
 def _kernels() -> tuple[Any, Any]:
-    if not available():
+    kernels = _compiled()
+    if kernels is None:
         raise RuntimeError("fused action scoring needs numba (pip install 'cosearch[train]')")
-    return _KERNELS["pair"]
+    return kernels
 
 
 def _threads() -> None:
@@ -52,7 +51,8 @@ def _threads() -> None:
     numba.set_num_threads(max(1, min(threads, most)))
     # numba's OpenMP layer, started by its first use, sets the OpenMP runtime's thread count
     # to all cores, and torch shares that runtime: without this, torch's one thread became two
-    torch.set_num_threads(threads)
+    if torch.get_num_threads() != threads:
+        torch.set_num_threads(threads)
 
 
 def _check_shapes(
