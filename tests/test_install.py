@@ -11,23 +11,29 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def pip(py: Path | str, *args: str) -> None:
+    """``py -m pip args``; a failure fails the test with pip's own last words (its stderr
+    without the warnings about this machine's absent local indexes), not a traceback of
+    subprocess.run that hides them."""
+    out = subprocess.run([str(py), "-m", "pip", *args], capture_output=True, text=True)
+    if out.returncode:
+        lines = [ln for ln in out.stderr.splitlines() if "is ignored: it is neither" not in ln]
+        tail = "\n".join(lines[-25:])
+        pytest.fail(f"pip {' '.join(args)} exited {out.returncode}:\n{tail}", pytrace=False)
+
+
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory):
     dist = tmp_path_factory.mktemp("dist")
-    subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pip",
-            "wheel",
-            "-q",
-            "--no-deps",
-            "--no-build-isolation",
-            "-w",
-            str(dist),
-            str(ROOT),
-        ],
-        check=True,
+    pip(
+        sys.executable,
+        "wheel",
+        "-q",
+        "--no-deps",
+        "--no-build-isolation",
+        "-w",
+        str(dist),
+        str(ROOT),
     )
     return next(dist.glob("cosearch-*.whl"))
 
@@ -35,7 +41,7 @@ def wheel(tmp_path_factory):
 def fresh_venv(path: Path, *requirements: str) -> Path:
     venv.create(path, with_pip=True)
     py = path / "bin" / "python"
-    subprocess.run([str(py), "-m", "pip", "install", "-q", *requirements], check=True)
+    pip(py, "install", "-q", *requirements)
     return py
 
 
