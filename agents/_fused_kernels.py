@@ -12,16 +12,18 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from cosearch._kernels import njit_cached
+
 FAST = {"reassoc"}
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit_cached(nogil=True, inline="always")
 def relu(z):  # pragma: no cover
     # NaN stays NaN, as torch's ReLU keeps it (``z if z > 0 else 0`` would return 0)
     return np.float32(0.0) if z <= np.float32(0.0) else z
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit_cached(nogil=True, inline="always")
 def transposed(x, b):  # pragma: no cover
     # sample b's rows as (features, actions): the loops below run along actions
     n_a, n_f = x.shape[1], x.shape[2]
@@ -32,7 +34,7 @@ def transposed(x, b):  # pragma: no cover
     return xt
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
+@njit_cached(nogil=True, inline="always")
 def embedding(xt, w_t, c, h, z):  # pragma: no cover
     # z[a] = x[a] . W[h] + c[h]: hidden unit h before its ReLU, for every action
     z[:] = c[h]
@@ -42,7 +44,7 @@ def embedding(xt, w_t, c, h, z):  # pragma: no cover
             z[a] += xt[k, a] * wk
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
+@njit_cached(nogil=True, parallel=True)
 def forward(x, w_t, c, u, out):  # pragma: no cover
     n_b, n_a = out.shape
     for b in numba.prange(n_b):
@@ -57,7 +59,7 @@ def forward(x, w_t, c, u, out):  # pragma: no cover
         out[b] = s
 
 
-@numba.njit(cache=True, nogil=True, parallel=True, fastmath=FAST)
+@njit_cached(nogil=True, parallel=True, fastmath=FAST)
 def backward(x, w_t, c, u, grad, grad_u, grad_w, grad_c):  # pragma: no cover
     # per-sample sums; the caller adds them over the batch
     n_b, n_a = grad.shape

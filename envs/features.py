@@ -82,10 +82,10 @@ def action_feature_rows_numpy(
 @functools.cache
 def _rows_kernel() -> Any:
     """The compiled pass of :func:`action_feature_rows` (numba imported on first use)."""
-    import numba
+    from cosearch._kernels import njit_cached
 
     # error_model="numpy": a division by zero gives inf / nan as numpy's does, not an error
-    @numba.njit(cache=True, nogil=True, error_model="numpy")
+    @njit_cached(nogil=True, error_model="numpy")
     def rows(p_own, p_new, lp, time, fits, sens, sens_top, closer, step, out):  # pragma: no cover
         moves, looks = time.shape
         top_own = top_new = top_rate = top_time = 0.0

@@ -242,3 +242,44 @@ def test_nearest_square_distance_kernels_agree():
                 np.testing.assert_allclose(a, d.min(axis=2), rtol=1e-12)
             else:
                 assert np.isinf(a).all()
+
+
+FULL_DISK = """
+import errno, json, warnings
+import numpy as np
+import torch
+from numba.core import caching
+
+def full(self, key, data):
+    raise OSError(errno.ENOSPC, "No space left on device")
+
+caching.IndexDataCacheFile.save = full  # every cache file numba writes
+warnings.simplefilter("always")
+with warnings.catch_warnings(record=True) as caught:
+    from cosearch import _kernels
+    from cosearch.agents.fused_scoring import fused_scores
+    from cosearch.envs import object_search_v1
+    assert _kernels.use_numba()
+    env = object_search_v1.parallel_env("tiny", action_features=True)
+    obs, _ = env.reset(seed=3)
+    for _ in range(5):  # core kernels (Bayes, broadcast, maps) and the feature rows
+        acts = {a: int(np.flatnonzero(o["action_mask"])[0]) for a, o in obs.items()}
+        obs, *_ = env.step(acts)
+    g = torch.Generator().manual_seed(0)
+    rows = torch.rand(4, 30, 6, generator=g)
+    p = [torch.randn(*s, generator=g, requires_grad=True) for s in ((8, 6), (8,), (4, 8))]
+    fused_scores(rows, *p).sum().backward()
+messages = [str(c.message) for c in caught if "could not write its cache" in str(c.message)]
+print(json.dumps({"warned": len(messages), "grad": bool(torch.isfinite(p[0].grad).all())}))
+"""
+
+
+def test_a_numba_cache_that_cannot_be_written_costs_a_warning_not_a_crash(tmp_path):
+    """A full disk (numba's cache writes raise ENOSPC): the core's, the env's and the
+    training kernels all run, compiled in memory, and the process is warned once."""
+    pytest.importorskip("torch")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}  # nothing cached: every kernel compiles
+    out = subprocess.run([sys.executable, "-c", FULL_DISK], env=env, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert json.loads(out.stdout) == {"warned": 1, "grad": True}
+    assert not any(tmp_path.rglob("*.nbi"))  # nothing was written

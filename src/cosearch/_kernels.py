@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib.util
 import os
+import warnings
 from collections.abc import Callable
 from typing import Any
 
@@ -119,13 +120,46 @@ def nearest_square_distance_numpy(xyz: np.ndarray, picks: np.ndarray, out: np.nd
 Kernel = Callable[..., Any]
 
 
+def njit_cached(**options: Any) -> Callable[[Kernel], Any]:
+    """``numba.njit(cache=True, **options)`` with a best-effort disk cache: numba raises
+    the OSError of a cache file it cannot write (a full disk) from the call that compiled,
+    although the kernel is compiled by then. Here that costs only a compile in the next
+    process, as a look table that cannot be written does (one warning per process)."""
+    import numba
+
+    def jit(fn: Kernel) -> Any:
+        dispatcher = numba.njit(cache=True, **options)(fn)
+        cache = getattr(dispatcher, "_cache", None)  # numba's FunctionCache of this kernel
+        save = getattr(cache, "save_overload", None)
+        if save is None:  # another numba: its own behaviour
+            return dispatcher
+
+        def save_overload(sig: Any, data: Any) -> None:
+            try:
+                save(sig, data)
+            except OSError as exc:
+                if not _state["cache_warned"]:
+                    _state["cache_warned"] = True
+                    warnings.warn(
+                        f"numba could not write its cache ({exc}); kernels compile again "
+                        "in the next process",
+                        RuntimeWarning,
+                        stacklevel=2,
+                    )
+
+        cache.save_overload = save_overload  # type: ignore[union-attr]
+        return dispatcher
+
+    return jit
+
+
 def _compile() -> dict[str, Kernel] | None:
     try:
-        import numba
+        import numba  # noqa: F401  (a missing or broken numba keeps the numpy kernels)
     except ImportError:
         return None
 
-    @numba.njit(cache=True, nogil=True)
+    @njit_cached(nogil=True)
     def update(w, idx, vals, miss, total):  # type: ignore[no-untyped-def]  # pragma: no cover
         removed = 0.0
         for k in range(idx.size):
@@ -138,7 +172,7 @@ def _compile() -> dict[str, Kernel] | None:
             w[idx[k]] = new if new >= FLUSH else 0.0
         return removed
 
-    @numba.njit(cache=True, nogil=True)
+    @njit_cached(nogil=True)
     def update3(w0, w1, w2, idx, vals, miss, t0, t1, t2):  # type: ignore[no-untyped-def]  # pragma: no cover
         return (
             update(w0, idx, vals, miss, t0),
@@ -146,7 +180,7 @@ def _compile() -> dict[str, Kernel] | None:
             update(w2, idx, vals, miss, t2),
         )
 
-    @numba.njit(cache=True, nogil=True)
+    @njit_cached(nogil=True)
     def broadcast(row, total, ev):  # type: ignore[no-untyped-def]  # pragma: no cover
         redundant = 0
         for k in range(ev.size):
@@ -157,19 +191,19 @@ def _compile() -> dict[str, Kernel] | None:
             total[c] += 1
         return redundant
 
-    @numba.njit(cache=True, nogil=True)
+    @njit_cached(nogil=True)
     def deliver(counts, receivers, ev):  # type: ignore[no-untyped-def]  # pragma: no cover
         for j in receivers:
             for k in range(ev.size):
                 counts[j, ev[k]] += 1
 
-    @numba.njit(cache=True, nogil=True)
+    @njit_cached(nogil=True)
     def scatter_scaled(out, cells, w, scale):  # type: ignore[no-untyped-def]  # pragma: no cover
         out[:] = 0
         for k in range(cells.size):
             out[cells[k]] = w[k] * scale
 
-    @numba.njit(cache=True, nogil=True)
+    @njit_cached(nogil=True)
     def examined_fraction(frac, cells, plus, minus, out):  # type: ignore[no-untyped-def]  # pragma: no cover
         one = np.float32(1.0)
         for k in range(cells.size):
@@ -178,7 +212,7 @@ def _compile() -> dict[str, Kernel] | None:
             frac[c] = e / (e + one)
         out[:] = frac
 
-    @numba.njit(cache=True, nogil=True)
+    @njit_cached(nogil=True)
     def row_sums2(indptr, indices, data, weights, r, out, i):  # type: ignore[no-untyped-def]  # pragma: no cover
         # two running sums in registers (out could alias the inputs, so sums kept in out
         # would be stored at every step); the order of the additions is scipy's
@@ -190,7 +224,7 @@ def _compile() -> dict[str, Kernel] | None:
         out[i, 0] = s0
         out[i, 1] = s1
 
-    @numba.njit(cache=True, nogil=True)
+    @njit_cached(nogil=True)
     def csr_sums(indptr, indices, data, weights, out):  # type: ignore[no-untyped-def]  # pragma: no cover
         for i in range(out.shape[0]):
             row_sums2(indptr, indices, data, weights, i, out, i)
@@ -198,7 +232,7 @@ def _compile() -> dict[str, Kernel] | None:
     def look_sums(matrix, weights, out):  # type: ignore[no-untyped-def]
         csr_sums(matrix.indptr, matrix.indices, matrix.data, weights, out)
 
-    @numba.njit(cache=True, nogil=True)
+    @njit_cached(nogil=True)
     def block_sums(indptr, indices, data, dests, weights, out):  # type: ignore[no-untyped-def]  # pragma: no cover
         looks = out.shape[1]
         for m in range(dests.size):
@@ -213,7 +247,7 @@ def _compile() -> dict[str, Kernel] | None:
         b = detection.b_support_stacked
         block_sums(b.indptr, b.indices, b.data, dests, weights, out)
 
-    @numba.njit(cache=True, nogil=True)
+    @njit_cached(nogil=True)
     def nearest_square_distance(xyz, picks, out):  # type: ignore[no-untyped-def]  # pragma: no cover
         for r in range(out.shape[0]):
             for c in range(out.shape[1]):
@@ -256,7 +290,7 @@ _LAZY = ("HAVE_NUMBA", "INDEX", *_NAMES)
 # pays it, a long one switches early. The two paths agree bit for bit, so when the switch
 # happens changes no result.
 SWITCH_AFTER = 50_000
-_state = {"calls": 0, "numba": False}
+_state = {"calls": 0, "numba": False, "cache_warned": False}
 
 
 def _counted(name: str) -> Kernel:
