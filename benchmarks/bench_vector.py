@@ -7,7 +7,8 @@ one action per copy per step. Memory per copy: traced allocations (tracemalloc) 
 and resetting B copies, divided by B, beside one single env's.
 The env train.py steps (action features on, 8 copies) is measured beside them, with the
 split of its decision between the core's action values and the env's feature rows, and the
-maps written alone (no step between) give the floor of their cost at each B.
+maps written alone (no step between) give the floor of their cost at each B; at the largest
+B the step is timed again with the maps, then the whole observation, skipped.
 Run: ``python benchmarks/bench_vector.py [--scenario office] [--copies 1 8 64] [--decisions N]``.
 """
 
@@ -109,6 +110,36 @@ def maps_alone(vec: ObjectSearchVectorEnv, rounds: int = 20) -> float:
     return (time.perf_counter() - t) / (rounds * vec.num_envs) * 1e6
 
 
+def without_observations(vec: ObjectSearchVectorEnv, decisions: int) -> dict[str, float]:
+    """Decisions per second (best of 3) with the observation's parts skipped: the maps, then
+    the maps, vector and mask as well (each left as it was written last). What remains is
+    the floor of the rest of the step at this B: the core's decision, the loop, resets."""
+    env = type(vec.envs[0])
+    saved = {name: getattr(env, name) for name in ("_maps", "_vector", "_action_mask")}
+    first = vec.envs[0]
+    vector, mask = first._vector(0), first._action_mask(0)
+    stubs = {
+        "no maps": {"_maps": lambda self, i, belief=None, examined=None: None},
+        "no maps, vector or mask": {
+            "_maps": lambda self, i, belief=None, examined=None: None,
+            "_vector": lambda self, i: vector,
+            "_action_mask": lambda self, i: mask,
+        },
+    }
+    rates = {}
+    try:
+        for label, parts in stubs.items():
+            for name, f in parts.items():
+                setattr(env, name, f)
+            rates[label] = max(drive_vector(vec, decisions) for _ in range(3))
+            for name, f in saved.items():
+                setattr(env, name, f)
+    finally:
+        for name, f in saved.items():
+            setattr(env, name, f)
+    return rates
+
+
 def traced_bytes(build) -> int:
     """Bytes still allocated after ``build()`` (its result kept alive), by tracemalloc."""
     tracemalloc.start()
@@ -182,6 +213,16 @@ def main() -> None:
         + ", ".join(f"B = {b}: {v:.1f}" for b, v in alone.items())
     )
     b = max(args.copies)
+    # what the 20k goal at B = 64 is up against: the step with parts of the observation
+    # skipped (measured with the step whole, in the same run)
+    whole = max(drive_vector(vecs[b], args.decisions) for _ in range(3))
+    skipped = without_observations(vecs[b], args.decisions)
+    print(f"  B = {b}, parts of the observation skipped: whole step {whole:.0f} decisions/s")
+    for label, rate in skipped.items():
+        print(
+            f"    {label}: {rate:9.0f} decisions/s "
+            f"(the skipped parts cost {1e6 / whole - 1e6 / rate:.1f} us per decision)"
+        )
     one = traced_bytes(build_single)
     per_copy = traced_bytes(build_vector(b)) / b
     print(
