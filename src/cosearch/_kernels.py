@@ -210,7 +210,10 @@ def _compile() -> dict[str, Kernel] | None:
             c = cells[k]
             e = np.float32(plus[c] - minus[c])
             frac[c] = e / (e + one)
-        out[:] = frac
+        # a loop, not ``out[:] = frac``: numba's array-to-array slice assignment copies
+        # through a temporary (it cannot rule out overlap), twice the memory traffic
+        for c in range(out.size):
+            out[c] = frac[c]
 
     @njit_cached(nogil=True)
     def row_sums2(indptr, indices, data, weights, r, out, i):  # type: ignore[no-untyped-def]  # pragma: no cover
