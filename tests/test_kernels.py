@@ -283,3 +283,43 @@ def test_a_numba_cache_that_cannot_be_written_costs_a_warning_not_a_crash(tmp_pa
     assert out.returncode == 0, out.stderr[-3000:]
     assert json.loads(out.stdout) == {"warned": 1, "grad": True}
     assert not any(tmp_path.rglob("*.nbi"))  # nothing was written
+
+
+CACHED_RUN = """
+import json, warnings
+import numpy as np
+warnings.simplefilter("always")
+with warnings.catch_warnings(record=True) as caught:
+    from cosearch import _kernels
+    assert _kernels.use_numba()
+    w, idx, vals = np.ones(6), np.array([1, 2]), np.array([0.5, 0.25])
+    removed = _kernels.update(w, idx, vals, 1.0 - vals, 6.0)
+messages = [str(c.message) for c in caught if "numba could not" in str(c.message)]
+print(json.dumps({"removed": removed, "w": w.tolist(), "messages": messages}))
+"""
+
+
+@pytest.mark.parametrize("part", ["index", "data"])
+def test_a_corrupt_numba_cache_is_a_miss_that_the_next_compile_repairs(tmp_path, part):
+    """A truncated index (.nbi) or garbage data (.nbc) in numba's cache: the process
+    compiles instead (one warning naming the kernel), and the next one loads cleanly."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+
+    def run() -> dict:
+        out = subprocess.run(
+            [sys.executable, "-c", CACHED_RUN], env=env, capture_output=True, text=True
+        )
+        assert out.returncode == 0, out.stderr[-3000:]
+        return json.loads(out.stdout)
+
+    first = run()
+    assert first["messages"] == [] and first["removed"] == 0.75
+    assert first["w"] == [1.0, 0.5, 0.75, 1.0, 1.0, 1.0]
+    files = list(tmp_path.rglob("*.nbi" if part == "index" else "*.nbc"))
+    assert files
+    for f in files:
+        f.write_bytes(f.read_bytes()[:20] if part == "index" else b"garbage\n")
+    damaged = run()
+    assert {k: damaged[k] for k in ("removed", "w")} == {k: first[k] for k in ("removed", "w")}
+    assert len(damaged["messages"]) == 1 and "could not read its cache" in damaged["messages"][0]
+    assert run() == first  # repaired: loaded without a warning

@@ -9,6 +9,7 @@ COSEARCH_NUMPY_KERNELS=1 to stay on the numpy path.
 
 from __future__ import annotations
 
+import contextlib
 import importlib.util
 import os
 import warnings
@@ -121,36 +122,55 @@ Kernel = Callable[..., Any]
 
 
 def njit_cached(**options: Any) -> Callable[[Kernel], Any]:
-    """``numba.njit(cache=True, **options)`` with a best-effort disk cache: numba raises
-    the OSError of a cache file it cannot write (a full disk) from the call that compiled,
-    although the kernel is compiled by then. Here that costs only a compile in the next
-    process, as a look table that cannot be written does (one warning per process)."""
+    """``numba.njit(cache=True, **options)`` with a best-effort disk cache, as the look
+    tables' cache is: numba raises from the call that compiles when a cache file cannot be
+    written (a full disk) and from the call that loads when its index is truncated or
+    corrupt. Here a cache that cannot be written costs a compile in the next process, and
+    one that cannot be read is a miss whose index is removed, so the compile rewrites it
+    (one warning per process)."""
     import numba
 
     def jit(fn: Kernel) -> Any:
         dispatcher = numba.njit(cache=True, **options)(fn)
         cache = getattr(dispatcher, "_cache", None)  # numba's FunctionCache of this kernel
+        load = getattr(cache, "load_overload", None)
         save = getattr(cache, "save_overload", None)
-        if save is None:  # another numba: its own behaviour
+        if load is None or save is None:  # another numba: its own behaviour
             return dispatcher
+
+        def load_overload(sig: Any, target_context: Any) -> Any:
+            try:
+                return load(sig, target_context)
+            except Exception as exc:  # unpickling errors, EOF, OSError: a miss
+                index = getattr(getattr(cache, "_cache_file", None), "_index_path", None)
+                if index is not None:
+                    with contextlib.suppress(OSError):
+                        os.unlink(index)
+                _warn_cache(fn, "read", exc)
+                return None
 
         def save_overload(sig: Any, data: Any) -> None:
             try:
                 save(sig, data)
-            except OSError as exc:
-                if not _state["cache_warned"]:
-                    _state["cache_warned"] = True
-                    warnings.warn(
-                        f"numba could not write its cache ({exc}); kernels compile again "
-                        "in the next process",
-                        RuntimeWarning,
-                        stacklevel=2,
-                    )
+            except Exception as exc:  # a full disk, or an index that cannot be read
+                _warn_cache(fn, "write", exc)
 
+        cache.load_overload = load_overload  # type: ignore[union-attr]
         cache.save_overload = save_overload  # type: ignore[union-attr]
         return dispatcher
 
     return jit
+
+
+def _warn_cache(fn: Kernel, what: str, exc: BaseException) -> None:
+    if not _state["cache_warned"]:
+        _state["cache_warned"] = True
+        warnings.warn(
+            f"numba could not {what} its cache of {fn.__name__} ({type(exc).__name__}: {exc}); "
+            "the kernels compile in this process instead",
+            RuntimeWarning,
+            stacklevel=3,
+        )
 
 
 def _compile() -> dict[str, Kernel] | None:
