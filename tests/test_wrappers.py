@@ -95,7 +95,7 @@ def _play(env, seed, rng_seed):
     return returns, log
 
 
-@pytest.mark.parametrize(("version", "layout"), itertools.product(MODULES, ("dict", "flat")))
+@pytest.mark.parametrize(("version", "layout"), list(itertools.product(MODULES, ("dict", "flat"))))
 def test_finished_agents_wait_for_the_team(version, layout):
     mod = MODULES[version]
     # budget 12 s with the target outside: agents run out of budget one by one
