@@ -59,6 +59,10 @@ def test_config_validates_and_documents_every_field(tmp_path):
     assert cfg.scenario == "tiny" and cfg.cnn_channels == (8,) and cfg.total_timesteps == 64
     shipped = TrainConfig.load(ROOT / "configs" / "train" / "office_ppo.yaml")
     assert shipped.scenario == "office"
+    # the recipe of docs/results.md's six 100k seeds (train.py --threads 2 --total_timesteps
+    # 100000), so its figures describe this file
+    short = TrainConfig.load(ROOT / "configs" / "train" / "office_ppo_short.yaml")
+    assert short == TrainConfig(threads=2, total_timesteps=100_000)
 
 
 def test_the_defaults_are_written_once():
