@@ -111,9 +111,11 @@ def maps_alone(vec: ObjectSearchVectorEnv, rounds: int = 20) -> float:
 
 
 def without_observations(vec: ObjectSearchVectorEnv, decisions: int) -> dict[str, float]:
-    """Decisions per second (best of 3) with the observation's parts skipped: the maps, then
-    the maps, vector and mask as well (each left as it was written last). What remains is
-    the floor of the rest of the step at this B: the core's decision, the loop, resets."""
+    """Decisions per second (best of 3) with the observation's parts skipped: the maps (the
+    batch rows keep what was written last), then the maps, vector and mask (every copy gets
+    copy 0's first vector and mask, so some random actions are moves invalid where they
+    land, which the core takes as staying). What remains is the floor of the rest of the
+    step at this B: the core's decision, the loop, resets."""
     env = type(vec.envs[0])
     saved = {name: getattr(env, name) for name in ("_maps", "_vector", "_action_mask")}
     first = vec.envs[0]
