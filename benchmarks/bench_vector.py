@@ -3,7 +3,8 @@ same run: decisions per second (one decision is one agent-step of v1) and memory
 
 Prints figures (not a timed test). Both are driven with uniform random valid actions drawn
 outside the clock; the single env as benchmarks/bench_env.py drives it, the vector env with
-one action per copy per step. Memory per copy: traced allocations (tracemalloc) of building
+one action per copy per step; the largest B also in the other copy mode (``--copy``).
+Memory per copy: traced allocations (tracemalloc) of building
 and resetting B copies, divided by B, beside one single env's.
 The env train.py steps (action features on, 8 copies) is measured beside them, with the
 split of its decision between the core's action values and the env's feature rows, and the
@@ -163,26 +164,38 @@ def main() -> None:
     _kernels.use_numba()  # warm speed: the compiled kernels from the start
     model = SearchModel(load_scenario(args.scenario))
     single = object_search_v1.parallel_env(model)
-    vecs = {b: ObjectSearchVectorEnv(b, model, copy=args.copy == "true") for b in args.copies}
+    copy = args.copy == "true"
+    vecs = {b: ObjectSearchVectorEnv(b, model, copy=copy) for b in args.copies}
+    # the largest B in the other copy mode too: copy=False writes into the engine's own
+    # buffers, where a belief row keeps its zeros off the support within an episode
+    other = ObjectSearchVectorEnv(max(args.copies), model, copy=not copy)
     drive(single, 2000)  # warm: look tables loaded, kernels compiled
-    for vec in vecs.values():
+    for vec in [*vecs.values(), other]:
         drive_vector(vec, 2000)
-    best = dict.fromkeys(["single", *vecs], 0.0)
+    best = dict.fromkeys(["single", *vecs, "other"], 0.0)
     for _ in range(3):  # interleaved, best of 3: machine noise hits all alike
         best["single"] = max(best["single"], drive(single, args.decisions))
         for b, vec in vecs.items():
             best[b] = max(best[b], drive_vector(vec, args.decisions))
+        best["other"] = max(best["other"], drive_vector(other, args.decisions))
     # the env train.py steps: action features on, its 8 copies (TrainConfig.n_copies)
     featured = ObjectSearchVectorEnv(8, model, action_features=True)
     drive_vector(featured, 800)
     with_features = max(drive_vector(featured, args.decisions // 4) for _ in range(3))
-    print(f"{args.scenario}, object_search_v1, random valid actions, best of 3 interleaved runs")
+    print(
+        f"{args.scenario}, object_search_v1, random valid actions, best of 3 interleaved runs "
+        f"(vector env copy={copy})"
+    )
     print(f"  single env (parallel_env): {best['single']:9.0f} decisions/s")
     for b in vecs:
         print(
             f"  vector env, B = {b:3d}:      {best[b]:9.0f} decisions/s "
             f"({best[b] / best['single']:.2f}x the single env)"
         )
+    print(
+        f"  vector env, B = {other.num_envs:3d}, copy={not copy}: {best['other']:9.0f} decisions/s "
+        f"({best['other'] / best['single']:.2f}x the single env)"
+    )
 
     print(
         f"  vector env, B =   8, action_features (train.py's env): {with_features:6.0f} "

@@ -604,14 +604,20 @@ class ObjectSearchEnv(ParallelEnv):
         return obs
 
     def _maps(
-        self, i: int, belief: np.ndarray | None = None, examined: np.ndarray | None = None
+        self,
+        i: int,
+        belief: np.ndarray | None = None,
+        examined: np.ndarray | None = None,
+        clean: bool = False,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Agent i's belief and examined maps in the map view: new arrays, or written into
-        ``belief`` and ``examined`` (both given, of shape ``map_shape``: e.g. batch rows)."""
+        ``belief`` and ``examined`` (both given, of shape ``map_shape``: e.g. batch rows).
+        ``clean`` (3-D view): ``belief`` last held a belief of this episode, so it is 0
+        off the support and only the support is written."""
         s = self.search
         shape = self.model.region.shape
         if self.map_view == "3d":
-            belief = s.beliefs[i].cell_probabilities(np.float32, out=belief)
+            belief = s.beliefs[i].cell_probabilities(np.float32, out=belief, clean=clean)
             examined = self._examined.read(s.exam, i, out=examined)
             return belief.reshape(shape), examined.reshape(shape)
         b3 = s.beliefs[i].cell_probabilities(np.float32).reshape(shape)

@@ -80,6 +80,10 @@ class ObjectSearchVectorEnv:
         self._returns = np.zeros(b)
         self._lengths = np.zeros(b, dtype=np.int64)
         self._due = np.zeros(b, dtype=np.int64)
+        # copy k's belief row in _buf was written in its current episode (so it is 0 off the
+        # support, and a write need only touch the support): with copy=False, after the
+        # episode's first write
+        self._clean = np.zeros(b, dtype=bool)
         self._started = False
         self._occupancy_owned = True  # False once returned with copy=True
 
@@ -142,6 +146,7 @@ class ObjectSearchVectorEnv:
                 key: buf if key == "occupancy" else np.empty_like(buf) for key, buf in last.items()
             }
             self._occupancy_owned = False
+            self._clean[:] = False
         for k, (env, action) in enumerate(zip(self.envs, acts.tolist(), strict=True)):
             s = env.search
             move, look = env.parse_action(self.agent_names[s.due], action)
@@ -212,6 +217,7 @@ class ObjectSearchVectorEnv:
         env._reset_search(seed, options)
         self._returns[k] = 0.0
         self._lengths[k] = 0
+        self._clean[k] = False
         if not self._started or env.layout != layout:
             if not self._occupancy_owned:  # returned already: never written again
                 self._buf["occupancy"] = self._buf["occupancy"].copy()
@@ -224,7 +230,8 @@ class ObjectSearchVectorEnv:
         it changes only with the layout, at a reset)."""
         self._due[k] = agent
         env, buf = self.envs[k], self._buf
-        env._maps(agent, buf["belief"][k], buf["examined"][k])
+        env._maps(agent, buf["belief"][k], buf["examined"][k], clean=self._clean[k])
+        self._clean[k] = True
         buf["vector"][k] = env._vector(agent)
         buf["action_mask"][k] = env._action_mask(agent)
         if "action_features" in buf:

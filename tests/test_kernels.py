@@ -140,18 +140,21 @@ def test_a_numba_that_does_not_import_leaves_the_numpy_kernels():
 
 
 def test_map_kernels_agree():
-    """The observation maps' kernels: a support belief scattered into float32 cells, and the
-    examined fraction E / (1 + E) refreshed at changed cells (repeats included) and copied."""
+    """The observation maps' kernels: a support belief scattered into float32 cells (the rest
+    cleared, or left as it was), and the examined fraction E / (1 + E) refreshed at changed
+    cells (repeats included) and copied."""
     rng = np.random.default_rng(3)
     n = 500
     cells = np.sort(rng.choice(n, size=120, replace=False)).astype(np.intp)
+    off = np.setdiff1d(np.arange(n), cells)
     w = rng.random(cells.size + 1)
-    outs = [np.full(n, 7.0, np.float32) for _ in range(2)]
-    _kernels.scatter_scaled_numpy(outs[0], cells, w, 1.0 / 3.7)
-    _kernels.scatter_scaled(outs[1], cells, w, 1.0 / 3.7)
-    np.testing.assert_array_equal(outs[0], outs[1])
-    assert not outs[0][np.setdiff1d(np.arange(n), cells)].any()
-    np.testing.assert_array_equal(outs[0][cells], (w[:-1] / 3.7).astype(np.float32))
+    for clear in (True, False):
+        outs = [np.full(n, 7.0, np.float32) for _ in range(2)]
+        _kernels.scatter_scaled_numpy(outs[0], cells, w, 1.0 / 3.7, clear)
+        _kernels.scatter_scaled(outs[1], cells, w, 1.0 / 3.7, clear)
+        np.testing.assert_array_equal(outs[0], outs[1])
+        np.testing.assert_array_equal(outs[0][off], 0.0 if clear else 7.0)
+        np.testing.assert_array_equal(outs[0][cells], (w[:-1] / 3.7).astype(np.float32))
     changed = rng.integers(0, n, 80).astype(np.intp)  # with repeats
     minus = rng.integers(0, 3, n).astype(np.int32)
     plus = minus + rng.integers(0, 5, n).astype(np.int32)  # E = plus - minus >= 0

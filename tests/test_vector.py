@@ -17,16 +17,20 @@ def _singles(scenario, b: int, seed: int, **kwargs):
 
 
 @pytest.mark.parametrize(
-    ("scenario", "kwargs"),
+    ("scenario", "kwargs", "copy"),
     [
-        ("tiny", {}),
-        ("tiny", {"communication": {"loss": 0.5, "delay": 1.0}, "reward": "sparse"}),
-        ("office_procgen", {"map_view": "2d", "action_features": True, "budget": 20.0}),
+        ("tiny", {}, True),
+        ("tiny", {"communication": {"loss": 0.5, "delay": 1.0}, "reward": "sparse"}, True),
+        ("office_procgen", {"map_view": "2d", "action_features": True, "budget": 20.0}, True),
+        # the engine's own buffers: a belief row keeps its support's zeros within an
+        # episode and is cleared at a reset (procgen: the support changes with the layout)
+        ("tiny", {"communication": {"loss": 0.5, "delay": 1.0}}, False),
+        ("office_procgen", {"budget": 20.0}, False),
     ],
 )
-def test_copy_k_is_a_single_env_seeded_the_same_bit_for_bit(scenario, kwargs):
+def test_copy_k_is_a_single_env_seeded_the_same_bit_for_bit(scenario, kwargs, copy):
     b, seed, steps = 3, 11, 150
-    vec = ObjectSearchVectorEnv(b, scenario, **kwargs)
+    vec = ObjectSearchVectorEnv(b, scenario, copy=copy, **kwargs)
     envs, shown = _singles(scenario, b, seed, **kwargs)
     obs, infos = vec.reset(seed=seed)
     rng = np.random.default_rng(0)

@@ -72,10 +72,13 @@ def deliver_numpy(counts: np.ndarray, receivers: np.ndarray, ev: np.ndarray) -> 
         counts[j, ev] += 1
 
 
-def scatter_scaled_numpy(out: np.ndarray, cells: np.ndarray, w: np.ndarray, scale: float) -> None:
-    """out[:] = 0, then out[cells] = w[:-1] * scale (the product in float64, stored in
-    out's dtype): a belief over a support written as a map of all n cells."""
-    out[:] = 0
+def scatter_scaled_numpy(
+    out: np.ndarray, cells: np.ndarray, w: np.ndarray, scale: float, clear: bool
+) -> None:
+    """out[:] = 0 (if ``clear``), then out[cells] = w[:-1] * scale (the product in float64,
+    stored in out's dtype): a belief over a support written as a map of all n cells."""
+    if clear:
+        out[:] = 0
     out[cells] = w[:-1] * scale
 
 
@@ -218,8 +221,9 @@ def _compile() -> dict[str, Kernel] | None:
                 counts[j, ev[k]] += 1
 
     @njit_cached(nogil=True)
-    def scatter_scaled(out, cells, w, scale):  # type: ignore[no-untyped-def]  # pragma: no cover
-        out[:] = 0
+    def scatter_scaled(out, cells, w, scale, clear):  # type: ignore[no-untyped-def]  # pragma: no cover
+        if clear:
+            out[:] = 0
         for k in range(cells.size):
             out[cells[k]] = w[k] * scale
 

@@ -129,12 +129,15 @@ class Belief:
         return out
 
     def cell_probabilities(
-        self, dtype: type = np.float64, out: np.ndarray | None = None
+        self, dtype: type = np.float64, out: np.ndarray | None = None, clean: bool = False
     ) -> np.ndarray:
         """The normalised belief over the n cells (c_out left out), as a new ``dtype`` array
-        or written into ``out`` (n contiguous values of its own dtype, e.g. a batch row)."""
+        or written into ``out`` (n contiguous values of its own dtype, e.g. a batch row).
+        ``clean``: ``out`` is known to be 0 off this belief's support (it last held a
+        belief over the same cells), so only the support is written."""
         if out is None:
             flat = out = np.empty(self._n, dtype)
+            clean = False
         else:
             flat = out.reshape(-1)  # a view when out is contiguous, else a copy
             if flat.size != self._n or not np.may_share_memory(flat, out):
@@ -143,7 +146,7 @@ class Belief:
             np.copyto(flat, self._w[:-1], casting="same_kind")
             flat *= flat.dtype.type(1.0 / self._total)
         else:
-            _kernels.scatter_scaled(flat, self._cells, self._w, 1.0 / self._total)
+            _kernels.scatter_scaled(flat, self._cells, self._w, 1.0 / self._total, not clean)
         return out
 
     def position_probabilities(self) -> np.ndarray:
