@@ -31,10 +31,8 @@ class ExaminedEncoding:
         if flat.size != frac.size or not np.may_share_memory(flat, out):
             raise ValueError(f"out must be {frac.size} contiguous values, got shape {out.shape}")
         cells = exam.changed_cells(agent)
-        if cells is None:
-            np.copyto(frac, exam.others(agent), casting="unsafe")
-            np.divide(frac, frac + np.float32(1.0), out=frac)
-            np.copyto(flat, frac)
+        if cells is None:  # one pass over the counts, not numpy's five
+            _kernels.examined_fraction_all(frac, *exam.terms(agent), flat)
         else:
             # E changes only where a teammate broadcast; repeated cells are harmless
             _kernels.examined_fraction(frac, cells, *exam.terms(agent), flat)

@@ -142,7 +142,7 @@ def test_a_numba_that_does_not_import_leaves_the_numpy_kernels():
 def test_map_kernels_agree():
     """The observation maps' kernels: a support belief scattered into float32 cells (the rest
     cleared, or left as it was), and the examined fraction E / (1 + E) refreshed at changed
-    cells (repeats included) and copied."""
+    cells (repeats included) or at all, and copied."""
     rng = np.random.default_rng(3)
     n = 500
     cells = np.sort(rng.choice(n, size=120, replace=False)).astype(np.intp)
@@ -170,6 +170,14 @@ def test_map_kernels_agree():
     untouched = np.setdiff1d(np.arange(n), changed)
     np.testing.assert_array_equal(maps[0][untouched], frac[untouched])
     np.testing.assert_array_equal(maps[0], fracs[0])
+    # every cell at once (a first read): the same values as the refresh at all n cells
+    every = [(frac.copy(), np.empty(n, np.float32)) for _ in range(3)]
+    _kernels.examined_fraction_all_numpy(every[0][0], plus, minus, every[0][1])
+    _kernels.examined_fraction_all(every[1][0], plus, minus, every[1][1])
+    _kernels.examined_fraction(every[2][0], np.arange(n), plus, minus, every[2][1])
+    for f, out in every[1:]:
+        np.testing.assert_array_equal(f, every[0][0])
+        np.testing.assert_array_equal(out, every[0][1])
 
 
 def test_look_sums_equal_scipys_product_bit_for_bit():

@@ -92,6 +92,15 @@ def examined_fraction_numpy(
     out[:] = frac
 
 
+def examined_fraction_all_numpy(
+    frac: np.ndarray, plus: np.ndarray, minus: np.ndarray, out: np.ndarray
+) -> None:
+    """:func:`examined_fraction_numpy` at every cell: frac = E / (1 + E), then out[:] = frac."""
+    np.copyto(frac, plus - minus, casting="unsafe")
+    np.divide(frac, frac + np.float32(1.0), out=frac)
+    out[:] = frac
+
+
 def look_sums_numpy(matrix: Any, weights: np.ndarray, out: np.ndarray) -> None:
     """out[:] = matrix @ weights for a CSR ``matrix`` (rows, cols) and float64 ``weights``
     (cols, 2) (the belief and the belief on unexamined cells): each entry summed over the
@@ -240,6 +249,14 @@ def _compile() -> dict[str, Kernel] | None:
             out[c] = frac[c]
 
     @njit_cached(nogil=True)
+    def examined_fraction_all(frac, plus, minus, out):  # type: ignore[no-untyped-def]  # pragma: no cover
+        one = np.float32(1.0)
+        for c in range(out.size):
+            e = np.float32(plus[c] - minus[c])
+            frac[c] = e / (e + one)
+            out[c] = frac[c]
+
+    @njit_cached(nogil=True)
     def row_sums2(indptr, indices, data, weights, r, out, i):  # type: ignore[no-untyped-def]  # pragma: no cover
         # two running sums in registers (out could alias the inputs, so sums kept in out
         # would be stored at every step); the order of the additions is scipy's
@@ -293,6 +310,7 @@ def _compile() -> dict[str, Kernel] | None:
         "update3": update3,
         "scatter_scaled": scatter_scaled,
         "examined_fraction": examined_fraction,
+        "examined_fraction_all": examined_fraction_all,
         "look_sums": look_sums,
         "move_look_sums": move_look_sums,
         "nearest_square_distance": nearest_square_distance,
@@ -306,6 +324,7 @@ _NUMPY: dict[str, Kernel] = {
     "update3": update3_numpy,
     "scatter_scaled": scatter_scaled_numpy,
     "examined_fraction": examined_fraction_numpy,
+    "examined_fraction_all": examined_fraction_all_numpy,
     "look_sums": look_sums_numpy,
     "move_look_sums": move_look_sums_numpy,
     "nearest_square_distance": nearest_square_distance_numpy,
