@@ -122,9 +122,9 @@ def without_observations(vec: ObjectSearchVectorEnv, decisions: int) -> dict[str
     first = vec.envs[0]
     vector, mask = first._vector(0), first._action_mask(0)
     stubs = {
-        "no maps": {"_maps": lambda self, i, belief=None, examined=None: None},
+        "no maps": {"_maps": lambda self, i, belief=None, examined=None, clean=False: None},
         "no maps, vector or mask": {
-            "_maps": lambda self, i, belief=None, examined=None: None,
+            "_maps": lambda self, i, belief=None, examined=None, clean=False: None,
             "_vector": lambda self, i: vector,
             "_action_mask": lambda self, i: mask,
         },
