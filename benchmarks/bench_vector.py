@@ -4,8 +4,8 @@ same run: decisions per second (one decision is one agent-step of v1) and memory
 Prints figures (not a timed test). Both are driven with uniform random valid actions drawn
 outside the clock; the single env as benchmarks/bench_env.py drives it, the vector env with
 one action per copy per step; the largest B also in the other copy mode (``--copy``).
-Memory per copy: traced allocations (tracemalloc) of building
-and resetting B copies, divided by B, beside one single env's.
+Memory per copy: traced allocations (tracemalloc) of building and resetting B copies,
+divided by B, beside one single env's.
 The env train.py steps (action features on, 8 copies) is measured beside them, with the
 split of its decision between the core's action values and the env's feature rows, and the
 maps written alone (no step between) give the floor of their cost at each B; at the largest

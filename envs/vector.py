@@ -80,9 +80,9 @@ class ObjectSearchVectorEnv:
         self._returns = np.zeros(b)
         self._lengths = np.zeros(b, dtype=np.int64)
         self._due = np.zeros(b, dtype=np.int64)
-        # copy k's belief row in _buf was written in its current episode (so it is 0 off the
-        # support, and a write need only touch the support): with copy=False, after the
-        # episode's first write
+        # copy k's belief row in _buf already holds a belief of its current episode, so it is
+        # 0 off the support and the next write need only touch the support (only copy=False
+        # keeps rows from one step to the next)
         self._clean = np.zeros(b, dtype=bool)
         self._started = False
         self._occupancy_owned = True  # False once returned with copy=True
