@@ -44,6 +44,7 @@ bench: setup
 	$(PY) benchmarks/record.py benchmarks/bench_env.py
 	$(PY) benchmarks/record.py benchmarks/instructions.py
 	$(PY) benchmarks/record.py benchmarks/bench_vector.py
+	$(PY) benchmarks/record.py benchmarks/compiled_floor.py
 	$(PY) benchmarks/record.py benchmarks/cold_start.py
 	$(PY) benchmarks/record.py benchmarks/v1_invariants.py
 	$(PY) benchmarks/record.py benchmarks/workers.py
