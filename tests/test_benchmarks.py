@@ -9,27 +9,26 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_bench_vector_runs_every_part_on_a_tiny_case():
-    args = ["--scenario", "tiny", "--copies", "1", "2", "--decisions", "200"]
+def _run(script: str, *args: str) -> str:
     out = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / "bench_vector.py"), *args],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert out.returncode == 0, out.stderr[-3000:]
-    for line in ("B =   2, copy=False", "where a decision's time goes", "no maps, vector or mask"):
-        assert line in out.stdout, out.stdout
-    assert "memory per copy" in out.stdout
-
-
-def test_compiled_floor_runs_beside_the_engine():
-    args = ["--copies", "1", "2", "--decisions", "200"]
-    out = subprocess.run(
-        [sys.executable, str(ROOT / "benchmarks" / "compiled_floor.py"), *args],
+        [sys.executable, str(ROOT / "benchmarks" / script), *args],
         capture_output=True,
         text=True,
         timeout=600,
     )
     assert out.returncode == 0, out.stderr[-3000:]
-    assert "B =   2:" in out.stdout and "ObjectSearchVectorEnv, B = 2" in out.stdout, out.stdout
+    return out.stdout
+
+
+def test_bench_vector_runs_every_part_on_a_tiny_case():
+    printed = _run(
+        "bench_vector.py", "--scenario", "tiny", "--copies", "1", "2", "--decisions", "200"
+    )
+    for line in ("B =   2, copy=False", "where a decision's time goes", "no maps, vector or mask"):
+        assert line in printed, printed
+    assert "memory per copy" in printed
+
+
+def test_compiled_floor_runs_beside_the_engine():
+    printed = _run("compiled_floor.py", "--copies", "1", "2", "--decisions", "200")
+    assert "B =   2:" in printed and "ObjectSearchVectorEnv, B = 2" in printed, printed
