@@ -24,6 +24,7 @@ import time
 import numba
 import numpy as np
 from bench_vector import drive_vector
+from scipy import sparse
 
 from cosearch import SearchModel, _kernels, load_scenario
 from cosearch.envs.vector import ObjectSearchVectorEnv
@@ -107,36 +108,26 @@ def step_all(seed, state, tables, looks):  # type: ignore[no-untyped-def]  # pra
 def office_tables(model: SearchModel) -> tuple:
     """The look tables' support rows and EVs of every (viewpoint, look), as flat CSR arrays."""
     det = model.detection
-    n_vp, looks = len(model.region.viewpoints), det.n_looks
-    upd_ptr, upd_c, upd_v, ev_ptr, ev_c = [0], [], [], [0], []
-    for v in range(n_vp):
-        table = det.table(v)
-        for f in range(looks):
-            cells, vals, _ = table.update_args(f)
-            ev = table.effective_volume(f)
-            upd_c.append(cells)
-            upd_v.append(vals)
-            ev_c.append(ev)
-            upd_ptr.append(upd_ptr[-1] + cells.size)
-            ev_ptr.append(ev_ptr[-1] + ev.size)
+    n_vp = len(model.region.viewpoints)
+    upd = det.b_support_stacked  # row v * looks + f: look f at viewpoint v, on the support
+    ev = sparse.vstack([det.table(v).ev for v in range(n_vp)], format="csr")  # the same rows
     dests = np.array([list(nb) for nb in model.region.neighbours], dtype=np.int64)
-    valid = np.zeros((n_vp, dests.shape[1], looks), np.int8)
+    valid = np.zeros((n_vp, dests.shape[1], det.n_looks), np.int8)
     for v in range(n_vp):
         valid[v, dests[v] >= 0, :] = 1
     support = det.support_cells.astype(np.int64)
     prior = np.append(model.truth[support], model.truth[-1])
-    xy = np.asarray(model.region.viewpoints, dtype=np.float32)[:, :2]
-    flat = (np.concatenate(upd_c).astype(np.int64), np.concatenate(upd_v))
     return (
-        np.array(upd_ptr),
-        *flat,
-        np.array(ev_ptr),
-        np.concatenate(ev_c).astype(np.int64),
+        upd.indptr.astype(np.int64),
+        upd.indices.astype(np.int64),
+        upd.data,
+        ev.indptr.astype(np.int64),
+        ev.indices.astype(np.int64),
         dests,
         valid,
         prior / prior.sum(),
         support,
-        xy,
+        model.region.viewpoint_xy().astype(np.float32),
     )
 
 
