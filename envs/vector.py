@@ -8,7 +8,9 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from cosearch import batched
 from cosearch._checks import BOOLS, INTEGERS
+from cosearch.belief import CertainDetection
 from cosearch.envs.object_search import scenario_source
 from cosearch.envs.object_search_async import ObjectSearchV1Env
 
@@ -45,6 +47,13 @@ class ObjectSearchVectorEnv:
 
     ``scenario`` and ``**overrides`` as object_search_v1's; every copy shares one model (and
     so one detection cache). ``action_encoding`` must be ``"discrete"``.
+
+    ``engine``: ``"compiled"`` steps every copy in one compiled call
+    (:class:`cosearch.batched.BatchedEventSearch`: the perfect channel, one fixed layout,
+    the 3-D map view without action features); ``"python"`` steps each copy's own
+    EventSearch in turn (every configuration); ``"auto"`` (default) takes the compiled one
+    wherever it applies. Both give the same bits. With the compiled engine a copy's
+    ``envs[k].search`` holds its episode's start only (each episode is drawn there).
     """
 
     metadata: dict[str, Any] = {"name": "object_search_v1_vector", "autoreset_mode": "same-step"}
@@ -54,6 +63,7 @@ class ObjectSearchVectorEnv:
         num_envs: int,
         scenario: Any = "office",
         copy: bool = True,
+        engine: str = "auto",
         **kwargs: Any,
     ) -> None:
         if isinstance(num_envs, BOOLS) or not isinstance(num_envs, INTEGERS) or num_envs < 1:
@@ -86,6 +96,8 @@ class ObjectSearchVectorEnv:
         self._clean = np.zeros(b, dtype=bool)
         self._started = False
         self._occupancy_owned = True  # False once returned with copy=True
+        self._engine = self._make_engine(engine)
+        self.engine = "python" if self._engine is None else "compiled"
 
     # -- API -------------------------------------------------------------------------------
 
@@ -147,6 +159,8 @@ class ObjectSearchVectorEnv:
             }
             self._occupancy_owned = False
             self._clean[:] = False
+        if self._engine is not None:
+            return self._step_compiled(acts, masked, last)
         for k, (env, action) in enumerate(zip(self.envs, acts.tolist(), strict=True)):
             s = env.search
             move, look = env.parse_action(self.agent_names[s.due], action)
@@ -211,10 +225,89 @@ class ObjectSearchVectorEnv:
 
     # -- internals -------------------------------------------------------------------------
 
+    def _make_engine(self, engine: str) -> batched.BatchedEventSearch | None:
+        if engine not in ("auto", "compiled", "python"):
+            raise ValueError(f"engine must be 'auto', 'compiled' or 'python', got {engine!r}")
+        if engine == "python":
+            return None
+        first = self.envs[0]
+        why = batched.unsupported(first.search)
+        if why is None and first.layouts is not None:
+            why = "the scenario draws its layout per episode"
+        if why is None and (first.map_view != "3d" or "action_features" in self._buf):
+            why = "it writes the 3-D map view without action features only"
+        if why is not None:
+            if engine == "compiled":
+                raise ValueError(f"engine 'compiled' does not cover this configuration: {why}")
+            return None
+        encoding = {
+            "vp_xy": first._vp_xy,
+            "pan_cs": first._pan_cs,
+            "tilt": first._tilt_norm,
+            "zoom": first._zoom_frac,
+        }
+        return batched.BatchedEventSearch(first.search, self.num_envs, encoding)
+
+    def _step_compiled(self, acts: np.ndarray, masked: np.ndarray, last: dict[str, np.ndarray]):
+        """:meth:`step` on the compiled engine: one call decides in every copy and writes
+        the observations; detections' last terms, the infos and the resets are done here."""
+        eng, b = self._engine, self.num_envs
+        assert eng is not None
+        gain, gain_p, executed, hit_row, error = eng.step(acts, self._buf, self._clean)
+        if error.any():
+            raise CertainDetection(
+                f"copy {int(np.flatnonzero(error)[0])}: action detects the target with "
+                "certainty; a failure is impossible"
+            )
+        mode = self.envs[0].reward_mode
+        rewards = gain.copy() if mode == "expected" else gain_p.copy()
+        if mode == "sparse":
+            rewards[:] = 0.0
+        budget = self.envs[0].search.budget
+        for k in np.flatnonzero(hit_row >= 0).tolist():
+            q, p_f = eng.hit_terms(k)
+            if mode == "expected":
+                rewards[k] = gain[k] + q * (1.0 - eng.found_time[k] / budget)
+            elif mode == "p_detect":
+                rewards[k] = gain_p[k] + p_f * eng.team_mass(k)
+            else:
+                rewards[k] = 1.0 - eng.found_time[k] / budget
+        self._returns += rewards
+        self._lengths += 1
+        done = eng.due < 0
+        ended = np.flatnonzero(done).tolist()
+        found_by = np.where(done, eng.found_by, -1)
+        found_time = np.where(done, eng.found_time, -1.0)
+        returns = np.where(done, self._returns, 0.0)
+        lengths = np.where(done, self._lengths, 0)
+        going = ~done
+        elapsed = np.zeros(b)
+        rows = np.flatnonzero(going)
+        elapsed[rows] = eng.now[rows] - eng.last[rows, eng.due[rows]]
+        final: list[dict[str, np.ndarray] | None] = [None] * b
+        for k in ended:
+            final[k] = self._final_observation(last, k)
+            self._reset_copy(k, None, None)
+        self._due[going] = eng.due[going]
+        infos = {
+            "due": self._due.copy(),
+            "elapsed": elapsed,
+            "executed": executed,
+            "masked_action": masked,
+            "found_by": found_by,
+            "found_time": found_time,
+            "episode_return": returns,
+            "episode_length": lengths,
+            "final_observation": final,
+        }
+        return self._buf, rewards, done, np.zeros(b, dtype=bool), infos
+
     def _reset_copy(self, k: int, seed: int | None, options: dict | None) -> None:
         env = self.envs[k]
         layout = env.layout
         env._reset_search(seed, options)
+        if self._engine is not None:
+            self._engine.load(k, env.search, env.np_random)
         self._returns[k] = 0.0
         self._lengths[k] = 0
         self._clean[k] = False
@@ -229,6 +322,9 @@ class ObjectSearchVectorEnv:
         """Copy k's slot takes the observation of its agent due to decide (occupancy aside:
         it changes only with the layout, at a reset)."""
         self._due[k] = agent
+        if self._engine is not None:
+            self._engine.observe(np.array([k]), self._buf, self._clean)
+            return
         env, buf = self.envs[k], self._buf
         env._maps(agent, buf["belief"][k], buf["examined"][k], clean=self._clean[k])
         self._clean[k] = True

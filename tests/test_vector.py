@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from cosearch import _kernels
 from cosearch.envs import object_search_v1
 from cosearch.envs.vector import ObjectSearchVectorEnv
 
@@ -20,6 +21,10 @@ def _singles(scenario, b: int, seed: int, **kwargs):
     ("scenario", "kwargs", "copy"),
     [
         ("tiny", {}, True),
+        # the compiled engine on office: each reward, both repeat rules, a mixed team
+        ("office", {}, True),
+        ("office", {"reward": "p_detect", "repeat_looks": "independent"}, False),
+        ("office_hetero", {"reward": "sparse"}, True),
         ("tiny", {"communication": {"loss": 0.5, "delay": 1.0}, "reward": "sparse"}, True),
         ("office_procgen", {"map_view": "2d", "action_features": True, "budget": 20.0}, True),
         # the engine's own buffers: a belief row keeps its support's zeros within an
@@ -31,6 +36,8 @@ def _singles(scenario, b: int, seed: int, **kwargs):
 def test_copy_k_is_a_single_env_seeded_the_same_bit_for_bit(scenario, kwargs, copy):
     b, seed, steps = 3, 11, 150
     vec = ObjectSearchVectorEnv(b, scenario, copy=copy, **kwargs)
+    covered = "communication" not in kwargs and scenario != "office_procgen"
+    assert vec.engine == ("compiled" if covered and _kernels.HAVE_NUMBA else "python")
     envs, shown = _singles(scenario, b, seed, **kwargs)
     obs, infos = vec.reset(seed=seed)
     rng = np.random.default_rng(0)

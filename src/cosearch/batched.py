@@ -1,0 +1,578 @@
+"""B copies of the asynchronous team search stepped by one compiled call (numba).
+
+:class:`BatchedEventSearch` holds the state of B copies of :class:`cosearch.events.EventSearch`
+in arrays with a leading batch axis and runs one decision in every copy, with the events up
+to each copy's next decision, in one call. The same call writes the next decider's
+observation (belief map, examined map E / (1 + E), pose vector, action mask) into the
+caller's arrays. Copy k does exactly what an EventSearch does with the same actions and
+the same generator, bit for bit (tests/test_vector.py checks it through the vector env):
+
+- the same additions in the same order (the cost sum, the Bayes updates' running sums,
+  NumPy's pairwise sum where a belief is rescaled);
+- the same draws: the hit test reads the copy's own NumPy generator through its C
+  interface, so the generator advances exactly as ``rng.random()`` advances it.
+
+Episodes start in Python: :meth:`load` copies an EventSearch just reset (whose draws fix
+the episode) into row k. A detection leaves its last P(f) to the caller (:meth:`hit_terms`,
+NumPy's dot product, as EventSearch computes it). Only the perfect channel (instant,
+unlimited, lossless: every agent knows the same) and one fixed layout are covered;
+:func:`unsupported` says why a search is not.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import math
+from typing import Any
+
+import numpy as np
+
+from cosearch import _kernels
+from cosearch.events import EventSearch
+from cosearch.knowledge import BUDGET_TOL
+from cosearch.scenario import CommunicationSpec
+
+__all__ = ["BatchedEventSearch", "unsupported"]
+
+# event slots: one pending event per agent at most (its completion or its next decision)
+_NONE, _COMPLETE, _DECIDE = -1, 0, 2
+_FULL = -1  # npend: every cell of the examined map may have changed (read them all)
+_PENDING = 256  # EV rows kept per agent before a full recompute, as ExaminationMaps does
+# the uniform draw of a NumPy bit generator's C interface, called with its state address
+_NEXT_DOUBLE = ctypes.CFUNCTYPE(ctypes.c_double, ctypes.c_uint64)
+
+
+def unsupported(search: EventSearch) -> str | None:
+    """Why ``search`` cannot run batched (None: it can)."""
+    if not _kernels.HAVE_NUMBA:
+        return "numba is not installed (or COSEARCH_NUMPY_KERNELS is set)"
+    if not search._shared or search.communication != CommunicationSpec():
+        return "the channel is not the perfect one (delay, range or loss set)"
+    if search.repeat_looks not in ("none", "independent"):
+        return f"repeat_looks {search.repeat_looks!r}"
+    return None
+
+
+def _stack(rows: list[tuple[np.ndarray, ...]]) -> tuple[np.ndarray, ...]:
+    """One CSR of per-viewpoint CSR pieces (indptr, *columns), row v * looks + f for look f
+    at viewpoint v: the indptrs shifted and joined, the columns joined."""
+    ptrs, offset = [np.zeros(1, np.int64)], 0
+    for indptr, *_ in rows:
+        ptrs.append(np.asarray(indptr[1:], np.int64) - int(indptr[0]) + offset)
+        offset += int(indptr[-1] - indptr[0])
+    columns = [
+        np.concatenate([r[1 + j][int(r[0][0]) : int(r[0][-1])] for r in rows])
+        for j in range(len(rows[0]) - 1)
+    ]
+    return (np.concatenate(ptrs), *columns)
+
+
+class BatchedEventSearch:
+    """The state of ``b`` copies of an EventSearch over ``search.model`` (one shared model
+    and its look tables, all built here), and the compiled step over them.
+
+    ``encoding`` holds the observation's tables: ``vp_xy`` (V, 2), ``pan_cs`` (pans, 2),
+    ``tilt`` and ``zoom`` (float32, as the env encodes a pose)."""
+
+    def __init__(self, search: EventSearch, b: int, encoding: dict[str, np.ndarray]) -> None:
+        why = unsupported(search)
+        if why is not None:
+            raise ValueError(f"this search cannot run batched: {why}")
+        model = search.model
+        det = model.detection
+        self.model, self.b = model, b
+        m, n, n_vp, looks = model.m, model.n, len(model.region.viewpoints), det.n_looks
+        self.m, self.n, self.n_looks = m, n, looks
+        tables = [det.table(v) for v in range(n_vp)]
+        upd = _stack([(t.upd_indptr, t.upd_cells, t.upd_vals) for t in tables])
+        row = _stack([(t.b.indptr, t.cells, t.b.data) for t in tables])
+        ev = _stack([(t.ev.indptr, t.ev_flat) for t in tables])
+        support = det.support_cells
+        support = np.arange(n) if support is None else support
+        self.s = s = support.size
+        lists = [c._lists for c in model.costs]  # (pan, tilt, zoom, recognizer) times
+        self._tables = (
+            np.asarray(model.region.neighbours, np.int64),
+            np.array([det.look_components(f) for f in range(looks)], np.int64),
+            np.stack([np.array(c._path) for c in model.costs]),
+            *(np.stack([np.array(x[j]) for x in lists]) for j in range(4)),
+            np.array([c._fixed for c in model.costs]),
+            upd[0],
+            upd[1].astype(np.int64),
+            upd[2],
+            row[0],
+            row[1].astype(np.int64),
+            row[2],
+            ev[0],
+            ev[1].astype(np.int64),
+            search._dests.astype(np.int64),
+            search._valid_looks.reshape(n_vp, -1),
+            support.astype(np.int64),
+            encoding["vp_xy"].astype(np.float32),
+            encoding["pan_cs"].astype(np.float32),
+            encoding["tilt"].astype(np.float32),
+            encoding["zoom"].astype(np.float32),
+        )
+        # budget K, its tolerance, 1.0 where repeats carry no information, n
+        self._params = np.array(
+            [search.budget, BUDGET_TOL, float(search.repeat_looks == "none"), float(n)]
+        )
+        self.clocks = np.zeros((b, m))
+        self.last = np.zeros((b, m))
+        self.now = np.zeros(b)
+        self.cam = np.zeros((b, m, 4), np.int64)  # viewpoint, pan, tilt, zoom
+        self.live = np.zeros((b, m), np.bool_)
+        self.ev_t = np.zeros((b, m))
+        self.ev_kind = np.full((b, m), _NONE, np.int64)
+        self.ev_start = np.zeros((b, m))
+        self.ev_row = np.zeros((b, m), np.int64)  # viewpoint * looks + look of a completion
+        self.due = np.full(b, -1, np.int64)
+        # rows 0 truth, 1 team (common prior), 2 + i agent i's belief: weights over the
+        # support and c_out, their running totals and log scales (see Belief)
+        self.w = np.zeros((b, m + 2, s + 1))
+        self.tot = np.ones((b, m + 2))
+        self.logs = np.zeros((b, m + 2))
+        self.counts = np.zeros((b, m, n), np.int32)
+        self.total = np.zeros((b, n), np.int32)
+        self.frac = np.zeros((b, m, n), np.float32)  # each agent's E / (1 + E) as last read
+        self.pend = np.zeros((b, m, _PENDING), np.int64)
+        self.npend = np.full((b, m), _FULL, np.int64)
+        self.fresh = np.zeros((b, n_vp + 1, looks), np.int8)  # as EventSearch._fresh[0]
+        self.executed = np.zeros((b, n_vp * looks), np.bool_)
+        self.known = np.zeros((b, m), np.int64)  # where every agent is known to be
+        self.target = np.zeros(b, np.int64)
+        self.found_by = np.full(b, -1, np.int64)
+        self.found_time = np.full(b, -1.0)
+        self._states = np.zeros(b, np.uint64)  # each copy's bit generator state address
+        self._rngs: list[Any] = [None] * b  # kept alive while their addresses are in use
+        self._draw: Any = None  # the next_double of the copies' bit generator type
+        self._kernels = _compiled()
+
+    def load(self, k: int, search: EventSearch, rng: np.random.Generator) -> None:
+        """Copy k takes ``search`` just reset (at time 0, its first decider due) and draws
+        its hit tests from ``rng``."""
+        if search.model is not self.model or search.now != 0.0 or search.due is None:
+            raise ValueError("load takes a search of this model just reset")
+        beliefs = [search.truth, search.team, *search.beliefs]
+        for j, belief in enumerate(beliefs):
+            self.w[k, j] = belief._w
+            self.tot[k, j] = belief._total
+            self.logs[k, j] = belief._log_scale
+        self.clocks[k] = search.clocks
+        self.last[k] = search.last_decision
+        self.now[k] = 0.0
+        self.cam[k] = [tuple(state) for state in search.states]
+        self.live[k] = search.live
+        self.ev_kind[k] = _NONE
+        for t, kind, agent, _, _ in search._events:
+            if kind != _DECIDE:
+                raise ValueError("load takes a search just reset (decisions pending only)")
+            self.ev_t[k, agent], self.ev_kind[k, agent] = t, kind
+        self.due[k] = search.due
+        self.counts[k] = 0
+        self.total[k] = 0
+        self.npend[k] = _FULL
+        self.fresh[k] = 1
+        self.fresh[k, -1] = 0
+        self.executed[k] = False
+        self.known[k] = search._known_viewpoints[0]
+        self.target[k] = search._target
+        self.found_by[k] = -1
+        self.found_time[k] = -1.0
+        self.bind_rng(k, rng)
+
+    def bind_rng(self, k: int, rng: np.random.Generator) -> None:
+        """Copy k's hit tests draw from ``rng`` (as ``rng.random()`` would)."""
+        c = rng.bit_generator.ctypes
+        address = ctypes.cast(c.next_double, ctypes.c_void_p).value or 0
+        if self._draw is None:
+            self._draw, self._draw_address = _NEXT_DOUBLE(address), address
+        elif address != self._draw_address:
+            raise ValueError(
+                f"every copy's generator must use one bit generator type; copy {k} has "
+                f"{type(rng.bit_generator).__name__}"
+            )
+        self._rngs[k] = rng
+        self._states[k] = c.state_address
+
+    def step(
+        self, actions: np.ndarray, out: dict[str, np.ndarray], clean: np.ndarray
+    ) -> tuple[np.ndarray, ...]:
+        """One decision (Discrete action move * looks + look) in every copy, the events up to
+        its next decision, and the next decider's observation written into row k of
+        ``out`` ("belief", "examined", "vector", "action_mask"; the belief row only on the
+        support where ``clean[k]``). Returns (gain, gain_p, executed, hit_row, error):
+        the sum of q (1 - t / K) and of the removed team mass over the completions, whether
+        the decision was executed, the look row of a detection (-1: none; its own terms
+        are :meth:`hit_terms`'), and 1 where an update met a certain detection."""
+        b = self.b
+        gain, gain_p = np.zeros(b), np.zeros(b)
+        executed = np.zeros(b, np.bool_)
+        hit_row = np.full(b, -1, np.int64)
+        error = np.zeros(b, np.int64)
+        self._kernels["step"](
+            self._draw,
+            self._states,
+            np.asarray(actions, np.int64),
+            self._state(),
+            self._tables,
+            self._params,
+            (gain, gain_p, executed, hit_row, error),
+            self._outputs(out),
+            clean,
+        )
+        return gain, gain_p, executed, hit_row, error
+
+    def observe(self, ks: np.ndarray, out: dict[str, np.ndarray], clean: np.ndarray) -> None:
+        """Write the observation of copies ``ks``' agents due into ``out`` (as :meth:`step`)."""
+        self._kernels["observe"](
+            np.asarray(ks, np.int64),
+            self._state(),
+            self._tables,
+            self._params,
+            self._outputs(out),
+            clean,
+        )
+
+    def hit_terms(self, k: int) -> tuple[float, float]:
+        """(q, p_f) of copy k's detecting look, as EventSearch computes them: P(f) under the
+        truth and under the common prior, each capped at 1 (NumPy's dot products)."""
+        r = int(self._hit_row(k))
+        det = self.model.detection
+        idx, val, _ = det.table(r // self.n_looks).update_args(r % self.n_looks)
+        q = min(1.0, float(self.w[k, 0][idx] @ val) / self.tot[k, 0])
+        p_f = min(1.0, float(self.w[k, 1][idx] @ val) / self.tot[k, 1])
+        return q, p_f
+
+    def team_mass(self, k: int) -> float:
+        """Copy k's team mass left (the common prior's p0 prod (1 - b), as Belief.mass)."""
+        return float(self.tot[k, 1] * math.exp(self.logs[k, 1]))
+
+    def _hit_row(self, k: int) -> int:
+        a = self.found_by[k]
+        if a < 0:
+            raise ValueError(f"copy {k} has not detected the target")
+        return int(self.ev_row[k, a])
+
+    def _state(self) -> tuple[np.ndarray, ...]:
+        return (
+            self.clocks,
+            self.last,
+            self.now,
+            self.cam,
+            self.live,
+            self.ev_t,
+            self.ev_kind,
+            self.ev_start,
+            self.ev_row,
+            self.due,
+            self.w,
+            self.tot,
+            self.logs,
+            self.counts,
+            self.total,
+            self.frac,
+            self.pend,
+            self.npend,
+            self.fresh,
+            self.executed,
+            self.known,
+            self.target,
+            self.found_by,
+            self.found_time,
+        )
+
+    def _outputs(self, out: dict[str, np.ndarray]) -> tuple[np.ndarray, ...]:
+        b = self.b
+        return (
+            out["belief"].reshape(b, -1),
+            out["examined"].reshape(b, -1),
+            out["vector"],
+            out["action_mask"],
+        )
+
+
+_CACHE: dict[str, Any] = {}
+
+
+def _compiled() -> dict[str, Any]:
+    """The compiled step and observation (numba, disk-cached), built on first use."""
+    if not _CACHE:
+        _CACHE.update(_compile())
+    return _CACHE
+
+
+def _compile() -> dict[str, Any]:  # pragma: no cover (numba compiles these; tests run them)
+    jit = _kernels.njit_cached(nogil=True)
+    flush, rescale_below = _kernels.FLUSH, 1e-3
+
+    @jit
+    def pairwise_sum(a, lo, n):
+        # NumPy's pairwise summation of a contiguous float64 run (its DOUBLE_pairwise_sum),
+        # so a rescale's totals equal Belief's ``w.sum()`` bit for bit
+        if n < 8:
+            res = 0.0
+            for i in range(n):
+                res += a[lo + i]
+            return res
+        if n <= 128:
+            r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+            r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+            i = 8
+            while i < n - (n % 8):
+                r0 += a[lo + i]
+                r1 += a[lo + i + 1]
+                r2 += a[lo + i + 2]
+                r3 += a[lo + i + 3]
+                r4 += a[lo + i + 4]
+                r5 += a[lo + i + 5]
+                r6 += a[lo + i + 6]
+                r7 += a[lo + i + 7]
+                i += 8
+            res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+            while i < n:
+                res += a[lo + i]
+                i += 1
+            return res
+        n2 = n // 2
+        n2 -= n2 % 8
+        return pairwise_sum(a, lo, n2) + pairwise_sum(a, lo + n2, n - n2)
+
+    @jit
+    def update(w, pos, val, a, z, total):
+        # _kernels.update over the look's support positions pos[a:z]
+        removed = 0.0
+        for q in range(a, z):
+            removed += w[pos[q]] * val[q]
+        if removed >= total:
+            return removed
+        for q in range(a, z):
+            new = w[pos[q]] * (1.0 - val[q])
+            w[pos[q]] = new if new >= flush else 0.0
+        return removed
+
+    @jit
+    def settle(w, tot, logs, j, removed):
+        # Belief._settle: P(f), or -1.0 where the failure was impossible
+        total = tot[j]
+        remaining = total - removed
+        if remaining <= 0.0:
+            return -1.0
+        p_f = removed / total
+        tot[j] = remaining
+        if remaining < rescale_below:
+            row = w[j]
+            exact = pairwise_sum(row, 0, row.size)
+            if exact <= 0.0:
+                return -1.0
+            for c in range(row.size):
+                row[c] /= exact
+                if row[c] < flush:
+                    row[c] = 0.0
+            logs[j] += math.log(exact)
+            tot[j] = pairwise_sum(row, 0, row.size)
+        return p_f
+
+    @jit
+    def observe_one(k, state, tables, params, outputs, clean):
+        (clocks, _, _, cam, _, _, _, _, _, due, w, tot, _, counts, total, frac, pend, npend,
+         fresh, _, known, _, _, _) = state  # fmt: skip
+        (_, _, _, _, _, _, _, _, _, _, _, _, _, _, ev_ptr, ev_c, dests, valid_looks, support,
+         vp_xy, pan_cs, tilt_n, zoom_n) = tables  # fmt: skip
+        ob, oe, ov, om = outputs
+        i = due[k]
+        one = np.float32(1.0)
+        # the belief map: Belief.cell_probabilities over the support
+        brow = ob[k]
+        if not clean[k]:
+            brow[:] = 0
+        wi = w[k, 2 + i]
+        scale = 1.0 / tot[k, 2 + i]
+        for q in range(support.size):
+            brow[support[q]] = wi[q] * scale
+        # the examined map: ExaminedEncoding.read, refreshed where teammates broadcast
+        fi = frac[k, i]
+        plus, minus = total[k], counts[k, i]
+        if npend[k, i] == -1:
+            for c in range(fi.size):
+                e = np.float32(plus[c] - minus[c])
+                fi[c] = e / (e + one)
+        else:
+            for p in range(npend[k, i]):
+                r = pend[k, i, p]
+                for q in range(ev_ptr[r], ev_ptr[r + 1]):
+                    c = ev_c[q]
+                    e = np.float32(plus[c] - minus[c])
+                    fi[c] = e / (e + one)
+        npend[k, i] = 0
+        erow = oe[k]
+        for c in range(fi.size):
+            erow[c] = fi[c]
+        # the pose vector of the v1 env
+        v, pan, tilt, zoom = cam[k, i, 0], cam[k, i, 1], cam[k, i, 2], cam[k, i, 3]
+        vec = ov[k]
+        vec[0] = vp_xy[v, 0]
+        vec[1] = vp_xy[v, 1]
+        vec[2] = pan_cs[pan, 0]
+        vec[3] = pan_cs[pan, 1]
+        vec[4] = tilt_n[tilt]
+        vec[5] = zoom_n[zoom]
+        vec[6] = 1.0 - clocks[k, i] / params[0]
+        vec[7] = wi[wi.size - 1] / tot[k, 2 + i]
+        p = 8
+        for j in range(known.shape[1]):
+            if j != i:
+                vec[p] = vp_xy[known[k, j], 0]
+                vec[p + 1] = vp_xy[known[k, j], 1]
+                p += 2
+        vec[p] = 1.0
+        # the action mask: EventSearch.allowed_actions
+        mask = om[k]
+        looks = fresh.shape[2]
+        allowed = 0
+        if params[2] > 0.0:
+            for mv in range(dests.shape[1]):
+                d = dests[v, mv]
+                for f in range(looks):
+                    x = fresh[k, d, f]
+                    mask[mv * looks + f] = x
+                    allowed += x != 0
+        if allowed == 0:
+            for a in range(mask.size):
+                mask[a] = valid_looks[v, a]
+
+    @jit
+    def complete(k, j, draw, states, state, tables, params, acc):
+        # EventSearch._complete of agent j's operation in copy k; True: the search goes on
+        (_, _, _, _, live, ev_t, ev_kind, ev_start, ev_row, _, w, tot, logs, _, _, _, _, _, _,
+         executed, _, target, found_by, found_time) = state  # fmt: skip
+        (_, _, _, _, _, _, _, _, upd_ptr, upd_pos, upd_val, row_ptr, row_c, row_b, _, _, _, _,
+         _, _, _, _, _) = tables  # fmt: skip
+        gain, gain_p, _, hit_row, error = acc
+        r = ev_row[k, j]
+        end = ev_t[k, j]
+        budget = params[0]
+        if params[2] > 0.0 and executed[k, r]:  # a repeat: no information
+            ev_kind[k, j] = 2
+            return True
+        executed[k, r] = True
+        hit = False
+        tg = target[k]
+        a, z = row_ptr[r], row_ptr[r + 1]
+        if tg < params[3]:  # inside the region (n: outside)
+            lo, hi = a, z  # bisect_left over the row's sorted cells
+            while lo < hi:
+                mid = (lo + hi) // 2
+                if row_c[mid] < tg:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            if lo < z and row_c[lo] == tg:
+                hit = draw(states[k]) < row_b[lo]
+        if hit:  # its P(f) terms are the caller's (hit_terms); the search ends here
+            hit_row[k] = r
+            found_by[k] = j
+            found_time[k] = end
+            for i in range(live.shape[1]):
+                live[k, i] = False
+                ev_kind[k, i] = -1
+            return False
+        mass = tot[k, 1] * math.exp(logs[k, 1])
+        ua, uz = upd_ptr[r], upd_ptr[r + 1]
+        removed = np.empty(3)
+        rows = (0, 1, 2 + j)
+        for x in range(3):
+            removed[x] = update(w[k, rows[x]], upd_pos, upd_val, ua, uz, tot[k, rows[x]])
+        p = np.empty(3)
+        for x in range(3):
+            p[x] = settle(w[k], tot[k], logs[k], rows[x], removed[x])
+            if p[x] < 0.0:
+                error[k] = 1
+                return False
+        late = 1.0 - end / budget
+        gain[k] += p[0] * late
+        gain_p[k] += p[1] * mass
+        ev_kind[k, j] = 2
+        return True
+
+    @jit
+    def step(draw, states, actions, state, tables, params, acc, outputs, clean):
+        (clocks, last, now, cam, live, ev_t, ev_kind, ev_start, ev_row, due, _, _, _, counts,
+         total, _, pend, npend, fresh, _, known, _, found_by, _) = state  # fmt: skip
+        (nb, parts, path, pan_t, tilt_t, zoom_t, rec_t, fixed, _, _, _, _, _, _, ev_ptr, ev_c,
+         _, _, _, _, _, _, _) = tables  # fmt: skip
+        _, _, executed_out, _, error = acc
+        looks = parts.shape[0]
+        budget, tol = params[0], params[1]
+        m = clocks.shape[1]
+        for k in range(actions.size):
+            a = due[k]
+            move, look = actions[k] // looks, actions[k] % looks
+            cv, cp, ct, cz = cam[k, a, 0], cam[k, a, 1], cam[k, a, 2], cam[k, a, 3]
+            vp = nb[cv, move]
+            if vp < 0:
+                vp = cv
+            pan, tilt, zoom, rec = parts[look, 0], parts[look, 1], parts[look, 2], parts[look, 3]
+            start = clocks[k, a]
+            cost = (
+                path[a, cv, vp]
+                + pan_t[a, cp, pan]
+                + tilt_t[a, ct, tilt]
+                + zoom_t[a, cz, zoom]
+                + rec_t[a, rec]
+                + fixed[a]
+            )
+            end = start + cost
+            last[k, a] = start
+            if not end <= budget + tol:
+                live[k, a] = False
+            else:
+                executed_out[k] = True
+                cam[k, a, 0], cam[k, a, 1], cam[k, a, 2], cam[k, a, 3] = vp, pan, tilt, zoom
+                clocks[k, a] = end
+                r = vp * looks + look
+                for i in range(m):  # the teammates' examined maps change at EV(f)
+                    if i != a and npend[k, i] != -1:
+                        if npend[k, i] < pend.shape[2]:
+                            pend[k, i, npend[k, i]] = r
+                            npend[k, i] += 1
+                        else:
+                            npend[k, i] = -1
+                row, tot_e = counts[k, a], total[k]
+                for q in range(ev_ptr[r], ev_ptr[r + 1]):
+                    row[ev_c[q]] += 1
+                    tot_e[ev_c[q]] += 1
+                fresh[k, vp, look] = 0
+                known[k, a] = vp
+                ev_t[k, a], ev_kind[k, a], ev_start[k, a], ev_row[k, a] = end, 0, start, r
+            # EventSearch._next: completions until a decision is due or the search ends
+            due[k] = -1
+            while found_by[k] < 0 and error[k] == 0:
+                j = -1
+                for i in range(m):  # the earliest (time, kind, agent)
+                    if ev_kind[k, i] >= 0 and (
+                        j < 0
+                        or ev_t[k, i] < ev_t[k, j]
+                        or (ev_t[k, i] == ev_t[k, j] and ev_kind[k, i] < ev_kind[k, j])
+                    ):
+                        j = i
+                if j < 0:
+                    break
+                now[k] = ev_t[k, j]
+                if ev_kind[k, j] == 2:
+                    ev_kind[k, j] = -1
+                    due[k] = j
+                    break
+                ev_kind[k, j] = -1
+                complete(k, j, draw, states, state, tables, params, acc)
+            if due[k] >= 0:
+                observe_one(k, state, tables, params, outputs, clean)
+                clean[k] = True
+
+    @jit
+    def observe(ks, state, tables, params, outputs, clean):
+        for k in ks:
+            observe_one(k, state, tables, params, outputs, clean)
+            clean[k] = True
+
+    return {"step": step, "observe": observe, "pairwise_sum": pairwise_sum}
