@@ -163,3 +163,61 @@ def test_ppo_trained_on_the_batched_adapter_equals_ppo_on_decision_vec_env():
         model.learn(128)
         weights.append([p.detach().clone() for p in model.policy.parameters()])
     assert all(torch.equal(x, y) for x, y in zip(*weights, strict=True))
+
+
+needs_numba = pytest.mark.skipif(not _kernels.HAVE_NUMBA, reason="the compiled engine needs numba")
+
+
+@needs_numba
+def test_compiled_pairwise_sum_is_numpys():
+    from cosearch.batched import _compiled
+
+    pairwise = _compiled()["pairwise_sum"]
+    rng = np.random.default_rng(0)
+    for n in [*range(40), 127, 128, 129, 255, 256, 1000, 1177, 4099]:
+        x = rng.random(n) * 10.0 ** rng.integers(-12, 3, n)
+        assert pairwise(x, 0, n) == x.sum(), n  # bit for bit, not approximately
+
+
+@needs_numba
+def test_compiled_rescale_is_beliefs():
+    """Weights scaled below Belief._RESCALE: the first update rescales them (NumPy sums,
+    log scale); the maps and the p_detect rewards (which read the mass) stay equal."""
+    kwargs = {"reward": "p_detect", "copy": False}
+    vecs = [ObjectSearchVectorEnv(2, "office", engine=e, **kwargs) for e in ("compiled", "python")]
+    for vec in vecs:
+        vec.reset(seed=5)
+    for env in vecs[1].envs:
+        s = env.search
+        for belief in (s.truth, s.team, *s.beliefs):
+            belief._w *= 1e-4
+            belief._total *= 1e-4
+    eng = vecs[0]._engine
+    eng.w *= 1e-4
+    eng.tot *= 1e-4
+    rng = np.random.default_rng(1)
+    rescaled = 0
+    for _ in range(30):
+        masks = vecs[1].action_masks()
+        actions = np.array([rng.choice(np.flatnonzero(m)) for m in masks])
+        (oc, rc, dc, _, ic), (op, rp, dp, _, ip) = (vec.step(actions) for vec in vecs)
+        assert np.array_equal(rc, rp) and np.array_equal(dc, dp)
+        for key in op:
+            assert np.array_equal(oc[key], op[key]), key
+        rescaled = max(rescaled, int((eng.logs != 0).sum()))
+    assert rescaled >= 6  # truth, team and the deciders' beliefs of both copies took one
+
+
+@needs_numba
+def test_compiled_engine_names_what_it_does_not_cover():
+    with pytest.raises(ValueError, match="engine must be 'auto', 'compiled' or 'python'"):
+        ObjectSearchVectorEnv(2, "tiny", engine="numba")
+    with pytest.raises(ValueError, match="does not cover this configuration: the channel"):
+        ObjectSearchVectorEnv(2, "tiny", engine="compiled", communication={"loss": 0.5})
+    with pytest.raises(ValueError, match="does not cover this configuration: it writes"):
+        ObjectSearchVectorEnv(2, "tiny", engine="compiled", map_view="2d")
+    vec = ObjectSearchVectorEnv(2, "tiny", engine="compiled")
+    vec.reset(seed=0)
+    philox = np.random.Generator(np.random.Philox(0))
+    with pytest.raises(ValueError, match="one bit generator type; copy 1 has Philox"):
+        vec._engine.bind_rng(1, philox)
