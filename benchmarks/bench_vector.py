@@ -3,7 +3,11 @@ same run: decisions per second (one decision is one agent-step of v1) and memory
 
 Prints figures (not a timed test). Both are driven with uniform random valid actions drawn
 outside the clock; the single env as benchmarks/bench_env.py drives it, the vector env with
-one action per copy per step; the largest B also in the other copy mode (``--copy``).
+one action per copy per step, on its compiled engine (cosearch.batched, the default where
+it applies) and on its Python engine (each copy's EventSearch in turn) at each B; the
+largest B also in the other copy mode (``--copy``), and the compiled step split into its
+compiled call and the Python around it (detections' last terms, final observations,
+resets).
 Memory per copy: traced allocations (tracemalloc) of building and resetting B copies,
 divided by B, beside one single env's.
 The env train.py steps (action features on, 8 copies) is measured beside them, with the
@@ -87,6 +91,17 @@ def breakdown(vec: ObjectSearchVectorEnv, decisions: int) -> dict[str, float]:
     return timed_parts(vec, decisions, [(owner, name, name) for owner, name in parts])
 
 
+def compiled_split(vec: ObjectSearchVectorEnv, decisions: int) -> dict[str, float]:
+    """Microseconds per decision of the compiled engine's step: its one compiled call for
+    all copies, the auto-resets (each copy's episode drawn by its EventSearch, then loaded),
+    and the whole step."""
+    from cosearch.batched import BatchedEventSearch
+
+    parts = [(BatchedEventSearch, "step", "compiled call"), (BatchedEventSearch, "load", "load")]
+    parts += [(type(vec), "_reset_copy", "_reset_copy"), (type(vec), "step", "step")]
+    return timed_parts(vec, decisions, parts)
+
+
 def feature_split(vec: ObjectSearchVectorEnv, decisions: int) -> dict[str, float]:
     """Microseconds per decision of the action features' parts: the core's action values
     (P(f) of every look of every move, t(f), S_prob), the env's rows built from them, and
@@ -165,18 +180,20 @@ def main() -> None:
     model = SearchModel(load_scenario(args.scenario))
     single = object_search_v1.parallel_env(model)
     copy = args.copy == "true"
-    vecs = {b: ObjectSearchVectorEnv(b, model, copy=copy) for b in args.copies}
+    fast = {b: ObjectSearchVectorEnv(b, model, copy=copy) for b in args.copies}
+    vecs = {b: ObjectSearchVectorEnv(b, model, copy=copy, engine="python") for b in args.copies}
     # the largest B in the other copy mode too: copy=False writes into the engine's own
     # buffers, where a belief row keeps its zeros off the support within an episode
     other = ObjectSearchVectorEnv(max(args.copies), model, copy=not copy)
     drive(single, 2000)  # warm: look tables loaded, kernels compiled
-    for vec in [*vecs.values(), other]:
+    for vec in [*fast.values(), *vecs.values(), other]:
         drive_vector(vec, 2000)
-    best = dict.fromkeys(["single", *vecs, "other"], 0.0)
+    best = dict.fromkeys(["single", *vecs, *(f"c{b}" for b in fast), "other"], 0.0)
     for _ in range(3):  # interleaved, best of 3: machine noise hits all alike
         best["single"] = max(best["single"], drive(single, args.decisions))
-        for b, vec in vecs.items():
-            best[b] = max(best[b], drive_vector(vec, args.decisions))
+        for b in args.copies:
+            best[f"c{b}"] = max(best[f"c{b}"], drive_vector(fast[b], args.decisions))
+            best[b] = max(best[b], drive_vector(vecs[b], args.decisions))
         best["other"] = max(best["other"], drive_vector(other, args.decisions))
     # the env train.py steps: action features on, its 8 copies (TrainConfig.n_copies)
     featured = ObjectSearchVectorEnv(8, model, action_features=True)
@@ -187,15 +204,26 @@ def main() -> None:
         f"(vector env copy={copy})"
     )
     print(f"  single env (parallel_env): {best['single']:9.0f} decisions/s")
+    for b in args.copies:
+        c = best[f"c{b}"]
+        print(
+            f"  vector env, B = {b:3d}, {fast[b].engine} engine: {c:9.0f} decisions/s "
+            f"({c / best['single']:.2f}x the single env)"
+        )
     for b in vecs:
         print(
-            f"  vector env, B = {b:3d}:      {best[b]:9.0f} decisions/s "
+            f"  vector env, B = {b:3d}, python engine:   {best[b]:9.0f} decisions/s "
             f"({best[b] / best['single']:.2f}x the single env)"
         )
     print(
-        f"  vector env, B = {other.num_envs:3d}, copy={not copy}: {best['other']:9.0f} decisions/s "
-        f"({best['other'] / best['single']:.2f}x the single env)"
+        f"  vector env, B = {other.num_envs:3d}, {other.engine} engine, copy={not copy}: "
+        f"{best['other']:9.0f} decisions/s ({best['other'] / best['single']:.2f}x the single env)"
     )
+    b = max(args.copies)
+    if fast[b].engine == "compiled":
+        split = compiled_split(fast[b], args.decisions)
+        parts = ", ".join(f"{k} {v:.1f}" for k, v in split.items())
+        print(f"    B = {b}, compiled engine (us per decision, wrapped timers): {parts}")
 
     print(
         f"  vector env, B =   8, action_features (train.py's env): {with_features:6.0f} "
@@ -210,15 +238,15 @@ def main() -> None:
         env.reset(seed=0)
         return env
 
-    def build_vector(b: int):
+    def build_vector(b: int, engine: str):
         def build():
-            vec = ObjectSearchVectorEnv(b, model)
+            vec = ObjectSearchVectorEnv(b, model, engine=engine)
             vec.reset(seed=0)
             return vec
 
         return build
 
-    print("  where a decision's time goes (us per decision, wrapped timers):")
+    print("  python engine, where a decision's time goes (us per decision, wrapped timers):")
     for b in vecs:
         parts = breakdown(vecs[b], args.decisions)
         print(f"    B = {b:3d}: " + ", ".join(f"{k} {v:.1f}" for k, v in parts.items()))
@@ -232,18 +260,23 @@ def main() -> None:
     # skipped (measured with the step whole, in the same run)
     whole = max(drive_vector(vecs[b], args.decisions) for _ in range(3))
     skipped = without_observations(vecs[b], args.decisions)
-    print(f"  B = {b}, parts of the observation skipped: whole step {whole:.0f} decisions/s")
+    print(
+        f"  B = {b}, python engine, parts of the observation skipped: whole step {whole:.0f} "
+        "decisions/s"
+    )
     for label, rate in skipped.items():
         print(
             f"    {label}: {rate:9.0f} decisions/s "
             f"(the skipped parts cost {1e6 / whole - 1e6 / rate:.1f} us per decision)"
         )
     one = traced_bytes(build_single)
-    per_copy = traced_bytes(build_vector(b)) / b
-    print(
-        f"  memory per copy (B = {b}, shared model and look tables): {per_copy / 2**20:.2f} MiB "
-        f"(a single env: {one / 2**20:.2f} MiB)"
-    )
+    for engine in ("auto", "python"):
+        vec = fast[b] if engine == "auto" else vecs[b]
+        per_copy = traced_bytes(build_vector(b, engine)) / b
+        print(
+            f"  memory per copy (B = {b}, {vec.engine} engine, shared model and look tables): "
+            f"{per_copy / 2**20:.2f} MiB (a single env: {one / 2**20:.2f} MiB)"
+        )
 
 
 if __name__ == "__main__":

@@ -24,7 +24,15 @@ def test_bench_vector_runs_every_part_on_a_tiny_case():
     printed = _run(
         "bench_vector.py", "--scenario", "tiny", "--copies", "1", "2", "--decisions", "200"
     )
-    for line in ("B =   2, copy=False", "where a decision's time goes", "no maps, vector or mask"):
+    for line in (
+        "B =   2, compiled engine:",
+        "B =   2, python engine:",
+        "compiled engine, copy=False",
+        "compiled engine (us per decision, wrapped timers):",
+        "compiled call",
+        "python engine, where a decision's time goes",
+        "no maps, vector or mask",
+    ):
         assert line in printed, printed
     assert "memory per copy" in printed
 
