@@ -184,7 +184,8 @@ def main() -> None:
         print(f"  B = {b:3d}: {best[b]:9.0f} decisions/s ({per_copy:.2f} MiB of state a copy)")
     b = engine.num_envs
     print(
-        f"  ObjectSearchVectorEnv, B = {b}, copy=False, same run: {best['engine']:9.0f} "
+        f"  ObjectSearchVectorEnv, B = {b}, copy=False, {engine.engine} engine, same run: "
+        f"{best['engine']:9.0f} "
         f"decisions/s (the floor at B = {b} is {best[b] / best['engine']:.1f}x it)"
     )
 

@@ -307,7 +307,7 @@ def _compile() -> dict[str, Any]:  # pragma: no cover (numba compiles these; tes
     flush, rescale_below = _kernels.FLUSH, 1e-3
 
     @jit
-    def pairwise_sum(a, lo, n):
+    def pairwise_sum(a, lo, n):  # type: ignore[no-untyped-def]
         # NumPy's pairwise summation of a contiguous float64 run (its DOUBLE_pairwise_sum),
         # so a rescale's totals equal Belief's ``w.sum()`` bit for bit
         if n < 8:
@@ -339,7 +339,7 @@ def _compile() -> dict[str, Any]:  # pragma: no cover (numba compiles these; tes
         return pairwise_sum(a, lo, n2) + pairwise_sum(a, lo + n2, n - n2)
 
     @jit
-    def update(w, pos, val, a, z, total):
+    def update(w, pos, val, a, z, total):  # type: ignore[no-untyped-def]
         # _kernels.update over the look's support positions pos[a:z]
         removed = 0.0
         for q in range(a, z):
@@ -352,7 +352,7 @@ def _compile() -> dict[str, Any]:  # pragma: no cover (numba compiles these; tes
         return removed
 
     @jit
-    def settle(w, tot, logs, j, removed):
+    def settle(w, tot, logs, j, removed):  # type: ignore[no-untyped-def]
         # Belief._settle: P(f), or -1.0 where the failure was impossible
         total = tot[j]
         remaining = total - removed
@@ -374,7 +374,7 @@ def _compile() -> dict[str, Any]:  # pragma: no cover (numba compiles these; tes
         return p_f
 
     @jit
-    def observe_one(k, state, tables, params, outputs, clean):
+    def observe_one(k, state, tables, params, outputs, clean):  # type: ignore[no-untyped-def]
         (clocks, _, _, cam, _, _, _, _, _, due, w, tot, _, counts, total, frac, pend, npend,
          fresh, _, known, _, _, _) = state  # fmt: skip
         (_, _, _, _, _, _, _, _, _, _, _, _, _, _, ev_ptr, ev_c, dests, valid_looks, support,
@@ -442,7 +442,7 @@ def _compile() -> dict[str, Any]:  # pragma: no cover (numba compiles these; tes
                 mask[a] = valid_looks[v, a]
 
     @jit
-    def complete(k, j, draw, states, state, tables, params, acc):
+    def complete(k, j, draw, states, state, tables, params, acc):  # type: ignore[no-untyped-def]
         # EventSearch._complete of agent j's operation in copy k; True: the search goes on
         (_, _, _, _, live, ev_t, ev_kind, ev_start, ev_row, _, w, tot, logs, _, _, _, _, _, _,
          executed, _, target, found_by, found_time) = state  # fmt: skip
@@ -496,7 +496,7 @@ def _compile() -> dict[str, Any]:  # pragma: no cover (numba compiles these; tes
         return True
 
     @jit
-    def step(draw, states, actions, state, tables, params, acc, outputs, clean):
+    def step(draw, states, actions, state, tables, params, acc, outputs, clean):  # type: ignore[no-untyped-def]
         (clocks, last, now, cam, live, ev_t, ev_kind, ev_start, ev_row, due, _, _, _, counts,
          total, _, pend, npend, fresh, _, known, _, found_by, _) = state  # fmt: skip
         (nb, parts, path, pan_t, tilt_t, zoom_t, rec_t, fixed, _, _, _, _, _, _, ev_ptr, ev_c,
@@ -570,7 +570,7 @@ def _compile() -> dict[str, Any]:  # pragma: no cover (numba compiles these; tes
                 clean[k] = True
 
     @jit
-    def observe(ks, state, tables, params, outputs, clean):
+    def observe(ks, state, tables, params, outputs, clean):  # type: ignore[no-untyped-def]
         for k in ks:
             observe_one(k, state, tables, params, outputs, clean)
             clean[k] = True
