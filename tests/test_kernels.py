@@ -334,3 +334,47 @@ def test_a_corrupt_numba_cache_is_a_miss_that_the_next_compile_repairs(tmp_path,
     assert {k: damaged[k] for k in ("removed", "w")} == {k: first[k] for k in ("removed", "w")}
     assert len(damaged["messages"]) == 1 and "could not read its cache" in damaged["messages"][0]
     assert run() == first  # repaired: loaded without a warning
+
+
+EVERY_KERNEL = """
+import numpy as np
+from cosearch import _kernels
+from cosearch.envs import object_search_v1
+from cosearch.envs.vector import ObjectSearchVectorEnv
+assert _kernels.use_numba()
+env = object_search_v1.parallel_env("tiny", action_features=True)
+obs, _ = env.reset(seed=3)
+for _ in range(5):  # core kernels (Bayes, broadcast, maps) and the action values
+    acts = {a: int(np.flatnonzero(o["action_mask"])[0]) for a, o in obs.items()}
+    obs, *_ = env.step(acts)
+vec = ObjectSearchVectorEnv(2, "tiny")
+assert vec.engine == "compiled"
+vec.reset(seed=0)
+for _ in range(5):
+    vec.step(vec.action_masks().argmax(axis=1))
+"""
+
+
+def test_every_kernel_loads_from_numbas_cache_in_the_next_process(tmp_path):
+    """A second process compiles nothing: numba writes no new cache file. (A kernel that
+    calls another one defined in a closure misses its cache in every process, since
+    numba keys it on the captured dispatcher, and adds one file each time.)"""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+
+    def run() -> set[str]:
+        out = subprocess.run(
+            [sys.executable, "-c", EVERY_KERNEL], env=env, capture_output=True, text=True
+        )
+        assert out.returncode == 0, out.stderr[-3000:]
+        return {str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*.nb[ci]")}
+
+    first = run()
+    assert any("update3" in f for f in first) and any("_batched_kernels" in f for f in first)
+    assert run() == first
+
+
+def test_numba_kernels_hold_the_flush_threshold():
+    pytest.importorskip("numba")
+    from cosearch import _numba_kernels  # imported only: the process's kernels stay as they are
+
+    assert _numba_kernels.FLUSH == _kernels.FLUSH

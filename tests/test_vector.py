@@ -172,11 +172,20 @@ needs_numba = pytest.mark.skipif(not _kernels.HAVE_NUMBA, reason="the compiled e
 def test_compiled_pairwise_sum_is_numpys():
     from cosearch.batched import _compiled
 
-    pairwise = _compiled()["pairwise_sum"]
+    pairwise = _compiled().pairwise_sum
     rng = np.random.default_rng(0)
     for n in [*range(40), 127, 128, 129, 255, 256, 1000, 1177, 4099]:
         x = rng.random(n) * 10.0 ** rng.integers(-12, 3, n)
         assert pairwise(x, 0, n) == x.sum(), n  # bit for bit, not approximately
+
+
+@needs_numba
+def test_compiled_kernels_hold_beliefs_constants():
+    from cosearch import _batched_kernels
+    from cosearch.belief import Belief
+
+    assert _batched_kernels.flush == _kernels.FLUSH
+    assert _batched_kernels.rescale_below == Belief._RESCALE
 
 
 @needs_numba
