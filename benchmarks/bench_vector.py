@@ -93,11 +93,11 @@ def breakdown(vec: ObjectSearchVectorEnv, decisions: int) -> dict[str, float]:
 
 def compiled_split(vec: ObjectSearchVectorEnv, decisions: int) -> dict[str, float]:
     """Microseconds per decision of the compiled engine's step: its one compiled call for
-    all copies, the auto-resets (each copy's episode drawn by its EventSearch, then loaded),
-    and the whole step."""
+    all copies, the auto-resets (the engine's reset: the episode drawn and written; the
+    vector env's: the checks and seeding around it), and the whole step."""
     from cosearch.batched import BatchedEventSearch
 
-    parts = [(BatchedEventSearch, "step", "compiled call"), (BatchedEventSearch, "load", "load")]
+    parts = [(BatchedEventSearch, "step", "compiled call"), (BatchedEventSearch, "reset", "reset")]
     parts += [(type(vec), "_reset_copy", "_reset_copy"), (type(vec), "step", "step")]
     return timed_parts(vec, decisions, parts)
 

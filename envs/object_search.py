@@ -509,8 +509,12 @@ class ObjectSearchEnv(ParallelEnv):
 
     # -- API -------------------------------------------------------------------------------
 
-    def _reset_search(self, seed: int | None, options: dict | None) -> None:
-        """Check reset's arguments, seed the env and reset the search."""
+    def _reset_search(
+        self, seed: int | None, options: dict | None, core: bool = True
+    ) -> int | None:
+        """Check reset's arguments, seed the env and reset the search (``core`` False: all
+        but the search's own reset, for an engine that draws the episode from
+        ``np_random`` itself). Returns the target option (None: drawn)."""
         if seed is not None:
             if isinstance(seed, BOOLS) or not isinstance(seed, INTEGERS):
                 raise ValueError(f"seed must be None or an integer, got {seed!r}")
@@ -540,9 +544,11 @@ class ObjectSearchEnv(ParallelEnv):
             if layout is None:
                 layout = int(self.np_random.integers(len(self.layouts)))
             self._use_layout(layout)
-        self.search.reset(self.np_random, target=target)
+        if core:
+            self.search.reset(self.np_random, target=target)
         self._started = True
         self.agents = list(self.possible_agents)
+        return target
 
     def _check_started(self, call: str) -> None:
         if not self._started:

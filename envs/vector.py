@@ -52,8 +52,8 @@ class ObjectSearchVectorEnv:
     (:class:`cosearch.batched.BatchedEventSearch`: the perfect channel, one fixed layout,
     the 3-D map view without action features); ``"python"`` steps each copy's own
     EventSearch in turn (every configuration); ``"auto"`` (default) takes the compiled one
-    wherever it applies. Both give the same bits. With the compiled engine a copy's
-    ``envs[k].search`` holds its episode's start only (each episode is drawn there).
+    wherever it applies. Both give the same bits. With the compiled engine the copies'
+    ``envs[k].search`` are not stepped (their models and generators are used).
     """
 
     metadata: dict[str, Any] = {"name": "object_search_v1_vector", "autoreset_mode": "same-step"}
@@ -305,9 +305,11 @@ class ObjectSearchVectorEnv:
     def _reset_copy(self, k: int, seed: int | None, options: dict | None) -> None:
         env = self.envs[k]
         layout = env.layout
-        env._reset_search(seed, options)
-        if self._engine is not None:
-            self._engine.load(k, env.search, env.np_random)
+        if self._engine is None:
+            env._reset_search(seed, options)
+        else:  # the engine draws the episode from the copy's generator, as its search would
+            target = env._reset_search(seed, options, core=False)  # seeds np_random first
+            self._engine.reset(k, env.np_random, target)
         self._returns[k] = 0.0
         self._lengths[k] = 0
         self._clean[k] = False
@@ -316,7 +318,7 @@ class ObjectSearchVectorEnv:
                 self._buf["occupancy"] = self._buf["occupancy"].copy()
                 self._occupancy_owned = True
             self._buf["occupancy"][k] = env._occupancy
-        self._write(k, env.search.due)
+        self._write(k, env.search.due if self._engine is None else int(self._engine.due[k]))
 
     def _write(self, k: int, agent: int) -> None:
         """Copy k's slot takes the observation of its agent due to decide (occupancy aside:

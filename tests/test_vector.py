@@ -24,7 +24,7 @@ def _singles(scenario, b: int, seed: int, **kwargs):
         # the compiled engine on office: each reward, both repeat rules, a mixed team
         ("office", {}, True),
         ("office", {"reward": "p_detect", "repeat_looks": "independent"}, False),
-        ("office_hetero", {"reward": "sparse"}, True),
+        ("office_hetero", {"reward": "sparse", "fusion_weights": [0.7, 0.1, 0.1, 0.1]}, True),
         ("tiny", {"communication": {"loss": 0.5, "delay": 1.0}, "reward": "sparse"}, True),
         ("office_procgen", {"map_view": "2d", "action_features": True, "budget": 20.0}, True),
         # the engine's own buffers: a belief row keeps its support's zeros within an
@@ -204,17 +204,42 @@ def test_compiled_rescale_is_beliefs():
     eng = vecs[0]._engine
     eng.w *= 1e-4
     eng.tot *= 1e-4
+    rescaled = _lockstep(vecs, 30, lambda: int((eng.logs != 0).sum()))
+    assert max(rescaled) >= 6  # truth, team and the deciders' beliefs of both copies took one
+
+
+def _lockstep(vecs, steps: int, probe=lambda: None) -> list:
+    """Step two vector envs with the same random allowed actions, asserting equal
+    observations, rewards, terminations and infos; ``probe()`` after each step."""
     rng = np.random.default_rng(1)
-    rescaled = 0
-    for _ in range(30):
+    seen = []
+    for _ in range(steps):
         masks = vecs[1].action_masks()
         actions = np.array([rng.choice(np.flatnonzero(m)) for m in masks])
         (oc, rc, dc, _, ic), (op, rp, dp, _, ip) = (vec.step(actions) for vec in vecs)
         assert np.array_equal(rc, rp) and np.array_equal(dc, dp)
         for key in op:
             assert np.array_equal(oc[key], op[key]), key
-        rescaled = max(rescaled, int((eng.logs != 0).sum()))
-    assert rescaled >= 6  # truth, team and the deciders' beliefs of both copies took one
+        for key in ("due", "elapsed", "executed", "found_by", "found_time", "episode_length"):
+            assert np.array_equal(ic[key], ip[key]), key
+        seen.append(probe())
+    return seen
+
+
+@needs_numba
+def test_compiled_reset_options_are_the_single_envs():
+    """A fixed target (outside the region: never found) through reset's options, for every
+    copy and for some of them (reset_copies), on both engines."""
+    vecs = [ObjectSearchVectorEnv(3, "office", engine=e) for e in ("compiled", "python")]
+    n = vecs[0].envs[0].model.n
+    for vec in vecs:
+        vec.reset(seed=2, options={"target": n})
+    assert (vecs[0]._engine.target == n).all()
+    _lockstep(vecs, 20)
+    for vec in vecs:
+        vec.reset_copies([0, 2], options={"target": 17})
+    assert vecs[0]._engine.target[[0, 2]].tolist() == [17, 17]
+    _lockstep(vecs, 60)
 
 
 @needs_numba

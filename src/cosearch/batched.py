@@ -12,11 +12,11 @@ the same generator, bit for bit (tests/test_vector.py checks it through the vect
 - the same draws: the hit test reads the copy's own NumPy generator through its C
   interface, so the generator advances exactly as ``rng.random()`` advances it.
 
-Episodes start in Python: :meth:`load` copies an EventSearch just reset (whose draws fix
-the episode) into row k. A detection leaves its last P(f) to the caller (:meth:`hit_terms`,
-NumPy's dot product, as EventSearch computes it). Only the perfect channel (instant,
-unlimited, lossless: every agent knows the same) and one fixed layout are covered;
-:func:`unsupported` says why a search is not.
+Episodes start in Python: :meth:`reset` draws copy k's episode with the EventSearch's own
+draws (:meth:`SearchBase.draw_episode`) and writes its start into row k. A detection
+leaves its last P(f) to the caller (:meth:`hit_terms`, NumPy's dot product, as EventSearch
+computes it). Only the perfect channel (instant, unlimited, lossless: every agent knows
+the same) and one fixed layout are covered; :func:`unsupported` says why a search is not.
 """
 
 from __future__ import annotations
@@ -147,36 +147,43 @@ class BatchedEventSearch:
         self._rngs: list[Any] = [None] * b  # kept alive while their addresses are in use
         self._draw: Any = None  # the next_double of the copies' bit generator type
         self._kernels = _compiled()
+        self._search = search  # draws the episodes (its own state is not used)
+        self._support = support
 
-    def load(self, k: int, search: EventSearch, rng: np.random.Generator) -> None:
-        """Copy k takes ``search`` just reset (at time 0, its first decider due) and draws
-        its hit tests from ``rng``."""
-        if search.model is not self.model or search.now != 0.0 or search.due is None:
-            raise ValueError("load takes a search of this model just reset")
-        beliefs = [search.truth, search.team, *search.beliefs]
-        for j, belief in enumerate(beliefs):
-            self.w[k, j] = belief._w
-            self.tot[k, j] = belief._total
-            self.logs[k, j] = belief._log_scale
-        self.clocks[k] = search.clocks
-        self.last[k] = search.last_decision
+    def reset(self, k: int, rng: np.random.Generator, target: int | None = None) -> None:
+        """A new episode in copy k, drawn from ``rng`` as EventSearch.reset draws it
+        (``target`` fixes the target: n = outside); its hit tests draw from ``rng`` too.
+        Then, as there: every belief at the common prior but the truth's, all agents due
+        at time 0, the first of them deciding, nothing heard or executed."""
+        ep, p0 = self._search.draw_episode(rng, target)
+        s, truth = self.s, self._search._truth0
+        team = self.w[k, 1]  # Belief._trusted(p0, support): the same values, the same sum
+        team[:s] = p0[self._support]
+        team[s] = p0[-1]
+        self.w[k, 0] = truth._w
+        self.w[k, 2:] = team
+        self.tot[k] = float(team.sum())
+        self.tot[k, 0] = truth._total
+        self.logs[k] = 0.0
+        self.logs[k, 0] = truth._log_scale
+        self.clocks[k] = 0.0
+        self.last[k] = 0.0
         self.now[k] = 0.0
-        self.cam[k] = [tuple(state) for state in search.states]
-        self.live[k] = search.live
-        self.ev_kind[k] = _NONE
-        for t, kind, agent, _, _ in search._events:
-            if kind != _DECIDE:
-                raise ValueError("load takes a search just reset (decisions pending only)")
-            self.ev_t[k, agent], self.ev_kind[k, agent] = t, kind
-        self.due[k] = search.due
+        self.cam[k] = 0
+        self.cam[k, :, 0] = ep.starts
+        self.known[k] = ep.starts
+        self.live[k] = True
+        self.ev_t[k] = 0.0
+        self.ev_kind[k] = _DECIDE
+        self.ev_kind[k, 0] = _NONE  # popped: agent 0 decides first (ties go by index)
+        self.due[k] = 0
         self.counts[k] = 0
         self.total[k] = 0
         self.npend[k] = _FULL
         self.fresh[k] = 1
         self.fresh[k, -1] = 0
         self.executed[k] = False
-        self.known[k] = search._known_viewpoints[0]
-        self.target[k] = search._target
+        self.target[k] = ep.target
         self.found_by[k] = -1
         self.found_time[k] = -1.0
         self.bind_rng(k, rng)

@@ -103,15 +103,22 @@ class SearchBase:
 
     def _reset_episode(self, rng: np.random.Generator, target: int | None) -> None:
         """Draw priors, starts and the hidden target (``target`` fixes it: n = outside)."""
+        ep, p0 = self.draw_episode(rng, target)
+        self.episode = ep
+        self._start_episode(p0, ep.starts, trusted=True)
+
+    def draw_episode(
+        self, rng: np.random.Generator, target: int | None = None
+    ) -> tuple[Episode, np.ndarray]:
+        """The episode a reset draws from ``rng`` (``target`` fixes the target: n =
+        outside) and its common prior p0 = sum_k w_k p(a_k, c), the fusion of its priors."""
         model = self.model
         ep = model.sample_episode(rng)
         if target is not None:  # cell n: outside the region
             ep = Episode(ep.priors, ep.starts, as_index(target, model.n + 1, "target"))
-        self.episode = ep
         # the model's priors are distributions on the support by construction; the weights
-        # were checked above
-        p0 = fuse_unchecked(ep.priors, self.fusion_weights)
-        self._start_episode(p0, ep.starts, trusted=True)
+        # were checked at construction
+        return ep, fuse_unchecked(ep.priors, self.fusion_weights)
 
     def _start_episode(
         self, p0: np.ndarray, starts: Sequence[int] | np.ndarray, trusted: bool = False
