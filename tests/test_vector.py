@@ -255,3 +255,20 @@ def test_compiled_engine_names_what_it_does_not_cover():
     philox = np.random.Generator(np.random.Philox(0))
     with pytest.raises(ValueError, match="one bit generator type; copy 1 has Philox"):
         vec._engine.bind_rng(1, philox)
+
+
+@needs_numba
+def test_compiled_step_names_bad_input():
+    vec = ObjectSearchVectorEnv(2, "tiny", engine="compiled", copy=False)
+    obs, _ = vec.reset(seed=0)
+    eng, clean = vec._engine, vec._clean
+    with pytest.raises(ValueError, match="actions must be 2 integers"):
+        eng.step(np.zeros(3, np.int64), obs, clean)
+    with pytest.raises(ValueError, match=r"actions must lie in \[0, "):
+        eng.step(np.array([0, -1]), obs, clean)
+    strided = {**obs, "vector": np.zeros((2, 2 * obs["vector"].shape[1]), np.float32)[:, ::2]}
+    with pytest.raises(ValueError, match=r"out\['vector'\] must be a C-contiguous array"):
+        eng.step(np.zeros(2, np.int64), strided, clean)
+    eng.due[1] = -1  # as after a detection, before the vector env resets the copy
+    with pytest.raises(ValueError, match="copy 1's search is over: reset it first"):
+        eng.step(np.zeros(2, np.int64), obs, clean)

@@ -117,7 +117,7 @@ def settle(w, tot, logs, j, removed):  # type: ignore[no-untyped-def]  # pragma:
 
 @jit
 def observe_one(k, state, tables, params, outputs, clean):  # type: ignore[no-untyped-def]  # pragma: no cover
-    (clocks, _, _, cam, _, _, _, _, _, due, w, tot, _, counts, total, frac, pend, npend,
+    (clocks, _, _, cam, _, _, _, _, due, w, tot, _, counts, total, frac, pend, npend,
      fresh, _, known, _, _, _) = state  # fmt: skip
     (_, _, _, _, _, _, _, _, _, _, _, _, _, _, ev_ptr, ev_c, dests, valid_looks, support,
      vp_xy, pan_cs, tilt_n, zoom_n) = tables  # fmt: skip
@@ -187,7 +187,7 @@ def observe_one(k, state, tables, params, outputs, clean):  # type: ignore[no-un
 @jit
 def complete(k, j, draw, states, state, tables, params, acc):  # type: ignore[no-untyped-def]  # pragma: no cover
     # EventSearch._complete of agent j's operation in copy k; True: the search goes on
-    (_, _, _, _, live, ev_t, ev_kind, ev_start, ev_row, _, w, tot, logs, _, _, _, _, _, _,
+    (_, _, _, _, live, ev_t, ev_kind, ev_row, _, w, tot, logs, _, _, _, _, _, _,
      executed, _, target, found_by, found_time) = state  # fmt: skip
     (_, _, _, _, _, _, _, _, upd_ptr, upd_pos, upd_val, row_ptr, row_c, row_b, _, _, _, _,
      _, _, _, _, _) = tables  # fmt: skip
@@ -241,7 +241,7 @@ def complete(k, j, draw, states, state, tables, params, acc):  # type: ignore[no
 
 @jit
 def step(draw, states, actions, state, tables, params, acc, outputs, clean):  # type: ignore[no-untyped-def]  # pragma: no cover
-    (clocks, last, now, cam, live, ev_t, ev_kind, ev_start, ev_row, due, _, _, _, counts,
+    (clocks, last, now, cam, live, ev_t, ev_kind, ev_row, due, _, _, _, counts,
      total, _, pend, npend, fresh, _, known, _, found_by, _) = state  # fmt: skip
     (nb, parts, path, pan_t, tilt_t, zoom_t, rec_t, fixed, _, _, _, _, _, _, ev_ptr, ev_c,
      _, _, _, _, _, _, _) = tables  # fmt: skip
@@ -288,7 +288,7 @@ def step(draw, states, actions, state, tables, params, acc, outputs, clean):  # 
                 tot_e[ev_c[q]] += 1
             fresh[k, vp, look] = 0
             known[k, a] = vp
-            ev_t[k, a], ev_kind[k, a], ev_start[k, a], ev_row[k, a] = end, 0, start, r
+            ev_t[k, a], ev_kind[k, a], ev_row[k, a] = end, 0, r
         # EventSearch._next: completions until a decision is due or the search ends
         due[k] = -1
         while found_by[k] < 0 and error[k] == 0:

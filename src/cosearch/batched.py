@@ -124,7 +124,6 @@ class BatchedEventSearch:
         self.live = np.zeros((b, m), np.bool_)
         self.ev_t = np.zeros((b, m))
         self.ev_kind = np.full((b, m), _NONE, np.int64)
-        self.ev_start = np.zeros((b, m))
         self.ev_row = np.zeros((b, m), np.int64)  # viewpoint * looks + look of a completion
         self.due = np.full(b, -1, np.int64)
         # rows 0 truth, 1 team (common prior), 2 + i agent i's belief: weights over the
@@ -211,8 +210,17 @@ class BatchedEventSearch:
         support where ``clean[k]``). Returns (gain, gain_p, executed, hit_row, error):
         the sum of q (1 - t / K) and of the removed team mass over the completions, whether
         the decision was executed, the look row of a detection (-1: none; its own terms
-        are :meth:`hit_terms`'), and 1 where an update met a certain detection."""
+        are :meth:`hit_terms`'s), and 1 where an update met a certain detection."""
         b = self.b
+        actions = np.asarray(actions)
+        if actions.shape != (b,) or not np.issubdtype(actions.dtype, np.integer):
+            raise ValueError(f"actions must be {b} integers (one per copy), got {actions!r}")
+        n_actions = self._tables[0].shape[1] * self.n_looks
+        if actions.min() < 0 or actions.max() >= n_actions:
+            raise ValueError(f"actions must lie in [0, {n_actions}), got {actions!r}")
+        over = np.flatnonzero(self.due < 0)
+        if over.size:
+            raise ValueError(f"copy {int(over[0])}'s search is over: reset it first")
         gain, gain_p = np.zeros(b), np.zeros(b)
         executed = np.zeros(b, np.bool_)
         hit_row = np.full(b, -1, np.int64)
@@ -270,7 +278,6 @@ class BatchedEventSearch:
             self.live,
             self.ev_t,
             self.ev_kind,
-            self.ev_start,
             self.ev_row,
             self.due,
             self.w,
@@ -291,11 +298,15 @@ class BatchedEventSearch:
 
     def _outputs(self, out: dict[str, np.ndarray]) -> tuple[np.ndarray, ...]:
         b = self.b
+        arrays = {key: out[key] for key in ("belief", "examined", "vector", "action_mask")}
+        for key, a in arrays.items():  # a reshape of anything else would be a copy
+            if not a.flags.c_contiguous or a.shape[0] != b:
+                raise ValueError(f"out[{key!r}] must be a C-contiguous array of {b} rows")
         return (
-            out["belief"].reshape(b, -1),
-            out["examined"].reshape(b, -1),
-            out["vector"],
-            out["action_mask"],
+            arrays["belief"].reshape(b, -1),
+            arrays["examined"].reshape(b, -1),
+            arrays["vector"],
+            arrays["action_mask"],
         )
 
 
