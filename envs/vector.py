@@ -181,18 +181,18 @@ class ObjectSearchVectorEnv:
             else:
                 self._write(k, due)
                 elapsed[k] = s.now - s.last_decision[due]
-        infos = {
-            "due": self._due.copy(),
-            "elapsed": elapsed,
-            "executed": executed,
-            "masked_action": masked,
-            "found_by": found_by,
-            "found_time": found_time,
-            "episode_return": returns,
-            "episode_length": lengths,
-            "final_observation": final,
-        }
-        return self._buf, rewards, done, np.zeros(b, dtype=bool), infos
+        return self._result(
+            rewards,
+            done,
+            final,
+            elapsed=elapsed,
+            executed=executed,
+            masked_action=masked,
+            found_by=found_by,
+            found_time=found_time,
+            episode_return=returns,
+            episode_length=lengths,
+        )
 
     def reset_copies(self, indices: Any, options: dict | None = None) -> dict[str, np.ndarray]:
         """Start a new episode in the copies ``indices`` only (each from its own RNG, as its
@@ -289,18 +289,23 @@ class ObjectSearchVectorEnv:
             final[k] = self._final_observation(last, k)
             self._reset_copy(k, None, None)
         self._due[going] = eng.due[going]
-        infos = {
-            "due": self._due.copy(),
-            "elapsed": elapsed,
-            "executed": executed,
-            "masked_action": masked,
-            "found_by": found_by,
-            "found_time": found_time,
-            "episode_return": returns,
-            "episode_length": lengths,
-            "final_observation": final,
-        }
-        return self._buf, rewards, done, np.zeros(b, dtype=bool), infos
+        return self._result(
+            rewards,
+            done,
+            final,
+            elapsed=elapsed,
+            executed=executed,
+            masked_action=masked,
+            found_by=found_by,
+            found_time=found_time,
+            episode_return=returns,
+            episode_length=lengths,
+        )
+
+    def _result(self, rewards: np.ndarray, done: np.ndarray, final: list, **infos: Any):
+        """:meth:`step`'s five returns; ``infos`` in their documented order, after "due"."""
+        out = {"due": self._due.copy(), **infos, "final_observation": final}
+        return self._buf, rewards, done, np.zeros(self.num_envs, dtype=bool), out
 
     def _reset_copy(self, k: int, seed: int | None, options: dict | None) -> None:
         env = self.envs[k]

@@ -4,6 +4,7 @@ import json
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -296,6 +297,14 @@ def test_a_numba_cache_that_cannot_be_written_costs_a_warning_not_a_crash(tmp_pa
     assert not any(tmp_path.rglob("*.nbi"))  # nothing was written
 
 
+def _run_cached(code: str, cache: Path) -> str:
+    """Run ``code`` in a fresh process with numba's cache in ``cache``; its stdout."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-3000:]
+    return out.stdout
+
+
 CACHED_RUN = """
 import json, warnings
 import numpy as np
@@ -314,14 +323,9 @@ print(json.dumps({"removed": removed, "w": w.tolist(), "messages": messages}))
 def test_a_corrupt_numba_cache_is_a_miss_that_the_next_compile_repairs(tmp_path, part):
     """A truncated index (.nbi) or garbage data (.nbc) in numba's cache: the process
     compiles instead (one warning naming the kernel), and the next one loads cleanly."""
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
 
     def run() -> dict:
-        out = subprocess.run(
-            [sys.executable, "-c", CACHED_RUN], env=env, capture_output=True, text=True
-        )
-        assert out.returncode == 0, out.stderr[-3000:]
-        return json.loads(out.stdout)
+        return json.loads(_run_cached(CACHED_RUN, tmp_path))
 
     first = run()
     assert first["messages"] == [] and first["removed"] == 0.75
@@ -359,13 +363,9 @@ def test_every_kernel_loads_from_numbas_cache_in_the_next_process(tmp_path):
     """A second process compiles nothing: numba writes no new cache file. (A kernel that
     calls another one defined in a closure misses its cache in every process, since
     numba keys it on the captured dispatcher, and adds one file each time.)"""
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
 
     def run() -> set[str]:
-        out = subprocess.run(
-            [sys.executable, "-c", EVERY_KERNEL], env=env, capture_output=True, text=True
-        )
-        assert out.returncode == 0, out.stderr[-3000:]
+        _run_cached(EVERY_KERNEL, tmp_path)
         return {str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*.nb[ci]")}
 
     first = run()
