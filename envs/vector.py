@@ -141,14 +141,16 @@ class ObjectSearchVectorEnv:
             k = int(bad[0])
             raise ValueError(f"action for copy {k} must lie in [0, {n}), got {acts[k]!r}")
         b = self.num_envs
-        rewards = np.zeros(b)
-        done = np.zeros(b, dtype=bool)
-        executed = np.zeros(b, dtype=bool)
-        elapsed = np.zeros(b)
-        found_by = np.full(b, -1, dtype=np.int64)
-        found_time = np.full(b, -1.0)
-        returns = np.zeros(b)
-        lengths = np.zeros(b, dtype=np.int64)
+        res = {  # what each copy's decision led to, filled by the engine's step
+            "rewards": np.zeros(b),
+            "done": np.zeros(b, dtype=bool),
+            "elapsed": np.zeros(b),
+            "executed": np.zeros(b, dtype=bool),
+            "found_by": np.full(b, -1, dtype=np.int64),
+            "found_time": np.full(b, -1.0),
+            "episode_return": np.zeros(b),
+            "episode_length": np.zeros(b, dtype=np.int64),
+        }
         final: list[dict[str, np.ndarray] | None] = [None] * b
         shown = self._buf["action_mask"]
         masked = shown[np.arange(b), acts] == 0
@@ -159,8 +161,24 @@ class ObjectSearchVectorEnv:
             }
             self._occupancy_owned = False
             self._clean[:] = False
-        if self._engine is not None:
-            return self._step_compiled(acts, masked, last)
+        if self._engine is None:
+            self._step_copies(acts, last, res, final)
+        else:
+            self._step_compiled(acts, last, res, final)
+        infos: dict[str, Any] = {"due": self._due.copy()}
+        infos.update(elapsed=res["elapsed"], executed=res["executed"], masked_action=masked)
+        for key in ("found_by", "found_time", "episode_return", "episode_length"):
+            infos[key] = res[key]
+        infos["final_observation"] = final
+        return self._buf, res["rewards"], res["done"], np.zeros(b, dtype=bool), infos
+
+    def _step_copies(
+        self, acts: np.ndarray, last: dict[str, np.ndarray], res: dict[str, np.ndarray], final: list
+    ) -> None:
+        """:meth:`step` on the Python engine: each copy's EventSearch decides in turn."""
+        rewards, done, executed = res["rewards"], res["done"], res["executed"]
+        elapsed, found_by, found_time = res["elapsed"], res["found_by"], res["found_time"]
+        returns, lengths = res["episode_return"], res["episode_length"]
         for k, (env, action) in enumerate(zip(self.envs, acts.tolist(), strict=True)):
             s = env.search
             move, look = env.parse_action(self.agent_names[s.due], action)
@@ -181,18 +199,6 @@ class ObjectSearchVectorEnv:
             else:
                 self._write(k, due)
                 elapsed[k] = s.now - s.last_decision[due]
-        return self._result(
-            rewards,
-            done,
-            final,
-            elapsed=elapsed,
-            executed=executed,
-            masked_action=masked,
-            found_by=found_by,
-            found_time=found_time,
-            episode_return=returns,
-            episode_length=lengths,
-        )
 
     def reset_copies(self, indices: Any, options: dict | None = None) -> dict[str, np.ndarray]:
         """Start a new episode in the copies ``indices`` only (each from its own RNG, as its
@@ -248,10 +254,12 @@ class ObjectSearchVectorEnv:
         }
         return batched.BatchedEventSearch(first.search, self.num_envs, encoding)
 
-    def _step_compiled(self, acts: np.ndarray, masked: np.ndarray, last: dict[str, np.ndarray]):
+    def _step_compiled(
+        self, acts: np.ndarray, last: dict[str, np.ndarray], res: dict[str, np.ndarray], final: list
+    ) -> None:
         """:meth:`step` on the compiled engine: one call decides in every copy and writes
-        the observations; detections' last terms, the infos and the resets are done here."""
-        eng, b = self._engine, self.num_envs
+        the observations; detections' last terms and the resets are done here."""
+        eng = self._engine
         assert eng is not None
         gain, gain_p, executed, hit_row, error = eng.step(acts, self._buf, self._clean)
         if error.any():
@@ -260,9 +268,9 @@ class ObjectSearchVectorEnv:
                 "certainty; a failure is impossible"
             )
         mode = self.envs[0].reward_mode
-        rewards = gain.copy() if mode == "expected" else gain_p.copy()
-        if mode == "sparse":
-            rewards[:] = 0.0
+        rewards = res["rewards"]
+        if mode != "sparse":
+            rewards[:] = gain if mode == "expected" else gain_p
         budget = self.envs[0].search.budget
         for k in np.flatnonzero(hit_row >= 0).tolist():
             q, p_f = eng.hit_terms(k)
@@ -274,38 +282,19 @@ class ObjectSearchVectorEnv:
                 rewards[k] = 1.0 - eng.found_time[k] / budget
         self._returns += rewards
         self._lengths += 1
-        done = eng.due < 0
-        ended = np.flatnonzero(done).tolist()
-        found_by = np.where(done, eng.found_by, -1)
-        found_time = np.where(done, eng.found_time, -1.0)
-        returns = np.where(done, self._returns, 0.0)
-        lengths = np.where(done, self._lengths, 0)
-        going = ~done
-        elapsed = np.zeros(b)
-        rows = np.flatnonzero(going)
-        elapsed[rows] = eng.now[rows] - eng.last[rows, eng.due[rows]]
-        final: list[dict[str, np.ndarray] | None] = [None] * b
-        for k in ended:
+        done = res["done"]
+        done[:] = eng.due < 0
+        res["executed"][:] = executed
+        res["found_by"][done] = eng.found_by[done]
+        res["found_time"][done] = eng.found_time[done]
+        res["episode_return"][done] = self._returns[done]
+        res["episode_length"][done] = self._lengths[done]
+        going = np.flatnonzero(~done)
+        res["elapsed"][going] = eng.now[going] - eng.last[going, eng.due[going]]
+        for k in np.flatnonzero(done).tolist():
             final[k] = self._final_observation(last, k)
             self._reset_copy(k, None, None)
         self._due[going] = eng.due[going]
-        return self._result(
-            rewards,
-            done,
-            final,
-            elapsed=elapsed,
-            executed=executed,
-            masked_action=masked,
-            found_by=found_by,
-            found_time=found_time,
-            episode_return=returns,
-            episode_length=lengths,
-        )
-
-    def _result(self, rewards: np.ndarray, done: np.ndarray, final: list, **infos: Any):
-        """:meth:`step`'s five returns; ``infos`` in their documented order, after "due"."""
-        out = {"due": self._due.copy(), **infos, "final_observation": final}
-        return self._buf, rewards, done, np.zeros(self.num_envs, dtype=bool), out
 
     def _reset_copy(self, k: int, seed: int | None, options: dict | None) -> None:
         env = self.envs[k]

@@ -4,6 +4,7 @@ import json
 import os
 import subprocess
 import sys
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -256,7 +257,18 @@ def test_nearest_square_distance_kernels_agree():
                 assert np.isinf(a).all()
 
 
-FULL_DISK = """
+# five steps of tiny with action features: the core's kernels (Bayes, broadcast, maps) and
+# the action values and feature rows
+TINY_STEPS = """
+env = object_search_v1.parallel_env("tiny", action_features=True)
+obs, _ = env.reset(seed=3)
+for _ in range(5):
+    acts = {a: int(np.flatnonzero(o["action_mask"])[0]) for a, o in obs.items()}
+    obs, *_ = env.step(acts)
+"""
+
+FULL_DISK = (
+    """
 import errno, json, warnings
 import numpy as np
 import torch
@@ -272,18 +284,16 @@ with warnings.catch_warnings(record=True) as caught:
     from cosearch.agents.fused_scoring import fused_scores
     from cosearch.envs import object_search_v1
     assert _kernels.use_numba()
-    env = object_search_v1.parallel_env("tiny", action_features=True)
-    obs, _ = env.reset(seed=3)
-    for _ in range(5):  # core kernels (Bayes, broadcast, maps) and the feature rows
-        acts = {a: int(np.flatnonzero(o["action_mask"])[0]) for a, o in obs.items()}
-        obs, *_ = env.step(acts)
-    g = torch.Generator().manual_seed(0)
+"""
+    + textwrap.indent(TINY_STEPS, "    ")
+    + """    g = torch.Generator().manual_seed(0)
     rows = torch.rand(4, 30, 6, generator=g)
     p = [torch.randn(*s, generator=g, requires_grad=True) for s in ((8, 6), (8,), (4, 8))]
     fused_scores(rows, *p).sum().backward()
 messages = [str(c.message) for c in caught if "could not write its cache" in str(c.message)]
 print(json.dumps({"warned": len(messages), "grad": bool(torch.isfinite(p[0].grad).all())}))
 """
+)
 
 
 def test_a_numba_cache_that_cannot_be_written_costs_a_warning_not_a_crash(tmp_path):
@@ -340,23 +350,22 @@ def test_a_corrupt_numba_cache_is_a_miss_that_the_next_compile_repairs(tmp_path,
     assert run() == first  # repaired: loaded without a warning
 
 
-EVERY_KERNEL = """
+EVERY_KERNEL = (
+    """
 import numpy as np
 from cosearch import _kernels
 from cosearch.envs import object_search_v1
 from cosearch.envs.vector import ObjectSearchVectorEnv
 assert _kernels.use_numba()
-env = object_search_v1.parallel_env("tiny", action_features=True)
-obs, _ = env.reset(seed=3)
-for _ in range(5):  # core kernels (Bayes, broadcast, maps) and the action values
-    acts = {a: int(np.flatnonzero(o["action_mask"])[0]) for a, o in obs.items()}
-    obs, *_ = env.step(acts)
-vec = ObjectSearchVectorEnv(2, "tiny")
+"""
+    + TINY_STEPS
+    + """vec = ObjectSearchVectorEnv(2, "tiny")
 assert vec.engine == "compiled"
 vec.reset(seed=0)
 for _ in range(5):
     vec.step(vec.action_masks().argmax(axis=1))
 """
+)
 
 
 def test_every_kernel_loads_from_numbas_cache_in_the_next_process(tmp_path):
