@@ -114,12 +114,16 @@ def test_bad_vector_input_is_named():
         vec.reset(seed=[1, 2, 3])
 
 
-def test_the_batched_sb3_adapter_steps_as_decision_vec_env():
+@pytest.mark.parametrize(
+    ("kwargs", "engine"),
+    [({"action_features": True, "map_view": "2d"}, "python"), ({}, "compiled")],
+)
+def test_the_batched_sb3_adapter_steps_as_decision_vec_env(kwargs, engine):
     from cosearch.agents.sb3_env import BatchedDecisionVecEnv, DecisionVecEnv
 
-    kwargs = {"action_features": True, "map_view": "2d"}
     single = DecisionVecEnv(lambda: object_search_v1.parallel_env("tiny", **kwargs), 3, seed=5)
     batched = BatchedDecisionVecEnv(lambda b: ObjectSearchVectorEnv(b, "tiny", **kwargs), 3, 5)
+    assert batched.vec.engine == (engine if _kernels.HAVE_NUMBA else "python")
     assert batched.observation_space == single.observation_space
     assert batched.action_space == single.action_space
     rng = np.random.default_rng(1)
