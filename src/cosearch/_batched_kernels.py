@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 
+from cosearch import _numba_kernels as nb
 from cosearch._kernels import njit_cached
 
 jit = njit_cached(nogil=True)
@@ -79,20 +80,6 @@ def pairwise_sum(a, lo, n):  # type: ignore[no-untyped-def]  # pragma: no cover
 
 
 @jit
-def update(w, pos, val, a, z, total):  # type: ignore[no-untyped-def]  # pragma: no cover
-    # _kernels.update over the look's support positions pos[a:z]
-    removed = 0.0
-    for q in range(a, z):
-        removed += w[pos[q]] * val[q]
-    if removed >= total:
-        return removed
-    for q in range(a, z):
-        new = w[pos[q]] * (1.0 - val[q])
-        w[pos[q]] = new if new >= flush else 0.0
-    return removed
-
-
-@jit
 def settle(w, tot, logs, j, removed):  # type: ignore[no-untyped-def]  # pragma: no cover
     # Belief._settle: P(f), or -1.0 where the failure was impossible
     total = tot[j]
@@ -125,20 +112,13 @@ def observe_one(k, state, tables, params, outputs, clean):  # type: ignore[no-un
     i = due[k]
     one = np.float32(1.0)
     # the belief map: Belief.cell_probabilities over the support
-    brow = ob[k]
-    if not clean[k]:
-        brow[:] = 0
     wi = w[k, 2 + i]
-    scale = 1.0 / tot[k, 2 + i]
-    for q in range(support.size):
-        brow[support[q]] = wi[q] * scale
+    nb.scatter_scaled(ob[k], support, wi, 1.0 / tot[k, 2 + i], not clean[k])
     # the examined map: ExaminedEncoding.read, refreshed where teammates broadcast
     fi = frac[k, i]
     plus, minus = total[k], counts[k, i]
     if npend[k, i] == -1:
-        for c in range(fi.size):
-            e = np.float32(plus[c] - minus[c])
-            fi[c] = e / (e + one)
+        nb.examined_fraction_all(fi, plus, minus, oe[k])
     else:
         for p in range(npend[k, i]):
             r = pend[k, i, p]
@@ -146,10 +126,10 @@ def observe_one(k, state, tables, params, outputs, clean):  # type: ignore[no-un
                 c = ev_c[q]
                 e = np.float32(plus[c] - minus[c])
                 fi[c] = e / (e + one)
+        erow = oe[k]
+        for c in range(fi.size):  # a loop: numba's slice copy goes through a temporary
+            erow[c] = fi[c]
     npend[k, i] = 0
-    erow = oe[k]
-    for c in range(fi.size):
-        erow[c] = fi[c]
     # the pose vector of the v1 env
     v, pan, tilt, zoom = cam[k, i, 0], cam[k, i, 1], cam[k, i, 2], cam[k, i, 3]
     vec = ov[k]
@@ -224,8 +204,9 @@ def complete(k, j, draw, states, state, tables, params, acc):  # type: ignore[no
     ua, uz = upd_ptr[r], upd_ptr[r + 1]
     removed = np.empty(3)
     rows = (0, 1, 2 + j)
-    for x in range(3):
-        removed[x] = update(w[k, rows[x]], upd_pos, upd_val, ua, uz, tot[k, rows[x]])
+    pos, val = upd_pos[ua:uz], upd_val[ua:uz]
+    for x in range(3):  # the core's kernel; it reads 1 - val, not the miss argument
+        removed[x] = nb.update(w[k, rows[x]], pos, val, val, tot[k, rows[x]])
     p = np.empty(3)
     for x in range(3):
         p[x] = settle(w[k], tot[k], logs[k], rows[x], removed[x])
