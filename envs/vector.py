@@ -10,7 +10,6 @@ from gymnasium import spaces
 
 from cosearch import batched
 from cosearch._checks import BOOLS, INTEGERS
-from cosearch.belief import CertainDetection
 from cosearch.envs.object_search import scenario_source
 from cosearch.envs.object_search_async import ObjectSearchV1Env
 
@@ -49,8 +48,8 @@ class ObjectSearchVectorEnv:
     so one detection cache). ``action_encoding`` must be ``"discrete"``.
 
     ``engine``: ``"compiled"`` steps every copy in one compiled call
-    (:class:`cosearch.batched.BatchedEventSearch`: the perfect channel, one fixed layout,
-    the 3-D map view without action features); ``"python"`` steps each copy's own
+    (:class:`cosearch.batched.BatchedEventSearch`: any channel, one fixed layout, the 3-D
+    map view without action features); ``"python"`` steps each copy's own
     EventSearch in turn (every configuration); ``"auto"`` (default) takes the compiled one
     wherever it applies. Both give the same bits. With the compiled engine the copies'
     ``envs[k].search`` are not stepped (their models and generators are used).
@@ -261,18 +260,13 @@ class ObjectSearchVectorEnv:
         the observations; detections' last terms and the resets are done here."""
         eng = self._engine
         assert eng is not None
-        gain, gain_p, executed, hit_row, error = eng.step(acts, self._buf, self._clean)
-        if error.any():
-            raise CertainDetection(
-                f"copy {int(np.flatnonzero(error)[0])}: action detects the target with "
-                "certainty; a failure is impossible"
-            )
+        gain, gain_p, executed, hit = eng.step(acts, self._buf, self._clean)
         mode = self.envs[0].reward_mode
         rewards = res["rewards"]
         if mode != "sparse":
             rewards[:] = gain if mode == "expected" else gain_p
         budget = self.envs[0].search.budget
-        for k in np.flatnonzero(hit_row >= 0).tolist():
+        for k in np.flatnonzero(hit).tolist():
             q, p_f = eng.hit_terms(k)
             if mode == "expected":
                 rewards[k] = gain[k] + q * (1.0 - eng.found_time[k] / budget)

@@ -25,6 +25,8 @@ def _singles(scenario, b: int, seed: int, **kwargs):
         ("office", {}, True),
         ("office", {"reward": "p_detect", "repeat_looks": "independent"}, False),
         ("office_hetero", {"reward": "sparse", "fusion_weights": [0.7, 0.1, 0.1, 0.1]}, True),
+        # the compiled engine with each receiver's own knowledge, messages queued
+        ("office", {"communication": {"loss": 0.5, "delay": 2.0, "range": 4.0}}, False),
         ("tiny", {"communication": {"loss": 0.5, "delay": 1.0}, "reward": "sparse"}, True),
         ("office_procgen", {"map_view": "2d", "action_features": True, "budget": 20.0}, True),
         # the engine's own buffers: a belief row keeps its support's zeros within an
@@ -36,7 +38,7 @@ def _singles(scenario, b: int, seed: int, **kwargs):
 def test_copy_k_is_a_single_env_seeded_the_same_bit_for_bit(scenario, kwargs, copy):
     b, seed, steps = 3, 11, 150
     vec = ObjectSearchVectorEnv(b, scenario, copy=copy, **kwargs)
-    covered = "communication" not in kwargs and scenario != "office_procgen"
+    covered = scenario != "office_procgen"  # layouts drawn per episode
     assert vec.engine == ("compiled" if covered and _kernels.HAVE_NUMBA else "python")
     envs, shown = _singles(scenario, b, seed, **kwargs)
     obs, infos = vec.reset(seed=seed)
@@ -250,8 +252,8 @@ def test_compiled_reset_options_are_the_single_envs():
 def test_compiled_engine_names_what_it_does_not_cover():
     with pytest.raises(ValueError, match="engine must be 'auto', 'compiled' or 'python'"):
         ObjectSearchVectorEnv(2, "tiny", engine="numba")
-    with pytest.raises(ValueError, match="does not cover this configuration: the channel"):
-        ObjectSearchVectorEnv(2, "tiny", engine="compiled", communication={"loss": 0.5})
+    with pytest.raises(ValueError, match="does not cover this configuration: the scenario"):
+        ObjectSearchVectorEnv(2, "office_procgen", engine="compiled")
     with pytest.raises(ValueError, match="does not cover this configuration: it writes"):
         ObjectSearchVectorEnv(2, "tiny", engine="compiled", map_view="2d")
     vec = ObjectSearchVectorEnv(2, "tiny", engine="compiled")

@@ -102,21 +102,132 @@ def settle(w, tot, logs, j, removed):  # type: ignore[no-untyped-def]  # pragma:
     return p_f
 
 
+# event kinds, in their order at one instant (as cosearch.events)
+COMPLETE, DELIVER, DECIDE = 0, 1, 2
+
+
+@jit
+def pending(npend, pend, k, i, r):  # type: ignore[no-untyped-def]  # pragma: no cover
+    # agent i's examined map may have changed at EV of look row r (ExaminationMaps._changed)
+    if npend[k, i] != -1:
+        if npend[k, i] < pend.shape[2]:
+            pend[k, i, npend[k, i]] = r
+            npend[k, i] += 1
+        else:
+            npend[k, i] = -1
+
+
+@jit
+def push(k, state, t, kind, agent, seq, row, recv, sent):  # type: ignore[no-untyped-def]  # pragma: no cover
+    # heapq.heappush of (t, kind, agent, seq, data); False where the queue is full
+    ev_n, ev_t, ev_key, ev_row, ev_recv, ev_sent = state[5:11]
+    e = ev_n[k]
+    if e == ev_t.shape[1]:
+        return False
+    ev_t[k, e] = t
+    ev_key[k, e, 0], ev_key[k, e, 1], ev_key[k, e, 2] = kind, agent, seq
+    ev_row[k, e], ev_recv[k, e], ev_sent[k, e] = row, recv, sent
+    ev_n[k] = e + 1
+    return True
+
+
+@jit
+def earliest(k, state):  # type: ignore[no-untyped-def]  # pragma: no cover
+    # the event heapq pops: the least (t, kind, agent, seq), unique among pending events
+    ev_n, ev_t, ev_key = state[5], state[6], state[7]
+    best = -1
+    for e in range(ev_n[k]):
+        if best < 0 or ev_t[k, e] < ev_t[k, best]:
+            best = e
+        elif ev_t[k, e] == ev_t[k, best]:
+            for x in range(3):
+                if ev_key[k, e, x] != ev_key[k, best, x]:
+                    if ev_key[k, e, x] < ev_key[k, best, x]:
+                        best = e
+                    break
+    return best
+
+
+@jit
+def deliver(k, sender, op, recv, r, sent, state, tables):  # type: ignore[no-untyped-def]  # pragma: no cover
+    # EventSearch._deliver: EV counts once per operation, from its first message to arrive
+    counts, pend, npend, fresh, known, since, heard = (
+        state[16],
+        state[19],
+        state[20],
+        state[21],
+        state[23],
+        state[24],
+        state[25],
+    )
+    ev_ptr, ev_c = tables[14], tables[15]
+    looks = fresh.shape[3]
+    vp, look = r // looks, r % looks
+    new = recv & ~heard[k, op]
+    if new:
+        heard[k, op] |= new
+        for j in range(counts.shape[1]):
+            if new >> j & 1:
+                fresh[k, j, vp, look] = 0
+                for q in range(ev_ptr[r], ev_ptr[r + 1]):
+                    counts[k, j, ev_c[q]] += 1
+                pending(npend, pend, k, j, r)
+    for j in range(counts.shape[1]):
+        if recv >> j & 1 and sent >= since[k, j, sender]:
+            since[k, j, sender] = sent
+            known[k, j, sender] = vp
+
+
+@jit
+def send(k, sender, op, r, t, draw, chan, state, tables, params):  # type: ignore[no-untyped-def]  # pragma: no cover
+    # EventSearch._send: to every teammate in range, each kept with probability 1 - loss
+    cam, error = state[3], state[29]
+    vp_xy64 = tables[23]
+    m = cam.shape[1]
+    delay, loss, range2 = params[5], params[6], params[7]
+    recv = 0
+    s = cam[k, sender, 0]
+    for j in range(m):
+        if j != sender:
+            if range2 >= 0.0:
+                dx = vp_xy64[cam[k, j, 0], 0] - vp_xy64[s, 0]
+                dy = vp_xy64[cam[k, j, 0], 1] - vp_xy64[s, 1]
+                if not dx * dx + dy * dy <= range2:
+                    continue
+            recv |= 1 << j
+    if loss > 0.0 and recv:
+        for j in range(m):
+            if recv >> j & 1 and not draw(chan[k]) >= loss:
+                recv &= ~(1 << j)
+    if not recv:
+        return
+    if delay == 0.0:
+        deliver(k, sender, op, recv, r, t, state, tables)
+    elif not push(k, state, t + delay, DELIVER, sender, op, r, recv, t):
+        error[k] = 3
+
+
 @jit
 def observe_one(k, state, tables, params, outputs, clean):  # type: ignore[no-untyped-def]  # pragma: no cover
-    (clocks, _, _, cam, _, _, _, _, due, w, tot, _, counts, total, frac, pend, npend,
-     fresh, _, known, _, _, _) = state  # fmt: skip
-    (_, _, _, _, _, _, _, _, _, _, _, _, _, _, ev_ptr, ev_c, dests, valid_looks, support,
-     vp_xy, pan_cs, tilt_n, zoom_n) = tables  # fmt: skip
+    clocks, cam, due, w, tot = state[0], state[3], state[12], state[13], state[14]
+    counts, total, frac, pend, npend = state[16], state[17], state[18], state[19], state[20]
+    fresh, known = state[21], state[23]
+    ev_ptr, ev_c, dests, valid_looks, support = tables[14:19]
+    vp_xy, pan_cs, tilt_n, zoom_n = tables[19:23]
     ob, oe, ov, om = outputs
     i = due[k]
+    row = 0 if params[4] == 0.0 else i  # the knowledge row: shared, or the agent's own
     one = np.float32(1.0)
     # the belief map: Belief.cell_probabilities over the support
     wi = w[k, 2 + i]
     nb.scatter_scaled(ob[k], support, wi, 1.0 / tot[k, 2 + i], not clean[k])
-    # the examined map: ExaminedEncoding.read, refreshed where teammates broadcast
+    # the examined map: ExaminedEncoding.read, refreshed where E changed; E = plus - minus
+    # (shared: every broadcast less the agent's own; else what it received, less zeros)
     fi = frac[k, i]
-    plus, minus = total[k], counts[k, i]
+    if params[4] == 0.0:
+        plus, minus = total[k], counts[k, i]
+    else:
+        plus, minus = counts[k, i], total[k]
     if npend[k, i] == -1:
         nb.examined_fraction_all(fi, plus, minus, oe[k])
     else:
@@ -142,21 +253,21 @@ def observe_one(k, state, tables, params, outputs, clean):  # type: ignore[no-un
     vec[6] = 1.0 - clocks[k, i] / params[0]
     vec[7] = wi[wi.size - 1] / tot[k, 2 + i]
     p = 8
-    for j in range(known.shape[1]):
+    for j in range(cam.shape[1]):
         if j != i:
-            vec[p] = vp_xy[known[k, j], 0]
-            vec[p + 1] = vp_xy[known[k, j], 1]
+            vec[p] = vp_xy[known[k, row, j], 0]
+            vec[p + 1] = vp_xy[known[k, row, j], 1]
             p += 2
     vec[p] = 1.0
     # the action mask: EventSearch.allowed_actions
     mask = om[k]
-    looks = fresh.shape[2]
+    looks = fresh.shape[3]
     allowed = 0
     if params[2] > 0.0:
         for mv in range(dests.shape[1]):
             d = dests[v, mv]
             for f in range(looks):
-                x = fresh[k, d, f]
+                x = fresh[k, row, d, f]
                 mask[mv * looks + f] = x
                 allowed += x != 0
     if allowed == 0:
@@ -165,76 +276,83 @@ def observe_one(k, state, tables, params, outputs, clean):  # type: ignore[no-un
 
 
 @jit
-def complete(k, j, draw, states, state, tables, params, acc):  # type: ignore[no-untyped-def]  # pragma: no cover
-    # EventSearch._complete of agent j's operation in copy k; True: the search goes on
-    (_, _, _, _, live, ev_t, ev_kind, ev_row, _, w, tot, logs, _, _, _, _, _, _,
-     executed, _, target, found_by, found_time) = state  # fmt: skip
-    (_, _, _, _, _, _, _, _, upd_ptr, upd_pos, upd_val, row_ptr, row_c, row_b, _, _, _, _,
-     _, _, _, _, _) = tables  # fmt: skip
-    gain, gain_p, _, hit_row, error = acc
-    r = ev_row[k, j]
-    end = ev_t[k, j]
+def complete(k, j, op, r, end, draw, states, chan, state, tables, params, acc):  # type: ignore[no-untyped-def]  # pragma: no cover
+    # EventSearch._complete of agent j's operation op (look row r) in copy k
+    live, ev_n, seq, w, tot, logs = state[4], state[5], state[11], state[13], state[14], state[15]
+    executed, target, found_by, found_time, error = (
+        state[22],
+        state[26],
+        state[27],
+        state[28],
+        state[29],
+    )
+    upd_ptr, upd_pos, upd_val, row_ptr, row_c, row_b = tables[8:14]
+    gain, gain_p, _, hit_row = acc
     budget = params[0]
-    if params[2] > 0.0 and executed[k, r]:  # a repeat: no information
-        ev_kind[k, j] = 2
-        return True
-    executed[k, r] = True
-    hit = False
-    tg = target[k]
-    a, z = row_ptr[r], row_ptr[r + 1]
-    if tg < params[3]:  # inside the region (n: outside)
-        lo, hi = a, z  # bisect_left over the row's sorted cells
-        while lo < hi:
-            mid = (lo + hi) // 2
-            if row_c[mid] < tg:
-                lo = mid + 1
-            else:
-                hi = mid
-        if lo < z and row_c[lo] == tg:
-            hit = draw(states[k]) < row_b[lo]
-    if hit:  # its P(f) terms are the caller's (hit_terms); the search ends here
-        hit_row[k] = r
-        found_by[k] = j
-        found_time[k] = end
-        for i in range(live.shape[1]):
-            live[k, i] = False
-            ev_kind[k, i] = -1
-        return False
-    mass = tot[k, 1] * math.exp(logs[k, 1])
-    ua, uz = upd_ptr[r], upd_ptr[r + 1]
-    removed = np.empty(3)
-    rows = (0, 1, 2 + j)
-    pos, val = upd_pos[ua:uz], upd_val[ua:uz]
-    for x in range(3):  # the core's kernel; it reads 1 - val, not the miss argument
-        removed[x] = nb.update(w[k, rows[x]], pos, val, val, tot[k, rows[x]])
-    p = np.empty(3)
-    for x in range(3):
-        p[x] = settle(w[k], tot[k], logs[k], rows[x], removed[x])
-        if p[x] < 0.0:
-            error[k] = 1
-            return False
-    late = 1.0 - end / budget
-    gain[k] += p[0] * late
-    gain_p[k] += p[1] * mass
-    ev_kind[k, j] = 2
-    return True
+    if not (params[2] > 0.0 and executed[k, r]):  # not a repeat (which carries nothing)
+        executed[k, r] = True
+        hit = False
+        tg = target[k]
+        a, z = row_ptr[r], row_ptr[r + 1]
+        if tg < params[3]:  # inside the region (n: outside)
+            lo, hi = a, z  # bisect_left over the row's sorted cells
+            while lo < hi:
+                mid = (lo + hi) // 2
+                if row_c[mid] < tg:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            if lo < z and row_c[lo] == tg:
+                hit = draw(states[k]) < row_b[lo]
+        if hit:  # its P(f) terms are the caller's (hit_terms); the search ends here
+            hit_row[k] = r
+            found_by[k] = j
+            found_time[k] = end
+            for i in range(live.shape[1]):
+                live[k, i] = False
+            ev_n[k] = 0  # messages on their way are never delivered
+            return
+        mass = tot[k, 1] * math.exp(logs[k, 1])
+        ua, uz = upd_ptr[r], upd_ptr[r + 1]
+        removed = np.empty(3)
+        rows = (0, 1, 2 + j)
+        pos, val = upd_pos[ua:uz], upd_val[ua:uz]
+        for x in range(3):  # the core's kernel; it reads 1 - val, not the miss argument
+            removed[x] = nb.update(w[k, rows[x]], pos, val, val, tot[k, rows[x]])
+        p = np.empty(3)
+        for x in range(3):
+            p[x] = settle(w[k], tot[k], logs[k], rows[x], removed[x])
+            if p[x] < 0.0:
+                error[k] = 1
+                return
+        late = 1.0 - end / budget
+        gain[k] += p[0] * late
+        gain_p[k] += p[1] * mass
+    if params[4] != 0.0:  # the failure message
+        send(k, j, op, r, end, draw, chan, state, tables, params)
+    if not push(k, state, end, DECIDE, j, seq[k], 0, 0, 0.0):
+        error[k] = 3
+    seq[k] += 1
 
 
 @jit
-def step(draw, states, actions, state, tables, params, acc, outputs, clean):  # type: ignore[no-untyped-def]  # pragma: no cover
-    (clocks, last, now, cam, live, ev_t, ev_kind, ev_row, due, _, _, _, counts,
-     total, _, pend, npend, fresh, _, known, _, found_by, _) = state  # fmt: skip
-    (nb, parts, path, pan_t, tilt_t, zoom_t, rec_t, fixed, _, _, _, _, _, _, ev_ptr, ev_c,
-     _, _, _, _, _, _, _) = tables  # fmt: skip
-    _, _, executed_out, _, error = acc
+def step(draw, states, chan, actions, state, tables, params, acc, outputs, clean):  # type: ignore[no-untyped-def]  # pragma: no cover
+    clocks, last, now, cam, live = state[0], state[1], state[2], state[3], state[4]
+    ev_t, ev_key, ev_row, ev_recv, ev_sent = state[6], state[7], state[8], state[9], state[10]
+    ev_n, seq, due, counts, total = state[5], state[11], state[12], state[16], state[17]
+    pend, npend, fresh, known, heard = state[19], state[20], state[21], state[23], state[25]
+    found_by, error = state[27], state[29]
+    nbr, parts, path, pan_t, tilt_t, zoom_t, rec_t, fixed = tables[0:8]
+    ev_ptr, ev_c = tables[14], tables[15]
+    executed_out = acc[2]
     looks = parts.shape[0]
-    budget, tol = params[0], params[1]
+    budget, tol, channel = params[0], params[1], params[4] != 0.0
     m = clocks.shape[1]
     for k in range(actions.size):
         a = due[k]
         move, look = actions[k] // looks, actions[k] % looks
         cv, cp, ct, cz = cam[k, a, 0], cam[k, a, 1], cam[k, a, 2], cam[k, a, 3]
-        vp = nb[cv, move]
+        vp = nbr[cv, move]
         if vp < 0:
             vp = cv
         pan, tilt, zoom, rec = parts[look, 0], parts[look, 1], parts[look, 2], parts[look, 3]
@@ -256,40 +374,51 @@ def step(draw, states, actions, state, tables, params, acc, outputs, clean):  # 
             cam[k, a, 0], cam[k, a, 1], cam[k, a, 2], cam[k, a, 3] = vp, pan, tilt, zoom
             clocks[k, a] = end
             r = vp * looks + look
-            for i in range(m):  # the teammates' examined maps change at EV(f)
-                if i != a and npend[k, i] != -1:
-                    if npend[k, i] < pend.shape[2]:
-                        pend[k, i, npend[k, i]] = r
-                        npend[k, i] += 1
-                    else:
-                        npend[k, i] = -1
-            row, tot_e = counts[k, a], total[k]
-            for q in range(ev_ptr[r], ev_ptr[r + 1]):
-                row[ev_c[q]] += 1
-                tot_e[ev_c[q]] += 1
-            fresh[k, vp, look] = 0
-            known[k, a] = vp
-            ev_t[k, a], ev_kind[k, a], ev_row[k, a] = end, 0, r
-        # EventSearch._next: completions until a decision is due or the search ends
+            op = seq[k]
+            seq[k] += 1
+            if op >= heard.shape[1]:
+                error[k] = 2
+            if not channel:  # the intention reaches every teammate now
+                for i in range(m):
+                    if i != a:
+                        pending(npend, pend, k, i, r)
+                row, tot_e = counts[k, a], total[k]
+                for q in range(ev_ptr[r], ev_ptr[r + 1]):
+                    row[ev_c[q]] += 1
+                    tot_e[ev_c[q]] += 1
+                fresh[k, 0, vp, look] = 0
+                known[k, 0, a] = vp
+            elif error[k] == 0:
+                fresh[k, a, vp, look] = 0
+                send(k, a, op, r, start, draw, chan, state, tables, params)
+            if not push(k, state, end, COMPLETE, a, op, r, 0, start):
+                error[k] = 3
+        # EventSearch._next: completions and deliveries until a decision is due or the end
         due[k] = -1
         while found_by[k] < 0 and error[k] == 0:
-            j = -1
-            for i in range(m):  # the earliest (time, kind, agent)
-                if ev_kind[k, i] >= 0 and (
-                    j < 0
-                    or ev_t[k, i] < ev_t[k, j]
-                    or (ev_t[k, i] == ev_t[k, j] and ev_kind[k, i] < ev_kind[k, j])
-                ):
-                    j = i
-            if j < 0:
+            e = earliest(k, state)
+            if e < 0:
                 break
-            now[k] = ev_t[k, j]
-            if ev_kind[k, j] == 2:
-                ev_kind[k, j] = -1
-                due[k] = j
+            t, kind, agent, s = ev_t[k, e], ev_key[k, e, 0], ev_key[k, e, 1], ev_key[k, e, 2]
+            r, recv, sent = ev_row[k, e], ev_recv[k, e], ev_sent[k, e]
+            last_e = ev_n[k] - 1  # removed: the last pending event takes its place
+            ev_t[k, e] = ev_t[k, last_e]
+            for x in range(3):
+                ev_key[k, e, x] = ev_key[k, last_e, x]
+            ev_row[k, e], ev_recv[k, e], ev_sent[k, e] = (
+                ev_row[k, last_e],
+                ev_recv[k, last_e],
+                ev_sent[k, last_e],
+            )
+            ev_n[k] = last_e
+            now[k] = t
+            if kind == COMPLETE:
+                complete(k, agent, s, r, t, draw, states, chan, state, tables, params, acc)
+            elif kind == DELIVER:
+                deliver(k, agent, s, recv, r, sent, state, tables)
+            else:
+                due[k] = agent
                 break
-            ev_kind[k, j] = -1
-            complete(k, j, draw, states, state, tables, params, acc)
         if due[k] >= 0:
             observe_one(k, state, tables, params, outputs, clean)
             clean[k] = True

@@ -10,13 +10,18 @@ the same generator, bit for bit (tests/test_vector.py checks it through the vect
 - the same additions in the same order (the cost sum, the Bayes updates' running sums,
   NumPy's pairwise sum where a belief is rescaled);
 - the same draws: the hit test reads the copy's own NumPy generator through its C
-  interface, so the generator advances exactly as ``rng.random()`` advances it.
+  interface, so the generator advances exactly as ``rng.random()`` advances it (and the
+  channel's losses read the copy's spawned channel generator, as EventSearch's do);
+- the same order of events: the least (time, kind, agent, sequence number) first, as
+  ``heapq`` pops EventSearch's tuples.
 
 Episodes start in Python: :meth:`reset` draws copy k's episode with the EventSearch's own
 draws (:meth:`SearchBase.draw_episode`) and writes its start into row k. A detection
 leaves its last P(f) to the caller (:meth:`hit_terms`, NumPy's dot product, as EventSearch
-computes it). Only the perfect channel (instant, unlimited, lossless: every agent knows
-the same) and one fixed layout are covered; :func:`unsupported` says why a search is not.
+computes it). Every channel is covered: on the perfect one (instant, unlimited,
+lossless) every agent knows the same, so one knowledge row serves all, as in EventSearch;
+otherwise each receiver has its own, and delayed messages wait in the event queue. One
+fixed layout is covered; :func:`unsupported` says why a search is not.
 """
 
 from __future__ import annotations
@@ -28,29 +33,39 @@ from typing import Any
 import numpy as np
 
 from cosearch import _kernels
+from cosearch.belief import CertainDetection
 from cosearch.events import EventSearch
 from cosearch.knowledge import BUDGET_TOL
-from cosearch.scenario import CommunicationSpec
 
 __all__ = ["BatchedEventSearch", "unsupported"]
 
-# event slots: one pending event per agent at most (its completion or its next decision)
-_NONE, _COMPLETE, _DECIDE = -1, 0, 2
+_DECIDE = 2  # EventSearch's event kind of a decision
 _FULL = -1  # npend: every cell of the examined map may have changed (read them all)
 _PENDING = 256  # EV rows kept per agent before a full recompute, as ExaminationMaps does
 # the uniform draw of a NumPy bit generator's C interface, called with its state address
 _NEXT_DOUBLE = ctypes.CFUNCTYPE(ctypes.c_double, ctypes.c_uint64)
+_ERRORS = {
+    1: "action detects the target with certainty; a failure is impossible",
+    2: "more operations in an episode than the budget allows (a bound of the engine)",
+    3: "more events pending than the budget allows (a bound of the engine)",
+}
 
 
 def unsupported(search: EventSearch) -> str | None:
     """Why ``search`` cannot run batched (None: it can)."""
     if not _kernels.HAVE_NUMBA:
         return "numba is not installed (or COSEARCH_NUMPY_KERNELS is set)"
-    if not search._shared or search.communication != CommunicationSpec():
-        return "the channel is not the perfect one (delay, range or loss set)"
     if search.repeat_looks not in ("none", "independent"):
         return f"repeat_looks {search.repeat_looks!r}"
+    if _shortest_operation(search) <= 0.0:
+        return "an operation can take no time (the engine's queue needs a bound)"
     return None
+
+
+def _shortest_operation(search: EventSearch) -> float:
+    """A lower bound of t(f) over every agent and operation: picture, update and the
+    fastest recognizer (travel, slew and zoom changes can be 0)."""
+    return min(c._fixed + min(c._lists[3]) for c in search.model.costs)
 
 
 def _stack(rows: list[tuple[np.ndarray, ...]]) -> tuple[np.ndarray, ...]:
@@ -79,6 +94,8 @@ class BatchedEventSearch:
         if why is not None:
             raise ValueError(f"this search cannot run batched: {why}")
         model = search.model
+        comm = search.communication
+        self.channel = not search._shared  # per-receiver knowledge
         det = model.detection
         self.model, self.b = model, b
         m, n, n_vp, looks = model.m, model.n, len(model.region.viewpoints), det.n_looks
@@ -112,38 +129,69 @@ class BatchedEventSearch:
             encoding["pan_cs"].astype(np.float32),
             encoding["tilt"].astype(np.float32),
             encoding["zoom"].astype(np.float32),
+            model.region.viewpoint_xy().astype(np.float64),  # the channel's range test
         )
-        # budget K, its tolerance, 1.0 where repeats carry no information, n
+        reach2 = -1.0 if comm.range is None else comm.range**2
         self._params = np.array(
-            [search.budget, BUDGET_TOL, float(search.repeat_looks == "none"), float(n)]
+            [
+                search.budget,
+                BUDGET_TOL,
+                float(search.repeat_looks == "none"),
+                float(n),
+                float(self.channel),
+                comm.delay,
+                comm.loss,
+                reach2,
+            ]
         )
+        # bounds of an episode: operations (each takes at least t_min) and events pending
+        # (one per agent, and the messages of the last ``delay`` seconds' operations)
+        t_min = _shortest_operation(search)
+        ops = m * (int(search.budget / t_min) + 2)
+        in_flight = 2 * m * (int(comm.delay / t_min) + 2)
+        rows = m if self.channel else 1  # knowledge rows
         self.clocks = np.zeros((b, m))
         self.last = np.zeros((b, m))
         self.now = np.zeros(b)
         self.cam = np.zeros((b, m, 4), np.int64)  # viewpoint, pan, tilt, zoom
         self.live = np.zeros((b, m), np.bool_)
-        self.ev_t = np.zeros((b, m))
-        self.ev_kind = np.full((b, m), _NONE, np.int64)
-        self.ev_row = np.zeros((b, m), np.int64)  # viewpoint * looks + look of a completion
+        # the event queue: time, (kind, agent, sequence number or operation), the look row
+        # of the operation, a delivery's receivers (bits) and send time
+        capacity = m + in_flight + 4
+        self.ev_n = np.zeros(b, np.int64)
+        self.ev_t = np.zeros((b, capacity))
+        self.ev_key = np.zeros((b, capacity, 3), np.int64)
+        self.ev_row = np.zeros((b, capacity), np.int64)
+        self.ev_recv = np.zeros((b, capacity), np.int64)
+        self.ev_sent = np.zeros((b, capacity))
+        self.seq = np.zeros(b, np.int64)
         self.due = np.full(b, -1, np.int64)
         # rows 0 truth, 1 team (common prior), 2 + i agent i's belief: weights over the
         # support and c_out, their running totals and log scales (see Belief)
         self.w = np.zeros((b, m + 2, s + 1))
         self.tot = np.ones((b, m + 2))
         self.logs = np.zeros((b, m + 2))
+        # perfect channel: row j the cells a_j broadcast, total their sum (E_i = total - own);
+        # otherwise row i what agent i received (total stays 0)
         self.counts = np.zeros((b, m, n), np.int32)
         self.total = np.zeros((b, n), np.int32)
         self.frac = np.zeros((b, m, n), np.float32)  # each agent's E / (1 + E) as last read
         self.pend = np.zeros((b, m, _PENDING), np.int64)
         self.npend = np.full((b, m), _FULL, np.int64)
-        self.fresh = np.zeros((b, n_vp + 1, looks), np.int8)  # as EventSearch._fresh[0]
+        self.fresh = np.zeros((b, rows, n_vp + 1, looks), np.int8)  # as EventSearch._fresh
         self.executed = np.zeros((b, n_vp * looks), np.bool_)
-        self.known = np.zeros((b, m), np.int64)  # where every agent is known to be
+        self.known = np.zeros((b, rows, m), np.int64)  # where each row knows every agent is
+        self.since = np.full((b, m, m), -np.inf)  # send time of the position held
+        self.heard = np.zeros((b, 2 * ops + m), np.int64)  # operation -> receivers (bits)
         self.target = np.zeros(b, np.int64)
         self.found_by = np.full(b, -1, np.int64)
         self.found_time = np.full(b, -1.0)
+        self.error = np.zeros(b, np.int64)  # 0, or an _ERRORS key
+        self.hit_row = np.full(b, -1, np.int64)  # the detecting look's row, per copy
         self._states = np.zeros(b, np.uint64)  # each copy's bit generator state address
+        self._chan = np.zeros(b, np.uint64)  # and its channel generator's (lossy channels)
         self._rngs: list[Any] = [None] * b  # kept alive while their addresses are in use
+        self._chan_rngs: list[Any] = [None] * b
         self._draw: Any = None  # the next_double of the copies' bit generator type
         self._kernels = _compiled()
         self._search = search  # draws the episodes (its own state is not used)
@@ -171,24 +219,38 @@ class BatchedEventSearch:
         self.cam[k] = 0
         self.cam[k, :, 0] = ep.starts
         self.known[k] = ep.starts
+        self.since[k] = -np.inf
         self.live[k] = True
-        self.ev_t[k] = 0.0
-        self.ev_kind[k] = _DECIDE
-        self.ev_kind[k, 0] = _NONE  # popped: agent 0 decides first (ties go by index)
+        m = self.m  # every agent due at 0; agent 0's decision popped (ties go by index)
+        self.ev_n[k] = m - 1
+        self.ev_t[k, : m - 1] = 0.0
+        self.ev_key[k, : m - 1] = [(_DECIDE, i, i) for i in range(1, m)]
+        self.seq[k] = m
         self.due[k] = 0
         self.counts[k] = 0
         self.total[k] = 0
         self.npend[k] = _FULL
         self.fresh[k] = 1
-        self.fresh[k, -1] = 0
+        self.fresh[k, :, -1] = 0
         self.executed[k] = False
+        self.heard[k] = 0
         self.target[k] = ep.target
         self.found_by[k] = -1
         self.found_time[k] = -1.0
+        self.error[k] = 0
+        self.hit_row[k] = -1
         self.bind_rng(k, rng)
+        if self._params[6] > 0.0:  # losses draw from their own stream, as EventSearch's
+            self._chan_rngs[k] = chan = rng.spawn(1)[0]
+            self._chan[k] = self._address(chan, k)
 
     def bind_rng(self, k: int, rng: np.random.Generator) -> None:
         """Copy k's hit tests draw from ``rng`` (as ``rng.random()`` would)."""
+        self._rngs[k] = rng
+        self._states[k] = self._address(rng, k)
+
+    def _address(self, rng: np.random.Generator, k: int) -> int:
+        """The state address of ``rng``'s bit generator, whose draw the kernels call."""
         c = rng.bit_generator.ctypes
         address = ctypes.cast(c.next_double, ctypes.c_void_p).value or 0
         if self._draw is None:
@@ -198,8 +260,7 @@ class BatchedEventSearch:
                 f"every copy's generator must use one bit generator type; copy {k} has "
                 f"{type(rng.bit_generator).__name__}"
             )
-        self._rngs[k] = rng
-        self._states[k] = c.state_address
+        return int(c.state_address)
 
     def step(
         self, actions: np.ndarray, out: dict[str, np.ndarray], clean: np.ndarray
@@ -207,10 +268,11 @@ class BatchedEventSearch:
         """One decision (Discrete action move * looks + look) in every copy, the events up to
         its next decision, and the next decider's observation written into row k of
         ``out`` ("belief", "examined", "vector", "action_mask"; the belief row only on the
-        support where ``clean[k]``). Returns (gain, gain_p, executed, hit_row, error):
-        the sum of q (1 - t / K) and of the removed team mass over the completions, whether
-        the decision was executed, the look row of a detection (-1: none; its own terms
-        are :meth:`hit_terms`'s), and 1 where an update met a certain detection."""
+        support where ``clean[k]``). Returns (gain, gain_p, executed, hit): the sum of
+        q (1 - t / K) and of the removed team mass over the completions, whether the
+        decision was executed, and whether it detected the target (the detecting look's
+        own terms are :meth:`hit_terms`'s). Raises where a copy met an error (a certain
+        detection's update, a bound of the engine)."""
         b = self.b
         actions = np.asarray(actions)
         if actions.shape != (b,) or not np.issubdtype(actions.dtype, np.integer):
@@ -224,19 +286,28 @@ class BatchedEventSearch:
         gain, gain_p = np.zeros(b), np.zeros(b)
         executed = np.zeros(b, np.bool_)
         hit_row = np.full(b, -1, np.int64)
-        error = np.zeros(b, np.int64)
         self._kernels.step(
             self._draw,
             self._states,
+            self._chan,
             np.asarray(actions, np.int64),
             self._state(),
             self._tables,
             self._params,
-            (gain, gain_p, executed, hit_row, error),
+            (gain, gain_p, executed, hit_row),
             self._outputs(out),
             clean,
         )
-        return gain, gain_p, executed, hit_row, error
+        bad = np.flatnonzero(self.error)
+        if bad.size:
+            k = int(bad[0])
+            message = f"copy {k}: {_ERRORS[int(self.error[k])]}"
+            if self.error[k] == 1:
+                raise CertainDetection(message)
+            raise RuntimeError(message)
+        hit = hit_row >= 0
+        self.hit_row[hit] = hit_row[hit]
+        return gain, gain_p, executed, hit
 
     def observe(self, ks: np.ndarray, out: dict[str, np.ndarray], clean: np.ndarray) -> None:
         """Write the observation of copies ``ks``' agents due into ``out`` (as :meth:`step`)."""
@@ -252,7 +323,9 @@ class BatchedEventSearch:
     def hit_terms(self, k: int) -> tuple[float, float]:
         """(q, p_f) of copy k's detecting look, as EventSearch computes them: P(f) under the
         truth and under the common prior, each capped at 1 (NumPy's dot products)."""
-        r = int(self._hit_row(k))
+        r = int(self.hit_row[k])
+        if r < 0:
+            raise ValueError(f"copy {k} has not detected the target")
         det = self.model.detection
         idx, val, _ = det.table(r // self.n_looks).update_args(r % self.n_looks)
         q = min(1.0, float(self.w[k, 0][idx] @ val) / self.tot[k, 0])
@@ -263,37 +336,39 @@ class BatchedEventSearch:
         """Copy k's team mass left (the common prior's p0 prod (1 - b), as Belief.mass)."""
         return float(self.tot[k, 1] * math.exp(self.logs[k, 1]))
 
-    def _hit_row(self, k: int) -> int:
-        a = self.found_by[k]
-        if a < 0:
-            raise ValueError(f"copy {k} has not detected the target")
-        return int(self.ev_row[k, a])
-
     def _state(self) -> tuple[np.ndarray, ...]:
+        # the kernels read these by position (cosearch._batched_kernels)
         return (
-            self.clocks,
+            self.clocks,  # 0
             self.last,
             self.now,
             self.cam,
             self.live,
+            self.ev_n,  # 5
             self.ev_t,
-            self.ev_kind,
+            self.ev_key,
             self.ev_row,
+            self.ev_recv,
+            self.ev_sent,  # 10
+            self.seq,
             self.due,
             self.w,
             self.tot,
-            self.logs,
+            self.logs,  # 15
             self.counts,
             self.total,
             self.frac,
             self.pend,
-            self.npend,
+            self.npend,  # 20
             self.fresh,
             self.executed,
             self.known,
+            self.since,
+            self.heard,  # 25
             self.target,
             self.found_by,
             self.found_time,
+            self.error,
         )
 
     def _outputs(self, out: dict[str, np.ndarray]) -> tuple[np.ndarray, ...]:
