@@ -195,6 +195,17 @@ def main() -> None:
             best[f"c{b}"] = max(best[f"c{b}"], drive_vector(fast[b], args.decisions))
             best[b] = max(best[b], drive_vector(vecs[b], args.decisions))
         best["other"] = max(best["other"], drive_vector(other, args.decisions))
+    # the largest B on a lossy, delayed channel: each receiver's own knowledge
+    lossy = {"communication": {"loss": 0.5, "delay": 2.0}}
+    b = max(args.copies)
+    channel = {
+        e: ObjectSearchVectorEnv(b, args.scenario, engine=e, **lossy) for e in ("auto", "python")
+    }
+    for vec in channel.values():
+        drive_vector(vec, 2000)
+    on_channel = {
+        e: max(drive_vector(v, args.decisions) for _ in range(3)) for e, v in channel.items()
+    }
     # the env train.py steps: action features on, its 8 copies (TrainConfig.n_copies)
     featured = ObjectSearchVectorEnv(8, model, action_features=True)
     drive_vector(featured, 800)
@@ -219,7 +230,12 @@ def main() -> None:
         f"  vector env, B = {other.num_envs:3d}, {other.engine} engine, copy={not copy}: "
         f"{best['other']:9.0f} decisions/s ({best['other'] / best['single']:.2f}x the single env)"
     )
-    b = max(args.copies)
+    for e, vec in channel.items():
+        rate = on_channel[e]
+        print(
+            f"  vector env, B = {b:3d}, {vec.engine} engine, loss 0.5, delay 2 s: {rate:9.0f} "
+            f"decisions/s ({rate / best['single']:.2f}x the single env on the perfect channel)"
+        )
     if fast[b].engine == "compiled":
         split = compiled_split(fast[b], args.decisions)
         parts = ", ".join(f"{k} {v:.1f}" for k, v in split.items())

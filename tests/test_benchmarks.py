@@ -28,6 +28,8 @@ def test_bench_vector_runs_every_part_on_a_tiny_case():
         "B =   2, compiled engine:",
         "B =   2, python engine:",
         "compiled engine, copy=False",
+        "compiled engine, loss 0.5, delay 2 s",
+        "python engine, loss 0.5, delay 2 s",
         "compiled engine (us per decision, wrapped timers):",
         "compiled call",
         "python engine, where a decision's time goes",
