@@ -79,6 +79,11 @@ def test_action_time_hand_computed(box_dict):
     np.testing.assert_array_equal(
         cost.travel_times(a, np.array([b, -1, a])), [cost.travel_time(a, b), np.inf, 0.0]
     )
+    # the terms as tables, added in action_time's order, give its value bit for bit
+    path, pan_t, tilt_t, zoom_t, rec_t, fixed = cost.time_tables()
+    pan, tilt, zoom, rec = det.look_components(look)
+    total = path[a, b] + pan_t[0, pan] + tilt_t[0, tilt] + zoom_t[0, zoom] + rec_t[rec] + fixed
+    assert total == cost.action_time(state, b, look)
 
 
 def test_look_index_roundtrip(tiny):

@@ -65,7 +65,8 @@ def unsupported(search: EventSearch) -> str | None:
 def _shortest_operation(search: EventSearch) -> float:
     """A lower bound of t(f) over every agent and operation: picture, update and the
     fastest recognizer (travel, slew and zoom changes can be 0)."""
-    return min(c._fixed + min(c._lists[3]) for c in search.model.costs)
+    tables = [c.time_tables() for c in search.model.costs]
+    return min(fixed + float(rec.min()) for *_, rec, fixed in tables)
 
 
 def _stack(rows: list[tuple[np.ndarray, ...]]) -> tuple[np.ndarray, ...]:
@@ -107,13 +108,12 @@ class BatchedEventSearch:
         support = det.support_cells
         support = np.arange(n) if support is None else support
         self.s = s = support.size
-        lists = [c._lists for c in model.costs]  # (pan, tilt, zoom, recognizer) times
+        times = [c.time_tables() for c in model.costs]  # per agent: travel ... fixed
         self._tables = (
             np.asarray(model.region.neighbours, np.int64),
             np.array([det.look_components(f) for f in range(looks)], np.int64),
-            np.stack([np.array(c._path) for c in model.costs]),
-            *(np.stack([np.array(x[j]) for x in lists]) for j in range(4)),
-            np.array([c._fixed for c in model.costs]),
+            *(np.stack([t[j] for t in times]) for j in range(5)),  # travel, pan ... rec
+            np.array([t[5] for t in times]),  # picture + update
             upd[0],
             upd[1].astype(np.int64),
             upd[2],

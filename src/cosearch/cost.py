@@ -40,7 +40,8 @@ class CostModel:
         self._lists = tuple(
             x.tolist() for x in (self._pan_time, self._tilt_time, self._zoom_time, self._rec_time)
         )
-        self._path = (detection.region.path_length / speed).tolist()
+        self._path_time = detection.region.path_length / speed
+        self._path = self._path_time.tolist()
 
     def travel_time(self, start: int, end: int) -> float:
         """Seconds along the shortest free path between two viewpoints (inf: unreachable)."""
@@ -52,6 +53,21 @@ class CostModel:
         inf where an end is negative: an invalid move)."""
         row = self._path[start]
         return np.array([row[e] if e >= 0 else math.inf for e in ends.tolist()])
+
+    def time_tables(
+        self,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+        """The terms of :meth:`action_time` as arrays, in the order it adds them: travel
+        (from, to viewpoint), pan, tilt and zoom changes (from, to index), recognizer
+        time, then picture + update (read-only; for a compiled t(f))."""
+        return (
+            self._path_time,
+            self._pan_time,
+            self._tilt_time,
+            self._zoom_time,
+            self._rec_time,
+            self._fixed,
+        )
 
     def look_times(self, state: CameraState) -> np.ndarray:
         """Time of every look (flat look index) from ``state``, travel excluded (read-only:
