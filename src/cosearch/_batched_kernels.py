@@ -287,7 +287,8 @@ def complete(k, j, op, r, end, draw, states, chan, state, tables, params, acc): 
         state[29],
     )
     upd_ptr, upd_pos, upd_val, row_ptr, row_c, row_b = tables[8:14]
-    gain, gain_p, _, hit_row = acc
+    gain, gain_p, _ = acc
+    hit_row = state[30]
     budget = params[0]
     if not (params[2] > 0.0 and executed[k, r]):  # not a repeat (which carries nothing)
         executed[k, r] = True

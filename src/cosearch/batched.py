@@ -285,7 +285,6 @@ class BatchedEventSearch:
             raise ValueError(f"copy {int(over[0])}'s search is over: reset it first")
         gain, gain_p = np.zeros(b), np.zeros(b)
         executed = np.zeros(b, np.bool_)
-        hit_row = np.full(b, -1, np.int64)
         self._kernels.step(
             self._draw,
             self._states,
@@ -294,7 +293,7 @@ class BatchedEventSearch:
             self._state(),
             self._tables,
             self._params,
-            (gain, gain_p, executed, hit_row),
+            (gain, gain_p, executed),
             self._outputs(out),
             clean,
         )
@@ -305,9 +304,8 @@ class BatchedEventSearch:
             if self.error[k] == 1:
                 raise CertainDetection(message)
             raise RuntimeError(message)
-        hit = hit_row >= 0
-        self.hit_row[hit] = hit_row[hit]
-        return gain, gain_p, executed, hit
+        # a copy that detected the target earlier was reset before this step (checked above)
+        return gain, gain_p, executed, self.found_by >= 0
 
     def observe(self, ks: np.ndarray, out: dict[str, np.ndarray], clean: np.ndarray) -> None:
         """Write the observation of copies ``ks``' agents due into ``out`` (as :meth:`step`)."""
@@ -369,6 +367,7 @@ class BatchedEventSearch:
             self.found_by,
             self.found_time,
             self.error,
+            self.hit_row,  # 30
         )
 
     def _outputs(self, out: dict[str, np.ndarray]) -> tuple[np.ndarray, ...]:
