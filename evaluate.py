@@ -114,7 +114,7 @@ def build(args: argparse.Namespace, names: list[str], extra: dict | None = None)
     """(model, make_env, policy specs) of the command line, with the scenario override
     ``extra`` merged over ``--override``; every mistake is a one-line ValueError."""
     from cosearch import load_scenario
-    from cosearch.agents.heuristics import POLICIES
+    from cosearch.agents.heuristics import ENV_OPTIONS, POLICIES
     from cosearch.envs import env_module
     from cosearch.layouts import LayoutSet, search_models
     from cosearch.scenario import merge_mappings, parse_overrides
@@ -138,7 +138,7 @@ def build(args: argparse.Namespace, names: list[str], extra: dict | None = None)
         if n.startswith("ppo:"):
             specs[n] = ppo_spec(n[4:], make_env, common)
         else:
-            specs[n] = (POLICIES[n], common)
+            specs[n] = (POLICIES[n], ENV_OPTIONS.get(n, {}) | common)
     if isinstance(model, LayoutSet):  # every check passed: the tables now, in parallel
         print(
             f"look tables of {len(model)} layouts ready in {model.build_tables():.0f} s",

@@ -120,7 +120,7 @@ def fusion_main(argv: list[str]) -> int:
 
 def tune_main(argv: list[str]) -> int:
     p = argparse.ArgumentParser(description="tune a heuristic's parameters with optuna")
-    p.add_argument("--policy", required=True, choices=["greedy", "paper", "paper_norm"])
+    p.add_argument("--policy", required=True, choices=["greedy", "paper", "paper_norm", "linear"])
     p.add_argument("--scenario", default="office_procgen", help="its train layouts by default")
     p.add_argument("--trials", type=int, default=40, help="optuna trials (trial 0: defaults)")
     p.add_argument("--episodes", type=int, default=40, help="paired episodes per trial")

@@ -7,6 +7,7 @@ matrix (looks x cells) with the belief.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, TypeVar
@@ -21,8 +22,9 @@ from cosearch.scenario import read_yaml
 from cosearch.terms import update_distance_weights
 
 from .base import AgentView, ModelTools, Observation, Policy
+from .rules import FeatureRulePolicy, LinearParams, PlannerParams, RolloutPlanner
 
-P = TypeVar("P", "GreedyParams", "PaperParams")
+P = TypeVar("P")
 
 
 @dataclass(frozen=True)
@@ -465,7 +467,7 @@ class OraclePolicy(_ModelPolicy):
         return actions, state
 
 
-POLICIES = {
+POLICIES: dict[str, Callable[[Any], Policy]] = {
     "random": RandomPolicy,
     "sweep": SweepPolicy,
     "greedy": GreedyPolicy,
@@ -481,6 +483,21 @@ POLICIES = {
     ),
     "central": CentralPolicy,
     "oracle": OraclePolicy,
+    # the strongest simple rules from PPO's own inputs (agents/rules.py): argmax of the
+    # ``rate`` action feature, and a linear score over the feature rows tuned like the others
+    "rate": FeatureRulePolicy,
+    "linear_tuned": lambda env: FeatureRulePolicy(
+        env, params=load_params("linear_tuned", LinearParams)
+    ),
+    # rollout over the failure path with ``rate`` as the base (a centralised reference)
+    "planner": RolloutPlanner,
+    "planner_truth": lambda env: RolloutPlanner(env, PlannerParams(score="truth")),
+}
+
+# env options a policy needs (evaluate.py makes its env with them)
+ENV_OPTIONS: dict[str, dict[str, Any]] = {
+    "rate": FeatureRulePolicy.env_options,
+    "linear_tuned": FeatureRulePolicy.env_options,
 }
 
 

@@ -18,6 +18,7 @@ from cosearch.layouts import LayoutSet, search_models
 
 from .evaluation import evaluate
 from .heuristics import GreedyParams, GreedyPolicy, PaperParams, PaperPolicy
+from .rules import TUNED_FEATURES, FeatureRulePolicy, LinearParams
 
 __all__ = ["SPACES", "tune"]
 
@@ -38,10 +39,20 @@ SPACES: dict[str, dict[str, tuple[float, float, bool]]] = {
         "w3": (1e-4, 1.0, True),
         "move_fraction": (0.0, 1.0, False),
     },
+    # a weight per action feature beside rate's 1 (the features lie in [-1, 1]); trial 0, all
+    # zero, is the rate rule
+    "linear": {name: (-1.0, 1.0, False) for name in TUNED_FEATURES},
 }
+# the parameters' defaults (trial 0) and the env options each policy needs
+_DEFAULTS = {"greedy": GreedyParams, "paper": PaperParams, "paper_norm": PaperParams,
+             "linear": LinearParams}  # fmt: skip
+_ENV_OPTIONS = {"linear": FeatureRulePolicy.env_options}
 
 
 def _factory(policy: str, values: dict[str, float]):
+    if policy == "linear":
+        linear = LinearParams(**values)
+        return lambda env: FeatureRulePolicy(env, params=linear)
     if policy == "greedy":
         greedy = GreedyParams(**values)
         return lambda env: GreedyPolicy(env, params=greedy)
@@ -78,7 +89,10 @@ def tune(
 
     def mean_j(values: dict[str, float]) -> float:
         records, _ = evaluate(
-            lambda **kw: make(models, **kw), {policy: _factory(policy, values)}, episodes, seed
+            lambda **kw: make(models, **kw),
+            {policy: (_factory(policy, values), _ENV_OPTIONS.get(policy, {}))},
+            episodes,
+            seed,
         )
         return float(sum(r.j for r in records[policy]) / episodes)
 
@@ -96,7 +110,7 @@ def tune(
     study = optuna.create_study(
         direction="maximize", sampler=optuna.samplers.TPESampler(seed=study_seed)
     )
-    defaults = GreedyParams() if policy == "greedy" else PaperParams()
+    defaults = _DEFAULTS[policy]()
     default_values = {k: v for k, v in asdict(defaults).items() if k in SPACES[policy]}
     study.enqueue_trial(default_values)  # trial 0: the shipped defaults, as the reference
     study.optimize(objective, n_trials=trials)

@@ -24,3 +24,6 @@ paper_norm_tuned:
   w2: 0.1143
   w3: 0.4163
   move_fraction: 0.573
+# The linear feature rule (policy linear_tuned, agents/rules.py): a weight per action feature
+# on top of rate's 1; all zero is the rate rule.
+linear_tuned: {}

@@ -309,12 +309,10 @@ class ObjectSearchEnv(ParallelEnv):
         occupancy.flags.writeable = False  # static: every observation shares it
         vp_xy = (region.viewpoint_xy() / self._extent).astype(np.float32)
         moves_ok = (region.neighbours >= 0).astype(np.int8)  # (V, len(MOVES))
-        nb = region.neighbours
-        steps = [region.path_length[v, t] for v in range(len(nb)) for t in nb[v, 1:] if t >= 0]
         flat = np.repeat(moves_ok, det.n_looks, axis=1)  # (V, N), per viewpoint
         index = {(np.float32(x), np.float32(y)): k for k, (x, y) in enumerate(vp_xy)}
         return _RegionArrays(
-            occupancy, vp_xy, vp_xy.tolist(), moves_ok, flat, max(steps, default=1.0), index
+            occupancy, vp_xy, vp_xy.tolist(), moves_ok, flat, region.max_step, index
         )
 
     def _set_region(self, r: _RegionArrays) -> None:

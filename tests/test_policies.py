@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from cosearch.agents.evaluation import evaluate, paired_differences, summarize
-from cosearch.agents.heuristics import POLICIES, PaperPolicy, make_policy
+from cosearch.agents.heuristics import ENV_OPTIONS, POLICIES, PaperPolicy, make_policy
 from cosearch.envs import object_search_v0
 from cosearch.limits import (
     fixed_view_instance,
@@ -34,7 +34,13 @@ def play(env, policy, seed, target=None):
 def test_every_policy_plays_valid_episodes(name, encoding):
     """Every policy acts only within the masks: never an invalid move (the env would take
     one without complaint, staying put), always an action of the space, to the end."""
-    env = object_search_v0.parallel_env("tiny", action_encoding=encoding)
+    if name in ("rate", "linear_tuned", "planner", "planner_truth") and encoding != "discrete":
+        pytest.skip("the feature rules and the planner take Discrete actions (tested)")
+    if name.startswith("planner"):
+        pytest.skip("the planner runs on object_search_v1 (tests/test_headroom.py)")
+    env = object_search_v0.parallel_env(
+        "tiny", action_encoding=encoding, **ENV_OPTIONS.get(name, {})
+    )
     policy = make_policy(name, env)
     for seed in range(3):
         obs, infos = env.reset(seed=seed)

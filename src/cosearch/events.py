@@ -21,13 +21,15 @@ index), so a decision at t sees every message delivered at t.
 from __future__ import annotations
 
 import bisect
+import copy as _copy
+import dataclasses
 import heapq
 from typing import Any, NamedTuple
 
 import numpy as np
 
 from cosearch import _kernels
-from cosearch._checks import INTEGERS
+from cosearch._checks import INTEGERS, as_index
 from cosearch.belief import Belief
 from cosearch.camera import CameraState
 from cosearch.detection import LookTable
@@ -154,6 +156,53 @@ class EventSearch(SearchBase):
         self._channel_rng: np.random.Generator | None = None
         self._start_events()
         self._events.clear()
+
+    # -- copies ----------------------------------------------------------------------------
+
+    # Never written after construction (or only replaced whole at a reset): a copy shares
+    # them. Everything else is the search's state, copied. tests/test_planner.py checks that
+    # a copy shares no other mutable member with its original.
+    _SHARED = frozenset(
+        {
+            "model", "fusion_weights", "budget", "_neighbours", "_n_moves", "_n_looks",
+            "episode", "p0", "communication", "repeat_looks", "_shared", "_vp_xy", "_parts",
+            "_n", "_det", "_no_repeats", "_dests", "_dest_rows", "_valid", "_valid_looks",
+            "_m1", "_range2", "_others", "_others_array", "_truth0", "_fresh_rows",
+        }
+    )  # fmt: skip
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        del state["_fresh_rows"]  # views of _fresh: rebuilt from the copy's own array
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._fresh_rows = list(self._fresh)
+
+    def copy(self, target: int | None = None) -> EventSearch:
+        """An independent copy that continues exactly as this search does under the same
+        decisions and generator states (a planner's what-if). The model and its look tables
+        are shared, never written. ``target`` replaces the copy's hidden target (n: outside,
+        so no look of the copy detects and its generator is never drawn: a failure path)."""
+        memo: dict[int, Any] = {id(getattr(self, k)): getattr(self, k) for k in self._SHARED}
+        cells = self._det.support_cells
+        if cells is not None:
+            memo[id(cells)] = cells
+        for event in self._events:  # a pending operation's EV and table: the model's
+            if event[1] == _COMPLETE:
+                for shared in event[4][3:]:
+                    memo[id(shared)] = shared
+        other = _copy.copy(self)
+        for name, value in vars(self).items():
+            if name not in self._SHARED:
+                setattr(other, name, _copy.deepcopy(value, memo))
+        other._fresh_rows = list(other._fresh)
+        if target is not None:
+            other._target = as_index(target, self._n + 1, "target")
+            if other.episode is not None:
+                other.episode = dataclasses.replace(other.episode, target=other._target)
+        return other
 
     # -- episode ---------------------------------------------------------------------------
 

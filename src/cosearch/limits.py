@@ -24,7 +24,12 @@ __all__ = [
     "count_vectors",
     "fixed_view_instance",
     "greedy_index_allocation",
+    "j_cell_bounds",
+    "j_upper_bound",
+    "knapsack_j",
+    "look_durations",
     "optimal_allocation",
+    "optimal_team_j",
     "relaxation_bound",
 ]
 
@@ -193,3 +198,200 @@ def fixed_view_instance(
         Bs.append(np.array([det.dense(v, k) for k in range(det.n_looks)]))
         ts.append(np.asarray(times[0]))
     return Bs, ts
+
+
+# -- J (the v1 objective) ------------------------------------------------------------------
+
+
+def look_durations(model: SearchModel) -> np.ndarray:
+    """(n_looks,) the least time any agent's look f can take: its recognizer's time plus
+    picture and update, with no travel, slew or zoom change (every t(f) is at least this)."""
+    det = model.detection
+    rec = np.array([det.look_components(f)[3] for f in range(det.n_looks)])
+    least = []
+    for cost in model.costs:
+        *_, rec_time, fixed = cost.time_tables()
+        least.append(rec_time[rec] + fixed)
+    return np.min(least, axis=0)
+
+
+def j_cell_bounds(model: SearchModel, repeat_looks: str | None = None) -> np.ndarray:
+    """(n,) an upper bound on J*(c), the best J of any team plan with the target known to be
+    in cell c (0 off the support); see :func:`j_upper_bound`."""
+    det = model.detection
+    tau = np.tile(look_durations(model), len(model.region.viewpoints))  # row v * looks + f
+    B = det.b_support_stacked.tocsc()  # (V * looks, support): one column per cell
+    cols = np.repeat(np.arange(B.shape[1]), np.diff(B.indptr))
+    rule = repeat_looks or model.scenario.repeat_looks or "none"
+    bound = knapsack_j(
+        cols, B.data, tau[B.indices], B.shape[1], model.m, model.scenario.budget, rule
+    )
+    cells = det.support_cells
+    out = np.zeros(model.n)
+    out[np.arange(model.n) if cells is None else cells] = bound
+    return out
+
+
+def knapsack_j(
+    cols: np.ndarray,
+    b: np.ndarray,
+    tau: np.ndarray,
+    n_cells: int,
+    m: int,
+    budget: float,
+    repeat_looks: str = "none",
+) -> np.ndarray:
+    """(n_cells,) the J of the fractional relaxation of :func:`j_upper_bound` for each cell,
+    in closed form, from the looks (cell ``cols[k]``, detection ``b[k]``, least duration
+    ``tau[k]``; one entry per look and cell it senses)."""
+    if repeat_looks not in ("none", "independent"):
+        raise ValueError(f"repeat_looks must be 'none' or 'independent', got {repeat_looks!r}")
+    keep = b > 0
+    lam = -np.log1p(-np.minimum(b[keep], 1.0 - 1e-12))  # lambda_cf = -ln(1 - b(c, f))
+    cols, t = cols[keep], tau[keep]
+    ratio = lam / t
+    if repeat_looks == "independent":  # a look may repeat: the team at its best rate throughout
+        best = np.zeros(n_cells)
+        np.maximum.at(best, cols, ratio)
+        cols = np.unique(cols)
+        start, slope, length = np.zeros(cols.size), m * best[cols], np.full(cols.size, np.inf)
+        before, total = np.zeros(cols.size), None
+    else:
+        order = np.lexsort((-ratio, cols))  # per cell, its looks by lambda / tau, best first
+        cols, t, lam = cols[order], t[order], lam[order]
+        # by time t the team's looks fill at most m t seconds of look time: a cell's looks
+        # in time one after the other, look k on [start, start + tau / m) at slope m lam / tau
+        first = np.r_[0, np.flatnonzero(np.diff(cols)) + 1] if cols.size else cols[:0]
+        size = np.diff(np.r_[first, cols.size])
+
+        def within_cell(x: np.ndarray) -> np.ndarray:  # cumulative sum restarted per cell
+            c = np.cumsum(x)
+            return c - np.repeat(np.r_[0.0, c[first[1:] - 1]], size)
+
+        length = t / m
+        start = within_cell(length) - length
+        before = within_cell(lam) - lam  # Lambda at the segment's start
+        slope = m * lam / t
+        last = np.r_[first[1:] - 1, cols.size - 1] if cols.size else first
+        total = (cols[last], start[last] + length[last], before[last] + lam[last])
+    # no look ends before the quickest one can: Lambda(t) = 0 on [0, t_min)
+    t_min = min(float(tau.min()) if tau.size else budget, budget)
+    lo = np.minimum(np.maximum(start, t_min), budget)
+    hi = np.minimum(start + length, budget)
+    span = np.maximum(hi - lo, 0.0)
+    at_lo = before + slope * np.maximum(lo - start, 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        piece = np.exp(-at_lo) * np.where(slope > 0, -np.expm1(-slope * span) / slope, span)
+    survive = np.zeros(n_cells)  # int_0^K exp(-Lambda_c(t)) dt
+    np.add.at(survive, cols, np.where(span > 0, piece, 0.0))
+    if total is not None:  # after a cell's last look, Lambda stays at its sum
+        c, end, lam_all = total
+        np.add.at(survive, c, np.maximum(budget - np.maximum(end, t_min), 0.0) * np.exp(-lam_all))
+    seen = np.zeros(n_cells, bool)
+    seen[cols] = True
+    survive = np.where(seen, survive + t_min, budget)  # a cell no look senses: never found
+    return np.clip(1.0 - survive / budget, 0.0, 1.0)
+
+
+def j_upper_bound(model: SearchModel, repeat_looks: str | None = None) -> float:
+    """An upper bound on the J of every object_search_v1 policy on ``model`` (J = the
+    normalised area under the true-distribution P[F](t) within K, exact for deterministic
+    policies).
+
+    Knowing the target's cell c can only help, so E_c[J*(c)] under the true distribution
+    bounds J. For a known cell, J*(c) = 1 - (1/K) int_0^K exp(-Lambda_c(t)) dt with
+    Lambda_c(t) = sum lambda_cf over the looks completed by t, lambda_cf = -ln(1 - b(c, f)).
+    Relaxed: every look takes only its least duration tau_f (:func:`look_durations`: travel,
+    slews and zoom changes dropped), the m agents pool their time, so the looks done by t
+    have sum tau_f <= m t, and looks are divisible. Lambda_c(t) is then at most the
+    fractional knapsack of capacity m t over the looks sorted by lambda / tau (each distinct
+    look once under ``repeat_looks: none``; the best look repeated under ``independent``),
+    and 0 before the quickest look can end. The bound is that knapsack's J, in closed form
+    per cell, weighted by the truth (the outside cell scores 0).
+    """
+    return float(j_cell_bounds(model, repeat_looks) @ model.truth[:-1])
+
+
+def optimal_team_j(model: SearchModel, starts: Sequence[int] | np.ndarray) -> float:
+    """The exact optimum of J for a fixed-view instance (every agent at a viewpoint with no
+    moves, every look of one fixed time tau: ``tiny_dp``, ``tiny_dp_shared``), with the v1
+    repeat rule (a look already executed carries nothing).
+
+    With equal times the team works in rounds: at round r every agent ends one look at r tau,
+    and J = sum_r (1 - r tau / K) (P[F](S_r) - P[F](S_(r-1))) with S_r the distinct looks done
+    by round r. P[F] only grows with S, so a fresh look is never worse than a repeat and an
+    optimal plan adds distinct looks; this is a search over the sets S_r (memoised), split
+    into groups of agents whose looks share no cell (their J adds up).
+    """
+    import itertools
+
+    Bs, ts = fixed_view_instance(model, starts)
+    tau = float(np.concatenate(ts).max())
+    if np.ptp(np.concatenate(ts)) > 1e-6:
+        raise ValueError("optimal_team_j needs every look to take the same time")
+    budget = model.scenario.budget
+    rounds = 0
+    while fits_budget((rounds + 1) * tau, budget):
+        rounds += 1
+    weights = [1.0 - r * tau / budget for r in range(1, rounds + 1)]
+    # the distinct operations: agents at one viewpoint share its looks
+    ops: dict[tuple[int, int], int] = {}
+    rows: list[np.ndarray] = []
+    mine: list[list[int]] = []
+    for v, B in zip(starts, Bs, strict=True):
+        own = []
+        for k in range(len(B)):
+            if (int(v), k) not in ops:
+                ops[(int(v), k)] = len(rows)
+                rows.append(B[k])
+            own.append(ops[(int(v), k)])
+        mine.append(own)
+    log_miss = np.log1p(-np.minimum(np.array(rows), 1.0 - 1e-15))  # (ops, n)
+    p = model.truth[:-1]
+    # groups of agents coupled through shared cells
+    touches = [np.flatnonzero((log_miss[own] != 0).any(axis=0)) for own in mine]
+    group = list(range(len(mine)))
+    for i, j in itertools.combinations(range(len(mine)), 2):
+        if np.intersect1d(touches[i], touches[j]).size:
+            gi, gj = group[i], group[j]
+            group = [gi if g == gj else g for g in group]
+    total = 0.0
+    for g in sorted(set(group)):
+        agents = [i for i in range(len(mine)) if group[i] == g]
+        cells = np.unique(np.concatenate([touches[i] for i in agents]))
+        total += _group_optimum(log_miss[:, cells], p[cells], [mine[i] for i in agents], weights)
+    return total
+
+
+def _group_optimum(
+    log_miss: np.ndarray, p: np.ndarray, mine: list[list[int]], weights: list[float]
+) -> float:
+    """The best sum_r weights[r] (P[F](S_r) - P[F](S_(r-1))) of one group of agents
+    (``mine[i]``: agent i's looks), memoised over the sets of looks done."""
+    import itertools
+
+    detected: dict[frozenset[int], float] = {}
+
+    def p_f(s: frozenset[int]) -> float:
+        if s not in detected:
+            detected[s] = float(p @ -np.expm1(log_miss[sorted(s)].sum(axis=0))) if s else 0.0
+        return detected[s]
+
+    best: dict[tuple[int, frozenset[int]], float] = {}
+
+    def value(r: int, s: frozenset[int]) -> float:
+        if r == len(weights):
+            return 0.0
+        if (r, s) not in best:
+            # each agent a fresh look or nothing new (a repeat), the fresh ones distinct
+            options = [[o for o in own if o not in s] + [-1] for own in mine]
+            picks = set()
+            for c in itertools.product(*options):
+                fresh = [o for o in c if o >= 0]
+                if len(set(fresh)) == len(fresh):
+                    picks.add(s | frozenset(fresh))
+            before = p_f(s)
+            best[(r, s)] = max(weights[r] * (p_f(t) - before) + value(r + 1, t) for t in picks)
+        return best[(r, s)]
+
+    return value(0, frozenset())

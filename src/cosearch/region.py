@@ -87,6 +87,14 @@ class Region:
         return int(np.argmin(d))
 
     @functools.cached_property
+    def max_step(self) -> float:
+        """The longest lattice step in metres (1.0 on a lattice without moves): the scale of
+        the ``closer`` action feature."""
+        nb = self.neighbours
+        steps = [self.path_length[v, t] for v in range(len(nb)) for t in nb[v, 1:] if t >= 0]
+        return float(max(steps, default=1.0))
+
+    @functools.cached_property
     def lattice_routes(self) -> tuple[np.ndarray, np.ndarray]:
         """(next_move, distance), both (V, V): the move index of the first lattice step from
         v towards g along shortest free paths (0 where g is v or unreachable), and the

@@ -1,0 +1,239 @@
+"""The strongest simple rules built from PPO's own inputs, and a rollout planner over the
+failure path that uses them as its base policy.
+
+A *feature rule* scores every action by a linear function of its ``action_features`` row
+(:data:`cosearch.envs.features.ACTION_FEATURES`, the rows PPO reads) and takes the best
+allowed action that fits the budget: ``rate`` is the one-hot weight on the ``rate`` feature,
+P(f) on the cells no teammate examined / t(f), with no parameters; ``linear_tuned`` has its
+weights tuned on the train layouts (configs/heuristics.yaml).
+
+The planner is Bertsekas' rollout on the deterministic failure path (DESIGN.md section 9):
+before the detection every look fails, so the plan that follows from an action is known
+exactly and is scored exactly, with no sampling of the target.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from cosearch.config import between, check_fields
+from cosearch.envs.features import ACTION_FEATURES, action_feature_rows
+from cosearch.events import EventSearch
+
+from .base import Policy
+
+__all__ = [
+    "FeatureRulePolicy",
+    "LinearParams",
+    "RolloutPlanner",
+    "rule_action",
+    "rule_weights",
+]
+
+FITS = ACTION_FEATURES.index("fits")
+RATE = ACTION_FEATURES.index("rate")
+# the features a linear rule weighs: ``fits`` is the same (1) on every action it may take,
+# and the weight of ``rate`` is fixed at 1 (the score's scale is free)
+TUNED_FEATURES = tuple(f for f in ACTION_FEATURES if f not in ("fits", "rate"))
+
+
+@dataclass(frozen=True)
+class LinearParams:
+    """Weights of the linear feature rule, per feature of :data:`TUNED_FEATURES` (the
+    ``rate`` feature weighs 1); all zero is the ``rate`` rule."""
+
+    p_own: float = field(default=0.0, metadata=between(-10.0, 10.0))
+    p_new: float = field(default=0.0, metadata=between(-10.0, 10.0))
+    log_p_new: float = field(default=0.0, metadata=between(-10.0, 10.0))
+    time: float = field(default=0.0, metadata=between(-10.0, 10.0))
+    sensible: float = field(default=0.0, metadata=between(-10.0, 10.0))
+    closer: float = field(default=0.0, metadata=between(-10.0, 10.0))
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+
+
+def rule_weights(params: LinearParams | None = None) -> np.ndarray:
+    """(len(ACTION_FEATURES),) weights of a linear rule: 1 on ``rate``, ``params`` on the
+    others (None: the ``rate`` rule)."""
+    w = np.zeros(len(ACTION_FEATURES))
+    w[RATE] = 1.0
+    if params is not None:
+        for name in TUNED_FEATURES:
+            w[ACTION_FEATURES.index(name)] = getattr(params, name)
+    return w
+
+
+def _allowed_fitting(rows: np.ndarray, allowed: np.ndarray) -> np.ndarray:
+    return (rows[:, FITS] > 0) & (allowed > 0)
+
+
+def rule_action(rows: np.ndarray, allowed: np.ndarray, weights: np.ndarray) -> int:
+    """The flat action index of the best ``rows @ weights`` among the allowed actions that fit
+    the budget (the first on ties); where none fits, the first allowed action (the env then
+    ends the agent: nothing it could do fits)."""
+    ok = _allowed_fitting(rows, allowed)
+    if not ok.any():
+        first = np.flatnonzero(allowed)
+        return int(first[0]) if first.size else 0
+    return int(np.argmax(np.where(ok, rows @ weights, -np.inf)))
+
+
+def _ranked(rows: np.ndarray, allowed: np.ndarray, weights: np.ndarray, k: int) -> list[int]:
+    """The ``k`` best actions by the rule, best first (the rule's own action first)."""
+    ok = _allowed_fitting(rows, allowed)
+    if not ok.any():
+        return [rule_action(rows, allowed, weights)]
+    score = np.where(ok, rows @ weights, -np.inf)
+    k = min(k, int(ok.sum()))
+    top = np.argpartition(-score, k - 1)[:k] if k < score.size else np.arange(score.size)
+    # stable: equal scores keep index order, so the first is rule_action's choice
+    return [int(a) for a in top[np.lexsort((top, -score[top]))]]
+
+
+def _discrete(env) -> None:
+    if getattr(env, "action_encoding", "discrete") != "discrete":
+        raise ValueError(
+            f"feature rules and the planner take Discrete actions; got "
+            f"action_encoding={env.action_encoding!r}"
+        )
+
+
+class FeatureRulePolicy(Policy):
+    """A linear rule over each action's ``action_features`` row (see the module docstring);
+    reads only the agent's own observation: ``action_features`` and ``action_mask``."""
+
+    name = "rate"
+    # what the env must give (evaluate.py creates the env with these)
+    env_options: dict[str, Any] = {"action_features": True}
+
+    def __init__(self, env, params: LinearParams | None = None) -> None:
+        super().__init__(env)
+        _discrete(env)
+        self.weights = rule_weights(params)
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        actions = {}
+        for agent, obs in observation.items():
+            if "action_features" not in obs:
+                raise ValueError(
+                    f"{self.name} reads observation['action_features']: make the env with "
+                    "action_features=True"
+                )
+            actions[agent] = rule_action(obs["action_features"], obs["action_mask"], self.weights)
+        return actions, state
+
+
+@dataclass(frozen=True)
+class PlannerParams:
+    """width: candidate actions tried per decision (the base rule's best ``width``; 1 is the
+    base rule itself). score: what a plan is scored on, ``"team"`` (the area under P[F](t)
+    on the team's fused prior and every executed look: the pooled knowledge) or ``"truth"``
+    (under the scenario's true distribution: an oracle of the distribution, not of the
+    target)."""
+
+    width: int = field(default=4, metadata=between(lo=1, hi=10_000))
+    score: str = "team"
+
+    def __post_init__(self) -> None:
+        if isinstance(self.width, bool) or not isinstance(self.width, int):
+            raise ValueError(f"width must be an integer >= 1, got {self.width!r}")
+        check_fields(self)
+        if self.score not in ("team", "truth"):
+            raise ValueError(f"score must be 'team' or 'truth', got {self.score!r}")
+
+
+class RolloutPlanner(Policy):
+    """Rollout over the failure path, a centralised reference (reads ``env.search``).
+
+    At each decision the due agent's ``width`` best actions by the base rule (``rate``, or a
+    linear rule) are each tried on a copy of the search with the target placed outside; the
+    copy then runs to the budget with the base rule deciding for every agent, and its plan
+    is scored exactly (:class:`PlannerParams`). The best candidate is taken, the base rule's
+    own action on ties, so on its own score the planner is never worse than the base rule
+    (rollout's cost improvement on a deterministic problem). Every agent plans this way, so
+    on the perfect channel, where every agent can rebuild the team's pooled knowledge from
+    the broadcasts, it is also what decentralised agents running the same planner would do.
+
+    ``expansions`` counts the simulated decisions, ``planning_seconds`` the time spent (its
+    compute, for J-against-compute tables).
+    """
+
+    name = "planner"
+
+    def __init__(
+        self,
+        env,
+        params: PlannerParams | None = None,
+        base: LinearParams | None = None,
+    ) -> None:
+        super().__init__(env)
+        _discrete(env)
+        self.params = params or PlannerParams()
+        self.weights = rule_weights(base)
+        self.expansions = 0
+        self.decisions = 0
+        self.planning_seconds = 0.0
+        # the copies never draw it (their target is outside), but decide() takes one
+        self._rng = np.random.default_rng(0)
+
+    def _rows(self, search: EventSearch, agent: int) -> tuple[np.ndarray, np.ndarray]:
+        model = search.model
+        dests = model.region.neighbours[search.states[agent].viewpoint]
+        rows = action_feature_rows(search.action_values(agent), dests, model.region.max_step)
+        return rows, search.allowed_actions(agent).ravel()
+
+    def _score(self, search: EventSearch) -> float:
+        if self.params.score == "team":
+            return float(search.area)
+        return float(search.true_detection()[1])
+
+    def _finish(self, search: EventSearch) -> float:
+        """Run ``search`` (target outside) to its end with the base rule; its plan's score."""
+        n_looks = search.model.detection.n_looks
+        while search.due is not None:
+            rows, allowed = self._rows(search, search.due)
+            move, look = divmod(rule_action(rows, allowed, self.weights), n_looks)
+            search.decide(move, look, self._rng)
+            self.expansions += 1
+        return self._score(search)
+
+    def plan(self, search: EventSearch) -> int:
+        """The flat action of the due agent of ``search``."""
+        agent = search.due
+        if agent is None:
+            raise ValueError("the search is over: no agent is due")
+        rows, allowed = self._rows(search, agent)
+        candidates = _ranked(rows, allowed, self.weights, self.params.width)
+        if len(candidates) == 1:
+            return candidates[0]
+        n_looks = search.model.detection.n_looks
+        best, best_score = candidates[0], -np.inf
+        for a in candidates:
+            trial = search.copy(target=search.model.n)
+            move, look = divmod(a, n_looks)
+            trial.decide(move, look, self._rng)
+            self.expansions += 1
+            score = self._finish(trial)
+            if score > best_score:  # strict: ties keep the earlier (the base rule's first)
+                best, best_score = a, score
+        return best
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=True):
+        search = getattr(self.env, "search", None)
+        if not isinstance(search, EventSearch):
+            raise ValueError("the planner runs on object_search_v1 (an EventSearch)")
+        started = time.perf_counter()
+        actions = {}
+        for agent in observation:
+            i = self.env.possible_agents.index(agent)
+            if i != search.due:
+                raise ValueError(f"{agent} is not the agent due to decide ({search.due})")
+            actions[agent] = self.plan(search)
+            self.decisions += 1
+        self.planning_seconds += time.perf_counter() - started
+        return actions, state

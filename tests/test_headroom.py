@@ -1,0 +1,300 @@
+"""The headroom tools: the simple feature rules, search copies, the rollout planner, the upper
+bound on J and the exact optimum of the fixed-view instances."""
+
+from __future__ import annotations
+
+import copy
+import pickle
+
+import numpy as np
+import pytest
+
+from cosearch import load_scenario
+from cosearch.agents.evaluation import failure_path_j, play_episode
+from cosearch.agents.heuristics import ENV_OPTIONS, POLICIES, make_policy
+from cosearch.agents.rules import (
+    FITS,
+    RATE,
+    FeatureRulePolicy,
+    LinearParams,
+    PlannerParams,
+    RolloutPlanner,
+    rule_action,
+    rule_weights,
+)
+from cosearch.envs import object_search_v1
+from cosearch.envs.features import N_ACTION_FEATURES
+from cosearch.events import EventSearch
+from cosearch.layouts import search_models
+from cosearch.limits import j_upper_bound, knapsack_j, optimal_team_j
+
+
+@pytest.fixture(scope="module")
+def office():
+    return search_models(load_scenario("office"))
+
+
+def _env(model, policy: str, **kw):
+    return object_search_v1.parallel_env(model, **ENV_OPTIONS.get(policy, {}), **kw)
+
+
+# -- feature rules ---------------------------------------------------------------------------
+
+
+def test_rule_action_takes_the_best_allowed_fitting_action():
+    rows = np.zeros((4, N_ACTION_FEATURES), np.float32)
+    rows[:, FITS] = [1, 1, 0, 1]
+    rows[:, RATE] = [0.2, 0.9, 1.0, 0.9]
+    w = rule_weights()
+    assert rule_action(rows, np.array([1, 1, 1, 1]), w) == 1  # 2 does not fit; tie -> first
+    assert rule_action(rows, np.array([1, 0, 1, 1]), w) == 3  # 1 masked out
+    rows[:, FITS] = 0
+    assert rule_action(rows, np.array([0, 0, 1, 1]), w) == 2  # nothing fits: first allowed
+
+
+def test_rate_is_the_argmax_of_the_rate_feature(office):
+    """The rate rule's action is, at every decision, the allowed action of largest rate."""
+    env = _env(office, "rate")
+    policy = make_policy("rate", env)
+    obs, _ = env.reset(seed=5)
+    checked = 0
+    while env.agents and checked < 60:
+        live = {a: obs[a] for a in env.deciding}
+        actions, _ = policy.predict(live)
+        for a, act in actions.items():
+            rows, mask = obs[a]["action_features"], obs[a]["action_mask"]
+            ok = (mask > 0) & (rows[:, FITS] > 0)
+            assert ok[act] and rows[act, RATE] == rows[ok, RATE].max()
+            checked += 1
+        obs, *_ = env.step(actions)
+    assert checked >= 20
+
+
+def test_linear_rule_with_zero_weights_is_rate(office):
+    env = _env(office, "rate")
+    a = failure_path_j(env, FeatureRulePolicy(env), 3)
+    b = failure_path_j(env, FeatureRulePolicy(env, LinearParams()), 3)
+    c = failure_path_j(env, FeatureRulePolicy(env, LinearParams(time=0.9, closer=0.5)), 3)
+    assert a == b and a != c
+
+
+def test_rules_name_what_they_need(office):
+    with pytest.raises(ValueError, match="action_features=True"):
+        env = object_search_v1.parallel_env(office)
+        obs, _ = env.reset(seed=0)
+        make_policy("rate", env).predict({a: obs[a] for a in env.deciding})
+    with pytest.raises(ValueError, match="Discrete actions"):
+        FeatureRulePolicy(_env(office, "rate", action_encoding="multidiscrete"))
+    with pytest.raises(ValueError, match="width must be an integer"):
+        PlannerParams(width=2.5)
+    with pytest.raises(ValueError, match="score must be"):
+        PlannerParams(score="oracle")
+    with pytest.raises(ValueError, match="p_own"):
+        LinearParams(p_own=99.0)
+
+
+def test_rate_beats_the_paper_greedy_on_office(office):
+    """The rate rule (P on unexamined cells / t) against greedy (max P on the own belief):
+    over 12 paired failure paths it scores at least 0.05 J more (measured: about +0.14)."""
+    js = {}
+    for name in ("rate", "greedy"):
+        env = _env(office, name)
+        policy = make_policy(name, env)
+        js[name] = np.array([failure_path_j(env, policy, 1000 + s) for s in range(12)])
+    assert (js["rate"] - js["greedy"]).mean() > 0.05
+
+
+# -- copies of the search ------------------------------------------------------------------
+
+
+def _random_run(search: EventSearch, rng, steps: int, choose) -> list:
+    out = []
+    for _ in range(steps):
+        if search.due is None:
+            break
+        move, look = choose(search)
+        o = search.decide(move, look, rng)
+        out.append((o.decision, o.completions, o.delta_p, o.expected, o.found_by))
+    return out
+
+
+@pytest.mark.parametrize(
+    "channel", [{}, {"communication": {"loss": 0.5, "delay": 2.0, "range": 4.0}}]
+)
+@pytest.mark.parametrize("how", ["copy", "deepcopy", "pickle"])
+def test_a_copied_search_continues_as_the_original(channel, how):
+    """A copy made mid-episode (EventSearch.copy, copy.deepcopy or a pickle round trip)
+    continues exactly as the original under the same decisions and generator states."""
+    model = search_models(load_scenario("office", **channel))
+    search = EventSearch(model)
+    rng = np.random.default_rng(3)
+    search.reset(rng)
+    pick = np.random.default_rng(9)
+    n_looks = model.detection.n_looks
+
+    def choose(s):
+        allowed = np.flatnonzero(s.allowed_actions(s.due).ravel())
+        return divmod(int(pick.choice(allowed)), n_looks)
+
+    _random_run(search, rng, 12, choose)
+    if how == "copy":
+        other = search.copy()
+    elif how == "deepcopy":
+        other = copy.deepcopy(search)
+    else:
+        other = pickle.loads(pickle.dumps(search))
+    rng_other = copy.deepcopy(rng)
+    state = pick.bit_generator.state
+    a = _random_run(search, rng, 200, choose)
+    pick.bit_generator.state = state
+    b = _random_run(other, rng_other, 200, choose)
+    assert len(a) >= 10 and repr(a) == repr(b)
+    assert search.area == other.area and search.curve == other.curve
+    for x, y in zip(search.beliefs, other.beliefs, strict=True):
+        assert np.array_equal(x.probabilities(), y.probabilities())
+
+
+def test_a_copy_shares_only_what_is_never_written(office):
+    """Every member of a copy that the search writes is its own object."""
+    search = EventSearch(office)
+    search.reset(np.random.default_rng(0))
+    for _ in range(10):
+        search.decide(0, 3, np.random.default_rng(1))
+    other = search.copy(target=office.n)
+    mutable = (np.ndarray, list, dict, set)
+    for name, value in vars(search).items():
+        if (
+            name in EventSearch._SHARED
+            or not isinstance(value, mutable)
+            and not hasattr(value, "__dict__")
+        ):
+            continue
+        assert getattr(other, name) is not value, name
+    assert other._fresh_rows[0].base is other._fresh
+
+
+def test_a_copy_with_the_target_outside_never_detects():
+    model = search_models(load_scenario("tiny"))
+    search = EventSearch(model)
+    search.reset(np.random.default_rng(0), target=0)
+    other = search.copy(target=model.n)
+    assert other.target == model.n and search.target == 0
+    while other.due is not None:
+        other.decide(0, 0, np.random.default_rng(0))
+    assert other.found_by is None
+
+
+# -- the planner ---------------------------------------------------------------------------
+
+
+def test_planner_never_scores_below_its_base_rule(office):
+    """Rollout's cost improvement: on the failure path, the plan's score on the team belief
+    (what the planner maximises) is at least the base rule's, episode by episode."""
+    for seed in (11, 12):
+        scores = {}
+        for name in ("rate", "planner"):
+            env = _env(office, name)
+            play_episode(env, make_policy(name, env), seed, {"target": office.n})
+            scores[name] = env.search.area
+        assert scores["planner"] >= scores["rate"] - 1e-12
+
+
+def test_planner_of_width_one_is_its_base_rule(office):
+    env = _env(office, "rate")
+    rate = failure_path_j(env, make_policy("rate", env), 21)
+    planner = RolloutPlanner(object_search_v1.parallel_env(office), PlannerParams(width=1))
+    assert failure_path_j(planner.env, planner, 21) == rate
+
+
+def test_planner_refuses_v0():
+    from cosearch.envs import object_search_v0
+
+    env = object_search_v0.parallel_env("tiny")
+    obs, _ = env.reset(seed=0)
+    with pytest.raises(ValueError, match="object_search_v1"):
+        make_policy("planner", env).predict(obs)
+
+
+# -- the upper bound and the exact optimum -------------------------------------------------
+
+
+def test_knapsack_j_by_hand():
+    """One look: J = b (K - tau) / K exactly. Two looks of one cell (b 0.5 in 1 s and 0.5
+    in 2 s, K = 10): the relaxation gives 1 - (1 + 0.5 (1 - e^-ln2) / (ln2 / 2) + 7 / 4) / 10,
+    above the best plan's 1 - (1 + 2 * 0.5 + 7 * 0.25) / 10 = 0.625."""
+    j = knapsack_j(np.array([0]), np.array([0.5]), np.array([1.0]), 1, 1, 10.0)
+    assert j[0] == pytest.approx(0.45)
+    j = knapsack_j(np.array([0, 0]), np.array([0.5, 0.5]), np.array([1.0, 2.0]), 2, 1, 10.0)
+    survive = 1 + 0.5 * 0.5 / (np.log(2) / 2) + 7 * 0.25
+    assert j[0] == pytest.approx(1 - survive / 10) and j[0] >= 0.625
+    assert j[1] == 0.0  # no look senses cell 1
+    # two agents share the time: the same two looks as if each took half as long
+    j2 = knapsack_j(np.array([0, 0]), np.array([0.5, 0.5]), np.array([1.0, 2.0]), 1, 2, 10.0)
+    assert j2[0] > j[0]
+    ind = knapsack_j(np.array([0, 0]), np.array([0.5, 0.5]), np.array([1.0, 2.0]), 1, 1, 10.0,
+                     "independent")  # fmt: skip
+    assert ind[0] >= j[0]
+
+
+@pytest.mark.parametrize("name", ["tiny_dp", "tiny_dp_shared"])
+def test_bound_above_the_v1_optimum_above_every_policy(name):
+    """bound >= exact optimum of J (v1 repeat rule) >= every policy's J, per episode draw
+    (fixed starts: the optimum is the same for every seed)."""
+    model = search_models(load_scenario(name))
+    starts = model.sample_episode(np.random.default_rng(0)).starts
+    best = optimal_team_j(model, starts)
+    bound = j_upper_bound(model)
+    assert bound >= best
+    for policy in ("rate", "greedy", "planner", "random", "sweep"):
+        env = _env(model, policy)
+        p = make_policy(policy, env)
+        for seed in range(3):
+            assert failure_path_j(env, p, seed) <= best + 1e-6, (policy, seed)
+    # rate reaches the optimum on both (measured: within 1e-7)
+    env = _env(model, "rate")
+    assert failure_path_j(env, make_policy("rate", env), 0) == pytest.approx(best, abs=1e-6)
+
+
+def test_bound_above_every_policy_on_office(office):
+    bound = j_upper_bound(office)
+    assert j_upper_bound(office, "independent") >= bound
+    for policy in ("rate", "planner", "central", "greedy_tuned", "sweep"):
+        env = _env(office, policy)
+        p = make_policy(policy, env)
+        for seed in range(2):
+            assert failure_path_j(env, p, 300 + seed) < bound
+
+
+@pytest.mark.parametrize("name", sorted(set(POLICIES) - {"oracle"}))
+def test_every_policy_runs_on_v1_with_its_env_options(name):
+    model = search_models(load_scenario("tiny"))
+    env = _env(model, name)
+    j = failure_path_j(env, make_policy(name, env), 0)
+    assert 0.0 <= j <= j_upper_bound(model)
+
+
+@pytest.mark.parametrize("how", ["deepcopy", "pickle"])
+@pytest.mark.parametrize("name", ["tiny", "office"])
+def test_a_copied_v1_env_continues_as_the_original(name, how):
+    """An object_search_v1 env copied mid-episode (deepcopy, or a pickle as a spawn worker
+    gets it) gives the same rewards as the original under the same actions (a pickle
+    diverged within a few steps while the copy's mask rows were no views of its own)."""
+    env = object_search_v1.parallel_env(name)
+    obs, _ = env.reset(seed=1)
+    pick = np.random.default_rng(0)
+
+    def act(e, o, p):
+        return {a: int(p.choice(np.flatnonzero(o[a]["action_mask"]))) for a in e.deciding}
+
+    for _ in range(5):
+        obs, *_ = env.step(act(env, obs, pick))
+    other = copy.deepcopy(env) if how == "deepcopy" else pickle.loads(pickle.dumps(env))
+    picks = [copy.deepcopy(pick) for _ in range(2)]
+    runs = []
+    for e, p in zip((env, other), picks, strict=True):
+        o, rewards = copy.deepcopy(obs), []
+        while e.agents:
+            o, r, *_ = e.step(act(e, o, p))
+            rewards.append(r)
+        runs.append(rewards)
+    assert len(runs[0]) >= 5 and runs[0] == runs[1]
