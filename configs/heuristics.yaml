@@ -25,5 +25,13 @@ paper_norm_tuned:
   w3: 0.4163
   move_fraction: 0.573
 # The linear feature rule (policy linear_tuned, agents/rules.py): a weight per action feature
-# on top of rate's 1; all zero is the rate rule.
-linear_tuned: {}
+# on top of rate's 1 (all zero, trial 0, is the rate rule); tuned as above, 60 trials x 60
+# episodes (seeds 100000..100059, office_procgen's train layouts), 281 s:
+#   python train.py tune --policy linear --trials 60 --episodes 60   (J 0.6072 -> 0.6109)
+linear_tuned:
+  p_own: 0.3812
+  p_new: 0.1154
+  log_p_new: -0.9615
+  time: -0.5109
+  sensible: 0.2961
+  closer: 0.3587

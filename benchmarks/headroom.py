@@ -1,0 +1,105 @@
+"""Headroom on one scenario: the simple rules, the rollout planner at several widths (its
+compute), and the upper bound on J, on the same paired failure paths.
+
+Every policy here is deterministic, so each episode's exact J is its failure path's (the
+target placed outside, agents/evaluation.py): no real episode is played. Prints one table
+(mean exact J [95 % CI], the paired difference to ``rate``, the planner's milliseconds and
+simulated decisions per decision) and, with --out, writes it as JSON.
+
+    python benchmarks/headroom.py --scenario office --episodes 30 --seed 0
+    python benchmarks/headroom.py --scenario office_procgen \
+        --override "{layouts: {split: test}}" --episodes 30 --seed 0
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--scenario", default="office")
+    p.add_argument("--override", default=None, help="scenario keys as a YAML mapping")
+    p.add_argument("--episodes", type=int, default=30)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--rules", default="rate,greedy_rate,linear_tuned,greedy_tuned,paper_tuned")
+    p.add_argument("--widths", default="2,4,8", help="planner widths (team score)")
+    p.add_argument("--truth_widths", default="8", help="planner widths scored on the truth")
+    p.add_argument("--out", default=None, help="JSON of every episode's figures")
+    args = p.parse_args(argv)
+
+    from cosearch import load_scenario
+    from cosearch.agents.evaluation import failure_path_j, mean_ci
+    from cosearch.agents.heuristics import ENV_OPTIONS, make_policy
+    from cosearch.agents.rules import PlannerParams, RolloutPlanner
+    from cosearch.envs import object_search_v1
+    from cosearch.layouts import search_models
+    from cosearch.limits import j_upper_bound
+    from cosearch.scenario import parse_overrides
+
+    model = search_models(load_scenario(args.scenario, **parse_overrides(args.override or "")))
+    seeds = range(args.seed, args.seed + args.episodes)
+    rules = [r for r in args.rules.split(",") if r]
+    planners = [(int(w), "team") for w in args.widths.split(",") if w]
+    planners += [(int(w), "truth") for w in args.truth_widths.split(",") if w]
+    j: dict[str, list[float]] = {}
+    cost: dict[str, tuple[float, float]] = {}
+    bounds: dict[int, float] = {}
+    bound = []
+    started = time.perf_counter()
+    for name in rules:
+        env = object_search_v1.parallel_env(model, **ENV_OPTIONS.get(name, {}))
+        policy = make_policy(name, env)
+        j[name] = [failure_path_j(env, policy, s) for s in seeds]
+        if name == rules[0]:  # the episode's layout is the env's model now
+            for s in seeds:
+                env.reset(seed=s)
+                key = id(env.model)
+                if key not in bounds:
+                    bounds[key] = j_upper_bound(env.model)
+                bound.append(bounds[key])
+        print(f"{name}: {time.perf_counter() - started:.0f} s", file=sys.stderr)
+    for width, score in planners:
+        env = object_search_v1.parallel_env(model)
+        planner = RolloutPlanner(env, PlannerParams(width=width, score=score))
+        name = f"planner_w{width}" + ("_truth" if score == "truth" else "")
+        j[name] = [failure_path_j(env, planner, s) for s in seeds]
+        cost[name] = (
+            1e3 * planner.planning_seconds / planner.decisions,
+            planner.expansions / planner.decisions,
+        )
+        print(f"{name}: {time.perf_counter() - started:.0f} s", file=sys.stderr)
+    j["bound"] = bound
+    base = np.array(j["rate"])
+    print(
+        f"\n{args.scenario} {args.override or ''}: exact J of {args.episodes} paired failure "
+        f"paths, seeds {seeds[0]}..{seeds[-1]}; mean [95 % CI]"
+    )
+    print(f"{'policy':<20} {'J':>24} {'- rate':>26} {'ms/decision':>12} {'sim/decision':>13}")
+    rows = {}
+    for name, values in j.items():
+        x = np.array(values)
+        m, lo, hi = mean_ci(x)
+        d, dlo, dhi = mean_ci(x - base)
+        ms, sims = cost.get(name, (float("nan"), float("nan")))
+        rows[name] = {"j": [m, lo, hi], "minus_rate": [d, dlo, dhi], "ms": ms, "sims": sims}
+        print(
+            f"{name:<20} {m:8.4f} [{lo:.4f}, {hi:.4f}] {d:+8.4f} [{dlo:+.4f}, {dhi:+.4f}]"
+            f" {ms:12.1f} {sims:13.0f}"
+        )
+    if args.out:
+        out = Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        meta = vars(args) | {"seconds": time.perf_counter() - started}
+        out.write_text(json.dumps({"meta": meta, "summary": rows, "episodes": j}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
