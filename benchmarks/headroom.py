@@ -51,19 +51,22 @@ def main(argv: list[str] | None = None) -> int:
     j: dict[str, list[float]] = {}
     cost: dict[str, tuple[float, float]] = {}
     bounds: dict[int, float] = {}
-    bound = []
+    bound: list[float] = []
+    bound_travel: list[float] = []
     started = time.perf_counter()
     for name in rules:
         env = object_search_v1.parallel_env(model, **ENV_OPTIONS.get(name, {}))
         policy = make_policy(name, env)
         j[name] = [failure_path_j(env, policy, s) for s in seeds]
         if name == rules[0]:  # the episode's layout is the env's model now
-            for s in seeds:
+            for s in seeds:  # the episode's layout and starts
                 env.reset(seed=s)
                 key = id(env.model)
                 if key not in bounds:
                     bounds[key] = j_upper_bound(env.model)
                 bound.append(bounds[key])
+                starts = env.search.episode.starts
+                bound_travel.append(j_upper_bound(env.model, starts=starts))
         print(f"{name}: {time.perf_counter() - started:.0f} s", file=sys.stderr)
     for width, score in planners:
         env = object_search_v1.parallel_env(model)
@@ -75,7 +78,8 @@ def main(argv: list[str] | None = None) -> int:
             planner.expansions / planner.decisions,
         )
         print(f"{name}: {time.perf_counter() - started:.0f} s", file=sys.stderr)
-    j["bound"] = bound
+    j["bound"] = bound  # any starts: travel dropped
+    j["bound_travel"] = bound_travel  # the episode's starts: the nearest agent's travel kept
     base = np.array(j["rate"])
     print(
         f"\n{args.scenario} {args.override or ''}: exact J of {args.episodes} paired failure "

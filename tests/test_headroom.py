@@ -245,6 +245,7 @@ def test_bound_above_the_v1_optimum_above_every_policy(name):
     best = optimal_team_j(model, starts)
     bound = j_upper_bound(model)
     assert bound >= best
+    assert j_upper_bound(model, starts=starts) >= best
     for policy in ("rate", "greedy", "planner", "random", "sweep"):
         env = _env(model, policy)
         p = make_policy(policy, env)
@@ -298,3 +299,21 @@ def test_a_copied_v1_env_continues_as_the_original(name, how):
             rewards.append(r)
         runs.append(rewards)
     assert len(runs[0]) >= 5 and runs[0] == runs[1]
+
+
+def test_bound_with_travel_holds_per_episode_and_is_tighter_far_away():
+    """The bound that keeps the nearest agent's travel stays above each episode's J, and on
+    far_room (the likely room far from the starts) it is well below the travel-free one."""
+    model = search_models(load_scenario("far_room"))
+    starts = model.sample_episode(np.random.default_rng(0)).starts
+    travel = j_upper_bound(model, starts=starts)
+    assert travel < j_upper_bound(model) - 0.1  # measured: 0.728 against 0.937
+    for policy in ("rate", "linear_tuned", "central"):
+        env = _env(model, policy)
+        assert failure_path_j(env, make_policy(policy, env), 0) < travel
+    with pytest.raises(ValueError, match="starts must be 4 viewpoints"):
+        j_upper_bound(model, starts=[0, 1])
+    with pytest.raises(ValueError, match="grid must be"):
+        j_upper_bound(model, starts=starts, grid=0)
+    with pytest.raises(ValueError, match="repeat_looks 'none'"):
+        j_upper_bound(model, "independent", starts=starts)

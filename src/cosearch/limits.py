@@ -293,7 +293,12 @@ def knapsack_j(
     return np.clip(1.0 - survive / budget, 0.0, 1.0)
 
 
-def j_upper_bound(model: SearchModel, repeat_looks: str | None = None) -> float:
+def j_upper_bound(
+    model: SearchModel,
+    repeat_looks: str | None = None,
+    starts: Sequence[int] | np.ndarray | None = None,
+    grid: int = 400,
+) -> float:
     """An upper bound on the J of every object_search_v1 policy on ``model`` (J = the
     normalised area under the true-distribution P[F](t) within K, exact for deterministic
     policies).
@@ -306,10 +311,61 @@ def j_upper_bound(model: SearchModel, repeat_looks: str | None = None) -> float:
     have sum tau_f <= m t, and looks are divisible. Lambda_c(t) is then at most the
     fractional knapsack of capacity m t over the looks sorted by lambda / tau (each distinct
     look once under ``repeat_looks: none``; the best look repeated under ``independent``),
-    and 0 before the quickest look can end. The bound is that knapsack's J, in closed form
-    per cell, weighted by the truth (the outside cell scores 0).
+    and 0 before the quickest look can end. Without ``starts`` the bound holds for every
+    episode, in closed form per cell (:func:`knapsack_j`).
+
+    With the episode's ``starts`` (viewpoints), travel is kept in part: a look at viewpoint
+    v cannot end before the nearest agent's travel time to v plus tau_f, so the knapsack at
+    time t takes only the looks available by t (``repeat_looks: none``). Lambda_c(t) only
+    grows, so the survival integral is bounded below on a grid of ``grid`` steps by each
+    step's right end: the bound stays valid, loose by O(1 / grid). The smaller of the two
+    bounds is returned.
     """
-    return float(j_cell_bounds(model, repeat_looks) @ model.truth[:-1])
+    if starts is None:
+        return float(j_cell_bounds(model, repeat_looks) @ model.truth[:-1])
+    rule = repeat_looks or model.scenario.repeat_looks or "none"
+    if rule != "none":
+        raise ValueError(f"a bound with starts needs repeat_looks 'none', got {rule!r}")
+    starts = np.asarray(starts, dtype=np.int64)
+    if starts.shape != (model.m,):
+        raise ValueError(f"starts must be {model.m} viewpoints, got {starts!r}")
+    if isinstance(grid, bool) or not isinstance(grid, int) or grid < 1:
+        raise ValueError(f"grid must be an integer >= 1, got {grid!r}")
+    det = model.detection
+    n_vp = len(model.region.viewpoints)
+    reach = np.min(
+        [cost.time_tables()[0][v] for cost, v in zip(model.costs, starts, strict=True)], axis=0
+    )  # (V,) the nearest agent's travel time to each viewpoint
+    tau = look_durations(model)
+    B = det.b_support_stacked.tocsc()
+    keep = B.data > 0
+    cols = np.repeat(np.arange(B.shape[1]), np.diff(B.indptr))[keep]
+    look = B.indices[keep]
+    lam = -np.log1p(-np.minimum(B.data[keep], 1.0 - 1e-12))
+    t = np.tile(tau, n_vp)[look]
+    ready = np.repeat(reach, det.n_looks)[look] + t  # the earliest end of each look
+    order = np.lexsort((-lam / t, cols))
+    cols, lam, t, ready = cols[order], lam[order], t[order], ready[order]
+    first = np.r_[0, np.flatnonzero(np.diff(cols)) + 1] if cols.size else cols[:0]
+    size = np.diff(np.r_[first, cols.size])
+    budget, m = model.scenario.budget, model.m
+    survive = np.zeros(B.shape[1])
+    edges = np.linspace(0.0, budget, grid + 1)
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        used = np.where(ready <= hi, t, 0.0)
+        filled = np.cumsum(used)
+        filled -= np.repeat(np.r_[0.0, filled[first[1:] - 1]], size)  # within each cell
+        room = np.clip(m * hi - (filled - used), 0.0, used)  # the part of each look taken
+        with np.errstate(invalid="ignore", divide="ignore"):
+            taken = np.where(used > 0, room / used, 0.0)
+        big_lambda = np.zeros(B.shape[1])
+        np.add.at(big_lambda, cols, lam * taken)
+        survive += (hi - lo) * np.exp(-big_lambda)
+    cells = det.support_cells
+    bound = np.zeros(model.n)
+    bound[np.arange(model.n) if cells is None else cells] = np.clip(1 - survive / budget, 0, 1)
+    # the grid's looseness can put it above the closed form where travel matters little
+    return min(float(bound @ model.truth[:-1]), j_upper_bound(model, rule))
 
 
 def optimal_team_j(model: SearchModel, starts: Sequence[int] | np.ndarray) -> float:
