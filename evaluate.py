@@ -5,6 +5,9 @@ Example:
         --episodes 200 --seed 0 --out results/office --baseline paper
     python evaluate.py sweep --param loss --values 0,0.25,0.5,0.75,1 \
         --policies greedy,paper,independent,central --episodes 100 --out results/sweep_loss
+    python evaluate.py suite --list
+    python evaluate.py suite --policies rate,linear_tuned,paper_tuned,planner --episodes 20 \
+        --out results/suite
 """
 
 from __future__ import annotations
@@ -178,6 +181,8 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv and argv[0] == "sweep":
         return sweep_main(argv[1:])
+    if argv and argv[0] == "suite":
+        return suite_main(argv[1:])
     args = parse_args(argv)
     from cosearch.agents.evaluation import (
         evaluate,
@@ -264,6 +269,97 @@ def sweep_main(argv: list[str]) -> int:
     plot_sweep(out / "sweep.png", args.param, rows, f"{args.scenario} ({args.env})")
     print(f"wrote {out}/sweep.csv and sweep.png ({args.episodes} paired episodes per point)")
     return 0
+
+
+def suite_args(argv: list[str]) -> argparse.Namespace:
+    p = argparse.ArgumentParser(
+        prog="evaluate.py suite",
+        description="every policy on every scenario of the out-of-distribution suite "
+        "(configs/suite.yaml), exact J on paired seeds, beside the upper bound",
+    )
+    p.add_argument("--list", action="store_true", help="list the suite's scenarios and exit")
+    p.add_argument("--policies", default="rate,linear_tuned,greedy_tuned,paper_tuned,central")
+    p.add_argument("--scenarios", default=None, help="comma-separated entries (default: all)")
+    p.add_argument("--episodes", type=int, default=20, help="paired episodes per scenario")
+    p.add_argument("--seed", type=int, default=0, help="episode i uses seed + i")
+    p.add_argument("--baseline", default="rate", help="the policy of the paired differences")
+    p.add_argument("--no-bound", dest="bound", action="store_false", help="skip the bound")
+    p.add_argument("--out", default=None, help="directory for suite.csv/json/png")
+    return p.parse_args(argv)
+
+
+def suite_main(argv: list[str]) -> int:
+    """The suite's table: J per scenario and policy, the best simple rule, the planner's
+    headroom over it and the bound's over the planner; then each policy's suite mean."""
+    args = suite_args(argv)
+    from cosearch.agents.suite import run_suite_table, write_suite
+    from cosearch.suite import load_suite
+
+    try:
+        entries = load_suite()
+        if args.list:
+            width = max(map(len, entries))
+            for name, e in entries.items():
+                print(f"{name:<{width}}  {e.scenario:<15} {e.about}")
+            return 0
+        wanted = [s.strip() for s in (args.scenarios or ",".join(entries)).split(",") if s.strip()]
+        unknown = [s for s in wanted if s not in entries]
+        if unknown or not wanted:
+            raise ValueError(f"unknown suite scenario {unknown[:1]}; known: {list(entries)}")
+        args.override, args.env, args.fusion = None, "v1", None
+        names = check_common(args)
+        if args.baseline not in names:
+            raise ValueError(f"--baseline {args.baseline!r} is not in --policies {names}")
+        runs_in = []
+        for s in wanted:  # every scenario and policy checked before any episode runs
+            args.scenario = entries[s].scenario
+            runs_in.append((s, build(args, names, entries[s].override)))
+    except (ValueError, OSError, yaml.YAMLError) as exc:
+        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
+    started = time.perf_counter()
+    runs, summary = run_suite_table(
+        runs_in, args.episodes, args.seed, args.baseline, args.bound,
+        progress=lambda d, t: progress_bar(d, t, started),
+    )  # fmt: skip
+    show(*suite_table(summary, names, args))
+    if args.out:
+        meta = vars(args) | {"scenarios": wanted, "seconds": time.perf_counter() - started}
+        write_suite(Path(args.out), runs, summary, meta)
+        print(f"\nwrote {args.out}/suite.csv, suite.json, suite.png")
+    return 0
+
+
+def suite_table(summary: dict, names: list[str], args: argparse.Namespace):
+    """(title, header, rows) of the suite's table."""
+    base = summary["baseline"]
+    extra = ["bound"] if args.bound else []
+    header = ["scenario", *names, *extra, "best rule", "planner − best"]
+    header += ["bound − planner"] if args.bound else []
+
+    def ci(v) -> str:
+        return f"{v[0]:+.3f} [{v[1]:+.3f}, {v[2]:+.3f}]" if v else "—"
+
+    rows = []
+    for scen, row in summary["scenarios"].items():
+        cells = [scen, *(f"{row['j'][k][0]:.3f}" for k in [*names, *extra])]
+        cells += [row.get("best_rule", "—"), ci(row.get("planner_minus_best_rule"))]
+        if args.bound:
+            cells.append(ci(row.get("bound_minus_planner")))
+        rows.append(cells)
+    suite = summary["suite"]
+    mean = ["suite mean", *(f"{suite[k]['j']:.3f}" for k in [*names, *extra]), ""]
+    head = suite.get("planner_minus_best_rule")
+    mean.append(f"{head['j']:+.3f}" if head else "—")
+    rows.append(mean + [""] * (len(header) - len(mean)))
+    last = [f"− {base} (suite)", *(ci(suite[n]["minus_baseline"]) for n in names)]
+    rows.append(last + [""] * (len(header) - len(last)))
+    title = (
+        f"suite: exact J, {args.episodes} paired episodes per scenario (seeds {args.seed}.."
+        f"{args.seed + args.episodes - 1}); bound: the episode's upper bound; headroom as "
+        f"paired mean [95 % CI]; last row: each policy's suite mean minus {base}'s"
+    )
+    return title, header, rows
 
 
 if __name__ == "__main__":

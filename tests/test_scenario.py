@@ -9,6 +9,7 @@ from cosearch import Scenario, ScenarioError, SearchModel, load_scenario, scenar
 def test_scenario_names_are_exactly_the_shipped_scenarios():
     # heuristics.yaml and the training configs live beside the scenarios, not among them
     shipped = [
+        "far_room",
         "office",
         "office_hetero",
         "office_mixed",

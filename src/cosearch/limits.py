@@ -297,7 +297,7 @@ def j_upper_bound(
     model: SearchModel,
     repeat_looks: str | None = None,
     starts: Sequence[int] | np.ndarray | None = None,
-    grid: int = 400,
+    grid: int = 200,
 ) -> float:
     """An upper bound on the J of every object_search_v1 policy on ``model`` (J = the
     normalised area under the true-distribution P[F](t) within K, exact for deterministic
@@ -358,8 +358,7 @@ def j_upper_bound(
         room = np.clip(m * hi - (filled - used), 0.0, used)  # the part of each look taken
         with np.errstate(invalid="ignore", divide="ignore"):
             taken = np.where(used > 0, room / used, 0.0)
-        big_lambda = np.zeros(B.shape[1])
-        np.add.at(big_lambda, cols, lam * taken)
+        big_lambda = np.bincount(cols, lam * taken, minlength=B.shape[1])
         survive += (hi - lo) * np.exp(-big_lambda)
     cells = det.support_cells
     bound = np.zeros(model.n)

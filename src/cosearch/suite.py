@@ -1,0 +1,64 @@
+"""The out-of-distribution suite: named scenarios (configs/suite.yaml), each a shipped
+scenario with overrides, loaded and validated like any scenario."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from cosearch.scenario import Scenario, ScenarioError, load_scenario, read_yaml
+
+__all__ = ["SuiteEntry", "load_suite", "suite_path"]
+
+
+@dataclass(frozen=True)
+class SuiteEntry:
+    """One scenario of the suite: ``scenario`` (a shipped name) with ``override`` merged in."""
+
+    name: str
+    scenario: str
+    override: dict[str, Any]
+    about: str
+
+    def load(self) -> Scenario:
+        """The validated scenario (an error names the entry)."""
+        try:
+            return load_scenario(self.scenario, **self.override)
+        except ScenarioError as exc:
+            raise ScenarioError(f"suite entry {self.name!r}: {exc}") from None
+
+
+def suite_path() -> Path:
+    """The shipped suite file."""
+    return Path(str(resources.files("cosearch.configs"))) / "suite.yaml"
+
+
+def load_suite(path: str | Path | None = None) -> dict[str, SuiteEntry]:
+    """The suite's entries by name, in file order; a malformed entry is a ScenarioError
+    naming it and the file (its scenario is checked on :meth:`SuiteEntry.load`)."""
+    path = Path(path) if path else suite_path()
+    data = read_yaml(path, "suite file")
+    if not isinstance(data, dict) or not data:
+        raise ScenarioError(f"suite file {path} must be a non-empty mapping of entries")
+    entries = {}
+    for name, raw in data.items():
+        if not isinstance(raw, dict) or set(raw) - {"scenario", "override", "about"}:
+            extra = (
+                sorted(set(raw) - {"scenario", "override", "about"})
+                if isinstance(raw, dict)
+                else raw
+            )
+            raise ScenarioError(
+                f"suite entry {name!r} in {path} must be a mapping of scenario, override, "
+                f"about; got {extra!r}"
+            )
+        scenario, override = raw.get("scenario"), raw.get("override") or {}
+        if not isinstance(scenario, str) or not isinstance(override, dict):
+            raise ScenarioError(
+                f"suite entry {name!r} in {path} needs a scenario name and an override "
+                f"mapping, got scenario={scenario!r}, override={override!r}"
+            )
+        entries[str(name)] = SuiteEntry(str(name), scenario, override, str(raw.get("about", "")))
+    return entries
