@@ -15,6 +15,7 @@ exactly and is scored exactly, with no sampling of the target.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -150,12 +151,13 @@ class PlannerParams:
 class RolloutPlanner(Policy):
     """Rollout over the failure path, a centralised reference (reads ``env.search``).
 
-    At each decision the due agent's ``width`` best actions by the base rule (``rate``, or a
-    linear rule) are each tried on a copy of the search with the target placed outside; the
-    copy then runs to the budget with the base rule deciding for every agent, and its plan
-    is scored exactly (:class:`PlannerParams`). The best candidate is taken, the base rule's
-    own action on ties, so on its own score the planner is never worse than the base rule
-    (rollout's cost improvement on a deterministic problem). Every agent plans this way, so
+    At each decision the due agent's ``width`` best actions by each base rule (``rate``, or
+    linear rules) are each tried on a copy of the search with the target placed outside; the
+    copy then runs to the budget with a base rule deciding for every agent, once per base,
+    and its plan is scored exactly (:class:`PlannerParams`), a candidate by its best base.
+    The best candidate is taken, the first base's own action on ties, so on its own score
+    the planner is never worse than any of its bases (rollout's cost improvement on a
+    deterministic problem, with several bases a superheuristic). Every agent plans this way, so
     on the perfect channel, where every agent can rebuild the team's pooled knowledge from
     the broadcasts, it is also what decentralised agents running the same planner would do.
 
@@ -169,12 +171,16 @@ class RolloutPlanner(Policy):
         self,
         env,
         params: PlannerParams | None = None,
-        base: LinearParams | None = None,
+        bases: Sequence[LinearParams | None] = (None,),
     ) -> None:
         super().__init__(env)
         _discrete(env)
+        if not bases:
+            raise ValueError("the planner needs at least one base rule")
         self.params = params or PlannerParams()
-        self.weights = rule_weights(base)
+        # the base rules (None: rate); the first ranks the candidates and breaks ties
+        self.bases = [rule_weights(b) for b in bases]
+        self.weights = self.bases[0]
         self.expansions = 0
         self.decisions = 0
         self.planning_seconds = 0.0
@@ -192,12 +198,12 @@ class RolloutPlanner(Policy):
             return float(search.area)
         return float(search.true_detection()[1])
 
-    def _finish(self, search: EventSearch) -> float:
-        """Run ``search`` (target outside) to its end with the base rule; its plan's score."""
+    def _finish(self, search: EventSearch, weights: np.ndarray) -> float:
+        """Run ``search`` (target outside) to its end with a base rule; its plan's score."""
         n_looks = search.model.detection.n_looks
         while search.due is not None:
             rows, allowed = self._rows(search, search.due)
-            move, look = divmod(rule_action(rows, allowed, self.weights), n_looks)
+            move, look = divmod(rule_action(rows, allowed, weights), n_looks)
             search.decide(move, look, self._rng)
             self.expansions += 1
         return self._score(search)
@@ -208,17 +214,24 @@ class RolloutPlanner(Policy):
         if agent is None:
             raise ValueError("the search is over: no agent is due")
         rows, allowed = self._rows(search, agent)
-        candidates = _ranked(rows, allowed, self.weights, self.params.width)
-        if len(candidates) == 1:
+        candidates: list[int] = []
+        for w in self.bases:  # each base's best actions, the first base's first
+            candidates += [a for a in _ranked(rows, allowed, w, self.params.width)
+                           if a not in candidates]  # fmt: skip
+        if len(candidates) == 1 and len(self.bases) == 1:
             return candidates[0]
         n_looks = search.model.detection.n_looks
         best, best_score = candidates[0], -np.inf
         for a in candidates:
-            trial = search.copy(target=search.model.n)
+            after = search.copy(target=search.model.n)
             move, look = divmod(a, n_looks)
-            trial.decide(move, look, self._rng)
+            after.decide(move, look, self._rng)
             self.expansions += 1
-            score = self._finish(trial)
+            # completed by every base: the best of them (a superheuristic)
+            score = max(
+                self._finish(after.copy() if k < len(self.bases) - 1 else after, w)
+                for k, w in enumerate(self.bases)
+            )
             if score > best_score:  # strict: ties keep the earlier (the base rule's first)
                 best, best_score = a, score
         return best

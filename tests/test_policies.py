@@ -34,7 +34,8 @@ def play(env, policy, seed, target=None):
 def test_every_policy_plays_valid_episodes(name, encoding):
     """Every policy acts only within the masks: never an invalid move (the env would take
     one without complaint, staying put), always an action of the space, to the end."""
-    if name in ("rate", "linear_tuned", "planner", "planner_truth") and encoding != "discrete":
+    rule = name in ("rate", "linear_tuned") or name.startswith("planner")
+    if rule and encoding != "discrete":
         pytest.skip("the feature rules and the planner take Discrete actions (tested)")
     if name.startswith("planner"):
         pytest.skip("the planner runs on object_search_v1 (tests/test_headroom.py)")

@@ -316,8 +316,10 @@ def j_upper_bound(
 
     With the episode's ``starts`` (viewpoints), travel is kept in part: a look at viewpoint
     v cannot end before the nearest agent's travel time to v plus tau_f, so the knapsack at
-    time t takes only the looks available by t (``repeat_looks: none``). Lambda_c(t) only
-    grows, so the survival integral is bounded below on a grid of ``grid`` steps by each
+    time t takes only the looks available by t (``repeat_looks: none``), and its capacity
+    for cell c is sum_a max(0, t - arrive_a(c)), arrive_a(c) agent a's travel time to the
+    nearest viewpoint with a look that senses c (before it, a spends no time on such looks).
+    Lambda_c(t) only grows, so the survival integral is bounded below on a grid of ``grid`` steps by each
     step's right end: the bound stays valid, loose by O(1 / grid). The smaller of the two
     bounds is returned.
     """
@@ -333,9 +335,10 @@ def j_upper_bound(
         raise ValueError(f"grid must be an integer >= 1, got {grid!r}")
     det = model.detection
     n_vp = len(model.region.viewpoints)
-    reach = np.min(
-        [cost.time_tables()[0][v] for cost, v in zip(model.costs, starts, strict=True)], axis=0
-    )  # (V,) the nearest agent's travel time to each viewpoint
+    travel = np.array(
+        [cost.time_tables()[0][v] for cost, v in zip(model.costs, starts, strict=True)]
+    )  # (m, V) each agent's travel time to each viewpoint
+    reach = travel.min(axis=0)  # the nearest agent's
     tau = look_durations(model)
     B = det.b_support_stacked.tocsc()
     keep = B.data > 0
@@ -346,16 +349,23 @@ def j_upper_bound(
     ready = np.repeat(reach, det.n_looks)[look] + t  # the earliest end of each look
     order = np.lexsort((-lam / t, cols))
     cols, lam, t, ready = cols[order], lam[order], t[order], ready[order]
+    # agent a spends no time on looks that sense cell c before it reaches a viewpoint that
+    # has one: by time t, at most t - arrive[a, c] seconds of such looks
+    arrive = np.full((model.m, B.shape[1]), np.inf)
+    vp = look // det.n_looks
+    for a in range(model.m):
+        np.minimum.at(arrive[a], cols, travel[a][vp][order])
     first = np.r_[0, np.flatnonzero(np.diff(cols)) + 1] if cols.size else cols[:0]
     size = np.diff(np.r_[first, cols.size])
-    budget, m = model.scenario.budget, model.m
+    budget = model.scenario.budget
     survive = np.zeros(B.shape[1])
     edges = np.linspace(0.0, budget, grid + 1)
     for lo, hi in zip(edges[:-1], edges[1:], strict=True):
         used = np.where(ready <= hi, t, 0.0)
         filled = np.cumsum(used)
         filled -= np.repeat(np.r_[0.0, filled[first[1:] - 1]], size)  # within each cell
-        room = np.clip(m * hi - (filled - used), 0.0, used)  # the part of each look taken
+        capacity = np.maximum(hi - arrive, 0.0).sum(axis=0)  # (cells,) look time by hi
+        room = np.clip(capacity[cols] - (filled - used), 0.0, used)  # each look's part taken
         with np.errstate(invalid="ignore", divide="ignore"):
             taken = np.where(used > 0, room / used, 0.0)
         big_lambda = np.bincount(cols, lam * taken, minlength=B.shape[1])
