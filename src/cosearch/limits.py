@@ -319,9 +319,9 @@ def j_upper_bound(
     time t takes only the looks available by t (``repeat_looks: none``), and its capacity
     for cell c is sum_a max(0, t - arrive_a(c)), arrive_a(c) agent a's travel time to the
     nearest viewpoint with a look that senses c (before it, a spends no time on such looks).
-    Lambda_c(t) only grows, so the survival integral is bounded below on a grid of ``grid`` steps by each
-    step's right end: the bound stays valid, loose by O(1 / grid). The smaller of the two
-    bounds is returned.
+    Lambda_c(t) only grows, so the survival integral is bounded below on a grid of ``grid``
+    steps by each step's right end: the bound stays valid, loose by O(1 / grid). The
+    smaller of the two bounds is returned.
     """
     if starts is None:
         return float(j_cell_bounds(model, repeat_looks) @ model.truth[:-1])
