@@ -4,11 +4,11 @@ compute), and the upper bound on J, on the same paired failure paths.
 Every policy here is deterministic, so each episode's exact J is its failure path's (the
 target placed outside, agents/evaluation.py): no real episode is played. Prints one table
 (mean exact J [95 % CI], the paired difference to ``rate``, the planner's milliseconds and
-simulated decisions per decision) and, with --out, writes it as JSON.
+simulated decisions per decision) and, with --out DIR, writes it to DIR/<DIR's name>.json.
 
-    python benchmarks/headroom.py --scenario office --episodes 30 --seed 0
+    python benchmarks/headroom.py --scenario office --episodes 20 --seed 0
     python benchmarks/headroom.py --scenario office_procgen \
-        --override "{layouts: {split: test}}" --episodes 30 --seed 0
+        --override "{layouts: {split: test}}" --episodes 20 --seed 0
 """
 
 from __future__ import annotations
@@ -26,12 +26,12 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--scenario", default="office")
     p.add_argument("--override", default=None, help="scenario keys as a YAML mapping")
-    p.add_argument("--episodes", type=int, default=30)
+    p.add_argument("--episodes", type=int, default=20)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--rules", default="rate,greedy_rate,linear_tuned,greedy_tuned,paper_tuned")
     p.add_argument("--widths", default="2,4,8", help="planner widths (team score)")
     p.add_argument("--truth_widths", default="8", help="planner widths scored on the truth")
-    p.add_argument("--out", default=None, help="JSON of every episode's figures")
+    p.add_argument("--out", default=None, help="directory for the JSON of every episode")
     args = p.parse_args(argv)
 
     from cosearch import load_scenario
@@ -99,9 +99,10 @@ def main(argv: list[str] | None = None) -> int:
         )
     if args.out:
         out = Path(args.out)
-        out.parent.mkdir(parents=True, exist_ok=True)
+        out.mkdir(parents=True, exist_ok=True)
         meta = vars(args) | {"seconds": time.perf_counter() - started}
-        out.write_text(json.dumps({"meta": meta, "summary": rows, "episodes": j}, indent=1))
+        data = {"meta": meta, "summary": rows, "episodes": j}
+        (out / f"{out.name}.json").write_text(json.dumps(data, indent=1))
     return 0
 
 

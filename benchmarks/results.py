@@ -65,16 +65,20 @@ class TrainRun:
 
 @dataclass(frozen=True)
 class ScriptRun:
-    """One benchmarks/ script that writes ``<name>.json`` into its ``--out`` directory."""
+    """One script (of benchmarks/, or ``where`` else) that writes ``<name>.json`` into its
+    ``--out`` directory."""
 
     name: str
     script: str
     argv: list[str]
+    where: str = "benchmarks/"
+
+    @property
+    def path(self) -> str:
+        return f"{self.where}{self.script}"
 
     def command(self) -> str:
-        return (
-            f"python benchmarks/{self.script} {_quoted(self.argv)} --out docs/results/{self.name}"
-        )
+        return f"python {self.path} {_quoted(self.argv)} --out docs/results/{self.name}"
 
 
 @dataclass(frozen=True)
@@ -239,7 +243,78 @@ def _ci(metric: str, header: str) -> Column:
     return Column(header, metric, digits=1 if metric in ("time_to_detection",) else 3)
 
 
+# the headline: every policy on the out-of-distribution suite (evaluate.py suite)
+HEADLINE = "random,sweep,greedy_tuned,paper_tuned,rate,linear_tuned,central,planner," + PPO
+_suite = ScriptRun(
+    "suite",
+    "evaluate.py",
+    ["suite", "--policies", HEADLINE, "--episodes", "20", "--seed", "0", "--baseline", "rate"],
+    where="",
+)
+
+
+def _signed(v: list[float]) -> str:
+    return _cell(v, 3, True, signed=True)
+
+
+def _suite_rows(data: dict) -> tuple[list[str], list[list[str]]]:
+    """Suite mean of each policy's J, its paired difference to rate, and the bound."""
+    suite, scen = data["summary"]["suite"], data["summary"]["scenarios"]
+    head = ["policy", "suite-mean J", "− rate (suite, 95 % CI)", "scenarios above rate"]
+    rows = []
+    for p in data["meta"]["policies"].split(","):
+        above = sum(r["minus_baseline"][p][1] > 0 for r in scen.values())
+        below = sum(r["minus_baseline"][p][2] < 0 for r in scen.values())
+        d = "—" if p == "rate" else _signed(suite[p]["minus_baseline"])
+        rows.append([p, f"{suite[p]['j']:.3f}", d, f"{above} (below: {below})"])
+    rows.append(["**upper bound** (not achievable)", f"{suite['bound']['j']:.3f}", "", ""])
+    return head, rows
+
+
+def _suite_scenario_rows(data: dict) -> tuple[list[str], list[list[str]]]:
+    """J per scenario of each policy, the best simple rule and the headroom."""
+    scen = data["summary"]["scenarios"]
+    policies = data["meta"]["policies"].split(",")
+    labels = [p if not p.startswith("ppo:") else "ppo" for p in policies]
+    head = ["scenario", *labels, "bound", "best rule", "planner − best rule", "bound − planner"]
+    rows = []
+    for name, r in scen.items():
+        cells = [f"{r['j'][p][0]:.3f}" for p in [*policies, "bound"]]
+        rows.append(
+            [name, *cells, r["best_rule"], _signed(r["planner_minus_best_rule"]),
+             _signed(r["bound_minus_planner"])]
+        )  # fmt: skip
+    return head, rows
+
+
+_headroom_args = ["--episodes", "20", "--seed", "0", "--widths", "2,4,8", "--truth_widths", "8"]
+_headroom = {
+    "headroom_office": ScriptRun(
+        "headroom_office", "headroom.py", ["--scenario", "office", *_headroom_args]
+    ),
+    "headroom_procgen": ScriptRun(
+        "headroom_procgen", "headroom.py", [*TEST_LAYOUTS, *_headroom_args]
+    ),
+}
+
+
+def _headroom_rows(data: dict) -> tuple[list[str], list[list[str]]]:
+    """J against the planner's compute, beside the simple rules and the bounds."""
+    head = ["policy", "J (exact)", "− rate", "ms / decision", "simulated decisions / decision"]
+    rows = []
+    for name, r in data["summary"].items():
+        ms, sims = r["ms"], r["sims"]
+        cost = ("—", "—") if ms != ms else (f"{ms:.0f}", f"{sims:.0f}")  # NaN: no planning
+        diff = "—" if name == "rate" else _signed(r["minus_rate"])
+        rows.append([name, _cell(r["j"], 4, True), diff, *cost])
+    return head, rows
+
+
 TABLES = [
+    Table("suite", [], script=_suite, script_rows=_suite_rows),
+    Table("suite_scenarios", [], script=_suite, script_rows=_suite_scenario_rows),
+    *(Table(k, [], script=v, script_rows=_headroom_rows) for k, v in _headroom.items()),
+    Table("suite_scenarios", [], script=_suite, script_rows=_suite_scenario_rows),
     Table(
         "distance_weights",
         [],
@@ -532,7 +607,7 @@ def run_script(script: ScriptRun) -> None:
 
     out = DATA / script.name
     started = time.perf_counter()
-    argv = [sys.executable, f"benchmarks/{script.script}", *script.argv, "--out", str(out)]
+    argv = [sys.executable, script.path, *script.argv, "--out", str(out)]
     if subprocess.call(argv, cwd=ROOT) != 0:
         raise SystemExit(f"{script.name}: {script.script} failed")
     meta = {"command": script.command(), "seconds": round(time.perf_counter() - started, 1)}
@@ -547,9 +622,12 @@ def run_all(only: set[str] | None = None, reuse: bool = False) -> None:
     for table in TABLES:
         if table.trains and not reuse and (not only or table.name in only):
             train_all(table.trains, DATA / table.name)
+    scripts = {}  # tables may share one script's data
     for table in TABLES:
-        if table.script is not None and (not only or table.name in only):
-            run_script(table.script)
+        if table.script is not None and (not only or {table.name, table.script.name} & only):
+            scripts[table.script.name] = table.script
+    for script in scripts.values():
+        run_script(script)
     # --only takes run names or table names
     runs = {r.name: r for t in TABLES for r in t.runs if not only or {r.name, t.name} & only}
     for name, run in runs.items():
