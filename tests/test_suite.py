@@ -1,0 +1,98 @@
+"""The out-of-distribution suite: its file, its summary's arithmetic and evaluate.py suite."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosearch.agents.suite import summarize_suite
+from cosearch.scenario import ScenarioError
+from cosearch.suite import load_suite
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(*args):
+    return subprocess.run(
+        [sys.executable, str(ROOT / "evaluate.py"), "suite", *args], capture_output=True, text=True
+    )
+
+
+def test_every_suite_entry_loads_and_none_is_a_training_scenario():
+    entries = load_suite()
+    assert len(entries) >= 12
+    for e in entries.values():
+        s = e.load()
+        # the pretrained PPO trained on office_procgen's train layouts: never that here
+        assert not (s.layouts is not None and s.layouts.split == "train"), e.name
+    assert {"far_room", "hetero_team", "delayed_channel", "test_layouts"} <= set(entries)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("a: {scenario: office, bogus: 1}", "entry 'a' .* got \\['bogus'\\]"),
+        ("a: {override: {}}", "needs a scenario name"),
+        ("a: {scenario: office, override: [1]}", "override mapping"),
+        ("[]", "non-empty mapping"),
+        ("a: {scenario: office, override: {budget: -1}}", "suite entry 'a'.*budget"),
+    ],
+)
+def test_a_malformed_suite_is_named(tmp_path, text, message):
+    path = tmp_path / "suite.yaml"
+    path.write_text(text)
+    with pytest.raises(ScenarioError, match=message):
+        for e in load_suite(path).values():
+            e.load()
+
+
+def test_summary_by_hand():
+    """Two scenarios, three episodes: the best simple rule is chosen per scenario, the
+    headroom is paired, the suite mean averages the scenario means and its CI adds the
+    scenarios' variances."""
+    runs = {
+        "a": {"rate": [0.5, 0.6, 0.7], "paper": [0.4, 0.5, 0.9], "planner": [0.6, 0.7, 0.8],
+              "bound": [0.9, 0.9, 0.9]},
+        "b": {"rate": [0.2, 0.2, 0.2], "paper": [0.3, 0.3, 0.3], "planner": [0.3, 0.4, 0.5],
+              "bound": [0.8, 0.8, 0.8]},
+    }  # fmt: skip
+    s = summarize_suite(runs, "rate")
+    a, b = s["scenarios"]["a"], s["scenarios"]["b"]
+    assert a["best_rule"] == "rate" and b["best_rule"] == "paper"  # means 0.6 vs 0.6: first
+    assert a["planner_minus_best_rule"][0] == pytest.approx(0.1)
+    assert b["planner_minus_best_rule"][0] == pytest.approx(0.1)
+    assert b["bound_minus_planner"][0] == pytest.approx(0.4)
+    suite = s["suite"]
+    assert suite["planner"]["j"] == pytest.approx((0.7 + 0.4) / 2)
+    assert suite["bound"]["j"] == pytest.approx(0.85)
+    assert suite["planner_minus_best_rule"]["j"] == pytest.approx(0.1)
+    d = suite["paper"]["minus_baseline"]
+    se_a = np.std([-0.1, -0.1, 0.2], ddof=1) / np.sqrt(3)  # scenario b's differences: no spread
+    assert d[0] == pytest.approx((0.0 + 0.1) / 2)
+    assert d[2] - d[0] == pytest.approx(1.96 * se_a / 2)
+
+
+def test_suite_list_and_errors():
+    out = run("--list")
+    assert out.returncode == 0 and "far_room" in out.stdout and "test_layouts" in out.stdout
+    bad = run("--scenarios", "nowhere")
+    assert bad.returncode == 2 and "error: unknown suite scenario ['nowhere']" in bad.stderr
+    bad = run("--policies", "rate", "--baseline", "paper")
+    assert bad.returncode == 2 and "error: --baseline 'paper' is not in" in bad.stderr
+
+
+def test_suite_runs_and_writes(tmp_path):
+    out = run(
+        "--scenarios", "far_room", "--policies", "rate,greedy", "--episodes", "2",
+        "--out", str(tmp_path),
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert "suite mean" in out.stdout
+    data = json.loads((tmp_path / "suite.json").read_text())
+    far = data["summary"]["scenarios"]["far_room"]
+    assert far["j"]["rate"][0] < far["j"]["bound"][0]
+    assert (tmp_path / "suite.png").stat().st_size > 0
+    assert (tmp_path / "suite.csv").read_text().startswith("scenario,policy,j")
