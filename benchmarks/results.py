@@ -122,7 +122,7 @@ def _policies(argv: list[str]) -> list[str]:
 
 
 HEURISTICS = "random,sweep,greedy,independent,paper,central"
-TUNED = "greedy,greedy_tuned,paper,paper_tuned,independent,central"
+TUNED = "greedy,greedy_tuned,paper,paper_tuned,independent,greedy_rate,rate,linear_tuned,central"
 _test = Run(
     "procgen_test",
     [*TEST_LAYOUTS, "--policies", HEURISTICS, "--episodes", "200", "--seed", "0"]
@@ -131,7 +131,7 @@ _test = Run(
 _tuned = Run(
     "procgen_tuned",
     [*TEST_LAYOUTS, "--policies", TUNED, "--episodes", "200", "--seed", "0"]
-    + ["--baseline", "paper_tuned,greedy_tuned"],
+    + ["--baseline", "paper_tuned,greedy_tuned,rate"],
 )
 _sweep_common = [*TEST_LAYOUTS, "--episodes", "100", "--seed", "0"]
 _agents = Run(
@@ -340,6 +340,7 @@ TABLES = [
             Column("success", "success", ci=False),
             Column("− paper_tuned", "j", "paper_tuned"),
             Column("− greedy_tuned", "j", "greedy_tuned"),
+            Column("− rate", "j", "rate"),
         ],
         [("procgen_tuned", p, []) for p in TUNED.split(",")],
     ),
