@@ -314,7 +314,6 @@ TABLES = [
     Table("suite", [], script=_suite, script_rows=_suite_rows),
     Table("suite_scenarios", [], script=_suite, script_rows=_suite_scenario_rows),
     *(Table(k, [], script=v, script_rows=_headroom_rows) for k, v in _headroom.items()),
-    Table("suite_scenarios", [], script=_suite, script_rows=_suite_scenario_rows),
     Table(
         "distance_weights",
         [],

@@ -21,7 +21,8 @@ def test_scenario_names_are_exactly_the_shipped_scenarios():
     assert scenario_names() == [*shipped, "warehouse"]
     for name in scenario_names():
         load_scenario(name)  # each one loads by its name
-    with pytest.raises(ScenarioError, match=r"not a shipped name \['office'.*'warehouse'\]"):
+    shipped_names = r"not a shipped name \['far_room', 'office'.*'warehouse'\]"
+    with pytest.raises(ScenarioError, match=shipped_names):
         load_scenario("heuristics")
 
 

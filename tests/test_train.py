@@ -66,11 +66,12 @@ def test_config_validates_and_documents_every_field(tmp_path):
 
 
 def test_the_defaults_are_written_once():
-    """TrainConfig, GreedyParams and PaperParams hold the defaults: the shipped office run
-    is TrainConfig(), and no shipped config file sets a field to its default value."""
+    """TrainConfig, GreedyParams, PaperParams and LinearParams hold the defaults: the
+    shipped office run is TrainConfig(), and no shipped config file sets a field to its
+    default value."""
     from dataclasses import fields
 
-    from cosearch.agents.heuristics import GreedyParams, PaperParams
+    from cosearch.agents.heuristics import GreedyParams, LinearParams, PaperParams
 
     assert TrainConfig.load(ROOT / "configs" / "train" / "office_ppo.yaml") == TrainConfig()
     restated = []
@@ -81,7 +82,9 @@ def test_the_defaults_are_written_once():
             TrainConfig(), k)]  # fmt: skip
     heuristics = yaml.safe_load((ROOT / "configs" / "heuristics.yaml").read_text())
     for section, raw in heuristics.items():
-        cls = GreedyParams if section.startswith("greedy") else PaperParams
+        cls = {"greedy": GreedyParams, "linear": LinearParams}.get(
+            section.split("_")[0], PaperParams
+        )
         default = {f.name: f.default for f in fields(cls)}
         restated += [f"heuristics.yaml: {section}.{k}" for k, v in raw.items() if v == default[k]]
     assert restated == []
