@@ -161,6 +161,10 @@ class RolloutPlanner(Policy):
     on the perfect channel, where every agent can rebuild the team's pooled knowledge from
     the broadcasts, it is also what decentralised agents running the same planner would do.
 
+    It reads the true search state, so on an imperfect channel it knows more than the
+    agents do (on a lossy one its copies even draw the losses the search will draw): there
+    it is a centralised reference, not a decentralised policy.
+
     ``expansions`` counts the simulated decisions, ``planning_seconds`` the time spent (its
     compute, for J-against-compute tables).
     """

@@ -160,7 +160,7 @@ class EventSearch(SearchBase):
     # -- copies ----------------------------------------------------------------------------
 
     # Never written after construction (or only replaced whole at a reset): a copy shares
-    # them. Everything else is the search's state, copied. tests/test_planner.py checks that
+    # them. Everything else is the search's state, copied. tests/test_headroom.py checks that
     # a copy shares no other mutable member with its original.
     _SHARED = frozenset(
         {
