@@ -172,11 +172,16 @@ _seed_runs = [TrainRun(f"procgen_s{k}", [*_procgen_config, "--seed", str(k)]) fo
 _office_run = TrainRun(
     "v1_100k", ["--config", "configs/train/office_ppo.yaml", "--total_timesteps", "100000"]
 )
-_ppo_policies = ["greedy_tuned", "paper_tuned", *(t.model for t in [*_seed_runs, _office_run])]
+_ppo_policies = [
+    "greedy_tuned",
+    "paper_tuned",
+    "rate",
+    *(t.model for t in [*_seed_runs, _office_run]),
+]
 _ppo = Run(
     "procgen_ppo",
     [*TEST_LAYOUTS, "--policies", ",".join(_ppo_policies), "--episodes", "200", "--seed", "0"]
-    + ["--baseline", "paper_tuned,greedy_tuned"],
+    + ["--baseline", "paper_tuned,greedy_tuned,rate"],
 )
 
 
@@ -383,9 +388,10 @@ TABLES = [
             Column("success", "success", ci=False),
             Column("− paper_tuned", "j", "paper_tuned"),
             Column("− greedy_tuned", "j", "greedy_tuned"),
+            Column("− rate (the best simple rule)", "j", "rate"),
         ],
         [("procgen_ppo", p, []) for p in [*(t.model for t in _seed_runs), _office_run.model]]
-        + [("procgen_ppo", "greedy_tuned", []), ("procgen_ppo", "paper_tuned", [])],
+        + [("procgen_ppo", p, []) for p in ("greedy_tuned", "paper_tuned", "rate")],
         lead=["policy (test layouts, 200 paired episodes)"],
         labels={
             **{t.model: f"ppo seed {k}" for k, t in enumerate(_seed_runs)},
