@@ -78,6 +78,10 @@ def fusion_main(argv: list[str]) -> int:
     p.add_argument("--policy", default="paper", help="team policy run in every case")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--env", default="v1", choices=["v1", "v0"], help="env version")
+    p.add_argument(
+        "--score", default="time", choices=["time", "j"],
+        help="a set's winner: the soonest detection (the paper's) or the highest exact J",
+    )  # fmt: skip
     p.add_argument("--out", default="results/fusion_weights.json")
     p.add_argument(
         "--compare", type=int, default=0,
@@ -88,7 +92,7 @@ def fusion_main(argv: list[str]) -> int:
 
     t0 = time.perf_counter()
     result = train_fusion_weights(
-        args.scenario, args.sets, args.policy, args.seed, env_version=args.env
+        args.scenario, args.sets, args.policy, args.seed, env_version=args.env, score=args.score
     )
     save_fusion_weights(result, args.out)
     print(
@@ -98,22 +102,24 @@ def fusion_main(argv: list[str]) -> int:
     if args.compare > 0:
         from cosearch import SearchModel, load_scenario
         from cosearch.agents.evaluation import evaluate, format_table, paired_differences
-        from cosearch.agents.heuristics import POLICIES
+        from cosearch.agents.heuristics import ENV_OPTIONS, POLICIES
         from cosearch.envs import env_module
 
         model = SearchModel(load_scenario(args.scenario))
         factory = POLICIES[args.policy]
         make = env_module(args.env).parallel_env
+        options = ENV_OPTIONS.get(args.policy, {})
         records, _ = evaluate(
-            lambda **kw: make(model, **kw),
+            lambda **kw: make(model, **options, **kw),
             {
                 "uniform": (factory, {}),
                 "learned": (factory, {"fusion_weights": result["weights"]}),
+                "own priors (no fusion)": (factory, {"fusion_weights": "own"}),
             },
             args.compare,
             seed=10_000 + args.seed,  # episodes unseen in training
         )
-        print(f"\n{args.policy}, learned - uniform weights, {args.compare} paired episodes:")
+        print(f"\n{args.policy}, minus uniform weights, {args.compare} paired episodes:")
         print(format_table(paired_differences(records, "uniform"), differences=True))
     return 0
 

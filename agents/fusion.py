@@ -5,6 +5,10 @@ prior alone as the common initial distribution (no weighted sum); the same seed 
 case the same priors, starts and target. Agent k wins the set when its case finds the target
 soonest (a tie splits the win). After Q sets, w_k = wins_k / Q. A set in which no case finds
 the target has no winner and is replaced by a fresh draw (up to 10 Q draws).
+
+``score="j"`` judges each case by its exact J instead (the normalised area under P[F](t)
+of the true distribution on the failure path, object_search_v1's objective): the case with
+the highest J wins, every set has a winner, and no draw of the target enters the count.
 """
 
 from __future__ import annotations
@@ -21,8 +25,8 @@ from cosearch import BELIEF_TOL, load_scenario
 from cosearch.config import build
 from cosearch.layouts import search_models
 
-from .evaluation import run_episode
-from .heuristics import POLICIES
+from .evaluation import failure_path_j, run_episode
+from .heuristics import ENV_OPTIONS, POLICIES
 
 
 def train_fusion_weights(
@@ -32,7 +36,12 @@ def train_fusion_weights(
     seed: int = 0,
     progress: Callable[[int, int], None] | None = None,
     env_version: str = "v1",
+    score: str = "time",
 ) -> dict:
+    """Learn w_k by the win count (module docstring); ``score``: "time" (the paper's: the
+    soonest detection wins) or "j" (the highest exact J wins)."""
+    if score not in ("time", "j"):
+        raise ValueError(f"score must be 'time' or 'j', got {score!r}")
     if sets <= 0:
         raise ValueError(f"sets must be > 0, got {sets}")
     if policy not in POLICIES:
@@ -42,20 +51,24 @@ def train_fusion_weights(
     make = env_module(env_version).parallel_env
     model = search_models(load_scenario(scenario))
     m = model.m
-    envs = [make(model, fusion_weights=np.eye(m)[k]) for k in range(m)]
+    options = ENV_OPTIONS.get(policy, {})
+    envs = [make(model, fusion_weights=np.eye(m)[k], **options) for k in range(m)]
     policies = [POLICIES[policy](env) for env in envs]
     wins = np.zeros(m)
     decided = draws = 0
     while decided < sets and draws < 10 * sets:
-        times = []
+        costs = []  # lower is better
         for k in range(m):
+            if score == "j":
+                costs.append(-failure_path_j(envs[k], policies[k], seed + draws))
+                continue
             record, _ = run_episode(envs[k], policies[k], seed + draws, draws, exact=False)
-            times.append(record.time_to_detection if record.success else np.inf)
+            costs.append(record.time_to_detection if record.success else np.inf)
         draws += 1
-        best = min(times)
+        best = min(costs)
         if not np.isfinite(best):
             continue
-        winners = [k for k in range(m) if times[k] == best]
+        winners = [k for k in range(m) if costs[k] == best]
         wins[winners] += 1.0 / len(winners)
         decided += 1
         if progress:
@@ -65,6 +78,7 @@ def train_fusion_weights(
     return {
         "scenario": scenario,
         "policy": policy,
+        "score": score,
         "sets": decided,
         "draws": draws,
         "seed": seed,
@@ -87,6 +101,7 @@ class FusionFile:
     weights: tuple[Any, ...]  # numbers: checked together below, one message for all
     scenario: str = ""
     policy: str = ""
+    score: str = "time"
     sets: int = 0
     draws: int = 0
     seed: int = 0

@@ -1,6 +1,9 @@
 """Do the paper's learned distance weights w_ij (eq 9) matter? Learned vs uniform w_ij on a
 heterogeneous team (``office_hetero``: two robots at 0.2 m/s, two at 1.0 m/s) and, as the
-control, on ``office`` (four equal robots), with paired 95 % CIs.
+control, on ``office`` (four equal robots), with paired 95 % CIs; and the controls that tell
+an inert learning rule from an inert term: one-hot w_ij (the largest change the weights can
+make), w3 = 0 (the distance term D off) and w2 = 0 (the examination-situation terms ES and
+E_s off), each against uniform w_ij on the same episodes.
 
 Protocol (object_search_v1, policy ``paper_tuned`` and the paper's own weights ``paper``):
 1. Learning: the paper's rule w_ij <- delta w_ij + (1 - delta) l_ij / l_sum (delta from
@@ -9,6 +12,9 @@ Protocol (object_search_v1, policy ``paper_tuned`` and the paper's own weights `
 2. Test: on seeds 0 .. N - 1, the same policy with the weights frozen (delta = 1) at the
    learned values and at the uniform 1 / (m - 1); per episode the exact J (failure path),
    success and time to detection; the paired difference learned - uniform with its CI.
+3. Controls on the same test seeds, each paired against uniform: one-hot w_ij (agent k puts
+   all its weight on its (k mod (m - 1))-th teammate, so the agents attend to different
+   teammates), w3 = 0, and w2 = 0 (ES off).
 
 Prints the figures and writes ``--out``/distance_weights.json. Run:
 ``python benchmarks/distance_weights.py [--learn 300] [--episodes 200] [--out DIR]``.
@@ -30,6 +36,9 @@ from cosearch.agents.heuristics import PaperParams, PaperPolicy, load_params
 from cosearch.envs import object_search_v1
 
 LEARN_SEED = 50_000
+# the controls that change a weight of the score (uniform w_ij)
+CONTROLS = {"w3_0": {"w3": 0.0}, "es_off": {"w2": 0.0}}
+ARMS = ("learned", "one_hot", "w3_0", "es_off")  # each paired against uniform w_ij
 
 
 def frozen(env, params: PaperParams, weights: dict[str, np.ndarray]) -> PaperPolicy:
@@ -65,12 +74,22 @@ def compare(scenario: str, section: str, learn_episodes: int, episodes: int) -> 
     params = load_params(section, PaperParams)
     t = time.perf_counter()
     learned, found = learn(env, params, learn_episodes)
-    uniform = {a: np.full(model.m - 1, 1.0 / (model.m - 1)) for a in env.possible_agents}
-    arms = {name: test(env, frozen(env, params, w), episodes) for name, w in
-            (("uniform", uniform), ("learned", learned))}  # fmt: skip
+    mates = model.m - 1
+    uniform = {a: np.full(mates, 1.0 / mates) for a in env.possible_agents}
+    one_hot = {a: np.eye(mates)[k % mates] for k, a in enumerate(env.possible_agents)}
+    arms = {
+        name: test(env, frozen(env, p, w), episodes)
+        for name, p, w in (
+            ("uniform", params, uniform),
+            ("learned", params, learned),
+            *[(c, replace(params, **CONTROLS[c]), uniform) for c in ("w3_0", "es_off")],
+            ("one_hot", params, one_hot),
+        )
+    }
     out = {
         "scenario": scenario,
         "params": section,
+        "w2": params.w2,
         "w3": params.w3,
         "speeds": [c.speed for c in model.costs],
         "learning_seeds": [LEARN_SEED, LEARN_SEED + learn_episodes - 1],
@@ -82,12 +101,14 @@ def compare(scenario: str, section: str, learn_episodes: int, episodes: int) -> 
     for metric in ("j", "success", "time"):
         for name, arm in arms.items():
             out[f"{metric}_{name}"] = (wilson_ci if metric == "success" else mean_ci)(arm[metric])
-        out[f"{metric}_learned_minus_uniform"] = mean_ci(
-            arms["learned"][metric] - arms["uniform"][metric]
+        for name in arms.keys() - {"uniform"}:
+            out[f"{metric}_{name}_minus_uniform"] = mean_ci(
+                arms[name][metric] - arms["uniform"][metric]
+            )
+    for name in arms.keys() - {"uniform"}:
+        out[f"{name}_episodes_that_differ"] = int(
+            np.count_nonzero(arms[name]["j"] != arms["uniform"]["j"])
         )
-    out["episodes_that_differ"] = int(
-        np.count_nonzero(arms["learned"]["j"] != arms["uniform"]["j"])
-    )
     return out
 
 
@@ -106,15 +127,15 @@ def show(r: dict) -> None:
     for a, w in r["learned_weights"].items():
         print(f"    {a}: {w}")
     n = r["test_seeds"][1] + 1
-    print(
-        f"  test seeds 0..{n - 1} ({n} paired episodes; {r['episodes_that_differ']} differ in J):"
-    )
+    print(f"  test seeds 0..{n - 1} ({n} paired episodes):")
     for metric, d in (("j", 4), ("success", 3), ("time", 2)):
-        print(
-            f"    {metric:<8} uniform {ci(r[f'{metric}_uniform'], d)}   learned "
-            f"{ci(r[f'{metric}_learned'], d)}   learned - uniform "
-            f"{ci(r[f'{metric}_learned_minus_uniform'], d)}"
-        )
+        print(f"    {metric:<8} uniform {ci(r[f'{metric}_uniform'], d)}")
+        for name in ARMS:
+            print(
+                f"      {name:<8} {ci(r[f'{metric}_{name}'], d)}   {name} - uniform "
+                f"{ci(r[f'{metric}_{name}_minus_uniform'], d)}"
+                + (f"   ({r[f'{name}_episodes_that_differ']} differ)" if metric == "j" else "")
+            )
 
 
 def main() -> None:

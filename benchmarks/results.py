@@ -223,7 +223,8 @@ _distance_weights = ScriptRun(
 
 def _distance_weight_rows(data: list[dict]) -> tuple[list[str], list[list[str]]]:
     head = ["scenario (speeds, m/s)", "weights", "learning successes", "learned w_ij range"]
-    head += ["J uniform w_ij", "J learned w_ij", "J learned − uniform", "success learned − uniform"]
+    head += ["J uniform w_ij", "learned − uniform", "one-hot w_ij − uniform"]
+    head += ["w3 = 0 − uniform", "w2 = 0 (ES off) − uniform"]
     rows = []
     for r in data:
         weights = [w for ws in r["learned_weights"].values() for w in ws]
@@ -232,14 +233,33 @@ def _distance_weight_rows(data: list[dict]) -> tuple[list[str], list[list[str]]]
         rows.append(
             [
                 f"{r['scenario']} ({speeds})",
-                f"{r['params']} (w3 = {r['w3']:g})",
+                f"{r['params']} (w2 = {r['w2']:.3g}, w3 = {r['w3']:.4g})",
                 f"{r['learning_successes']} of {learned}",
                 f"{min(weights):.2f} – {max(weights):.2f}",
                 _cell(r["j_uniform"], 4, True),
-                _cell(r["j_learned"], 4, True),
-                _cell(r["j_learned_minus_uniform"], 4, True, signed=True),
-                _cell(r["success_learned_minus_uniform"], 3, True, signed=True),
             ]
+            + [
+                _cell(r[f"j_{arm}_minus_uniform"], 4, True, signed=True)
+                for arm in ("learned", "one_hot", "w3_0", "es_off")
+            ]
+        )
+    return head, rows
+
+
+_fusion = ScriptRun("fusion", "fusion.py", ["--sets", "100", "--episodes", "1000"])
+FUSION_ARMS = ("uniform", "own", "learned (time)", "learned (j)")
+
+
+def _fusion_rows(data: list[dict]) -> tuple[list[str], list[list[str]]]:
+    head = ["policy (office_mixed)", "J uniform w_k"]
+    head += ["own priors (fusion off) − uniform", "learned by time − uniform"]
+    head += ["learned by exact J − uniform", "w_k by time", "w_k by exact J"]
+    rows = []
+    for r in data:
+        rows.append(
+            [r["policy"], _cell(r["j"]["uniform"], 4, True)]
+            + [_cell(r["minus_uniform"][a], 4, True, signed=True) for a in FUSION_ARMS[1:]]
+            + [", ".join(f"{w:.2f}" for w in r["weights"][k]) for k in FUSION_ARMS[2:]]
         )
     return head, rows
 
@@ -325,6 +345,7 @@ TABLES = [
         script=_distance_weights,
         script_rows=_distance_weight_rows,
     ),
+    Table("fusion", [], script=_fusion, script_rows=_fusion_rows),
     Table(
         "procgen_test",
         [_test],

@@ -134,7 +134,8 @@ class ObjectSearchV1Env(ObjectSearchEnv):
     - ``action_encoding``: ``"discrete"`` (default) or ``"multidiscrete"``.
     - ``map_view``: ``"3d"`` (default) maps of shape (nz, ny, nx), or ``"2d"``, (ny, nx).
     - ``reward``: ``"expected"`` (default), ``"sparse"`` or ``"p_detect"``.
-    - ``fusion_weights``: m non-negative weights summing to 1 for the common prior, or None.
+    - ``fusion_weights``: m non-negative weights summing to 1 for the common prior, None
+      (uniform), or ``"own"``: no fusion, each agent starts from its own prior (a control).
     - ``render_agent``: index of the agent whose belief is drawn, or None for the team's.
     - ``action_features``: add the ``action_features`` observation (default False).
     - ``**overrides``: scenario keys, validated like the file (e.g. ``budget=30.0``,

@@ -676,3 +676,38 @@ def test_a_heterogeneous_team_moves_at_its_own_speeds():
             other = model.costs[1 - i].action_time(state, dest, look)
             assert (other != pytest.approx(t)) == (dest != state.viewpoint)
     assert min(moved) > 0  # both agents travelled at least once
+
+
+def test_fusion_off_starts_each_agent_from_its_own_prior():
+    """fusion_weights="own" (the control of the common prior): agent k's belief at reset is
+    its own prior p(a_k, c), the team's stays the uniform fusion; every belief stays a
+    distribution while the agents search; the compiled engine refuses it by name."""
+    from cosearch.envs.vector import ObjectSearchVectorEnv
+
+    env = object_search_v1.parallel_env("office_mixed", fusion_weights="own")
+    env.reset(seed=3)
+    s = env.search
+    priors = s.episode.priors
+    assert not np.allclose(priors[0], priors[3])  # reliabilities 1.0 and 0.0
+    for k in range(s.model.m):
+        np.testing.assert_allclose(s.beliefs[k].probabilities(), priors[k], atol=1e-12)
+    np.testing.assert_allclose(s.p0, priors.mean(axis=0), atol=1e-12)
+    policy = POLICIES["greedy"](env)
+    obs, _ = env.reset(seed=3)
+    for _ in range(40):
+        if not env.agents:
+            break
+        actions, _ = policy.predict({a: obs[a] for a in env.agents})
+        obs, *_ = env.step(actions)
+    for b in env.search.beliefs:
+        p = b.probabilities()
+        assert np.all(p >= 0) and p.sum() == pytest.approx(1.0)
+    assert not np.allclose(
+        env.search.beliefs[0].probabilities(), env.search.beliefs[3].probabilities()
+    )
+    with pytest.raises(
+        ValueError, match="fusion_weights must be m weights, None or 'own', got 'mine'"
+    ):
+        object_search_v1.parallel_env("office_mixed", fusion_weights="mine")
+    with pytest.raises(ValueError, match="does not cover this configuration: fusion_weights 'own'"):
+        ObjectSearchVectorEnv(2, "tiny", engine="compiled", fusion_weights="own")

@@ -333,6 +333,22 @@ def test_fusion_weights_rank_reliable_above_unreliable(tmp_path):
         load_fusion_weights(out)
     with pytest.raises(ValueError, match="does not exist"):
         load_fusion_weights(tmp_path / "missing.json")
+    # judged by exact J: every set has a winner, the case with the higher failure-path J
+    from cosearch.agents.evaluation import failure_path_j
+    from cosearch.envs import object_search_v1
+
+    by_j = train_fusion_weights(str(path), sets=6, policy="greedy", seed=0, score="j")
+    assert by_j["score"] == "j" and by_j["draws"] == 6
+    wins = np.zeros(2)
+    for d in range(6):
+        envs = [object_search_v1.parallel_env(str(path), fusion_weights=w) for w in np.eye(2)]
+        j = [failure_path_j(e, POLICIES["greedy"](e), d) for e in envs]
+        winners = np.flatnonzero(np.array(j) == max(j))
+        wins[winners] += 1.0 / len(winners)
+    assert by_j["wins"] == wins.tolist()
+    assert by_j["weights"][0] > by_j["weights"][1]
+    with pytest.raises(ValueError, match="score must be 'time' or 'j', got 'auc'"):
+        train_fusion_weights(str(path), sets=1, policy="greedy", score="auc")
 
 
 @pytest.mark.slow

@@ -55,6 +55,8 @@ def unsupported(search: EventSearch) -> str | None:
     """Why ``search`` cannot run batched (None: it can)."""
     if not _kernels.HAVE_NUMBA:
         return "numba is not installed (or COSEARCH_NUMPY_KERNELS is set)"
+    if search.own_priors:
+        return "fusion_weights 'own' (every belief starts at the common prior here)"
     if search.repeat_looks not in ("none", "independent"):
         return f"repeat_looks {search.repeat_looks!r}"
     if _shortest_operation(search) <= 0.0:

@@ -96,7 +96,7 @@ class EventSearch(SearchBase):
     def __init__(
         self,
         model: SearchModel,
-        fusion_weights: np.ndarray | None = None,
+        fusion_weights: np.ndarray | str | None = None,
         communication: CommunicationSpec | None = None,
         repeat_looks: str | None = None,
         shared: bool | None = None,

@@ -63,6 +63,10 @@ def _probability(p: float) -> float:
     return min(1.0, max(0.0, p))
 
 
+# fusion_weights that turns the fusion off: each agent starts from its own prior p(a_k, c)
+OWN_PRIORS = "own"
+
+
 class SearchBase:
     """What every team search holds: the common prior, each agent's belief, camera state and
     clock, and the values of its actions by what it knows. :class:`TeamSearch` (lockstep,
@@ -74,11 +78,18 @@ class SearchBase:
     def __init__(
         self,
         model: SearchModel,
-        fusion_weights: np.ndarray | None = None,
+        fusion_weights: np.ndarray | str | None = None,
     ) -> None:
         self.model = model
         m = model.m
-        if fusion_weights is None:
+        if isinstance(fusion_weights, str) and fusion_weights != OWN_PRIORS:
+            raise ValueError(
+                f"fusion_weights must be m weights, None or {OWN_PRIORS!r}, got {fusion_weights!r}"
+            )
+        # "own": no fusion (the control of the paper's common prior); the team's own belief,
+        # which only central and the team-prior J read, stays the uniform fusion
+        self.own_priors = isinstance(fusion_weights, str)
+        if fusion_weights is None or self.own_priors:
             fusion_weights = np.full(m, 1.0 / m)
         fusion_weights = as_finite(fusion_weights, "fusion_weights")
         if fusion_weights.shape != (m,):
@@ -106,6 +117,9 @@ class SearchBase:
         ep, p0 = self.draw_episode(rng, target)
         self.episode = ep
         self._start_episode(p0, ep.starts, trusted=True)
+        if self.own_priors:  # the model's priors live on the support by construction
+            cells = self.model.detection.support_cells
+            self.beliefs = [Belief._trusted(prior, cells) for prior in ep.priors]
 
     def draw_episode(
         self, rng: np.random.Generator, target: int | None = None
