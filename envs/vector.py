@@ -122,7 +122,7 @@ class ObjectSearchVectorEnv:
         for k, s in enumerate(seeds):
             self._reset_copy(k, s, options)
         self._started = True
-        return self._buf, {"due": self._due.copy()}
+        return dict(self._buf), {"due": self._due.copy()}
 
     def step(self, actions: Any):
         """One decision in every copy. Returns (observations, rewards, terminations,
@@ -169,7 +169,9 @@ class ObjectSearchVectorEnv:
         for key in ("found_by", "found_time", "episode_return", "episode_length"):
             infos[key] = res[key]
         infos["final_observation"] = final
-        return self._buf, res["rewards"], res["done"], np.zeros(b, dtype=bool), infos
+        # a new dict each time: the engine writes into self._buf's arrays, so an entry the
+        # caller replaces must not become the next step's output
+        return dict(self._buf), res["rewards"], res["done"], np.zeros(b, dtype=bool), infos
 
     def _step_copies(
         self, acts: np.ndarray, last: dict[str, np.ndarray], res: dict[str, np.ndarray], final: list
@@ -214,11 +216,11 @@ class ObjectSearchVectorEnv:
             self._occupancy_owned = True
         for k in ks:
             self._reset_copy(k, None, options)
-        return self._buf
+        return dict(self._buf)
 
     def observations(self) -> dict[str, np.ndarray]:
         """The current observation of every copy's slot (the arrays the last call returned)."""
-        return self._buf
+        return dict(self._buf)
 
     def action_masks(self) -> np.ndarray:
         """(num_envs, n_actions) bool: the action mask of every copy's agent due."""

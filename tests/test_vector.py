@@ -273,8 +273,63 @@ def test_compiled_step_names_bad_input():
     with pytest.raises(ValueError, match=r"actions must lie in \[0, "):
         eng.step(np.array([0, -1]), obs, clean)
     strided = {**obs, "vector": np.zeros((2, 2 * obs["vector"].shape[1]), np.float32)[:, ::2]}
-    with pytest.raises(ValueError, match=r"out\['vector'\] must be a C-contiguous array"):
+    with pytest.raises(ValueError, match=r"out\['vector'\] must be a writeable C-contiguous"):
         eng.step(np.zeros(2, np.int64), strided, clean)
     eng.due[1] = -1  # as after a detection, before the vector env resets the copy
     with pytest.raises(ValueError, match="copy 1's search is over: reset it first"):
         eng.step(np.zeros(2, np.int64), obs, clean)
+
+
+@needs_numba
+def test_the_compiled_engines_public_calls_check_what_they_write():
+    """Issue 31, 1-4: each of these corrupted memory (SIGSEGV, heap aborts, a freed
+    generator's state read) before its check."""
+    vec = ObjectSearchVectorEnv(2, "tiny", engine="compiled")
+    obs, _ = vec.reset(seed=0)
+    # 1: replacing an entry of a returned dict does not reach the engine's buffers
+    obs["belief"] = obs["belief"][:, 0]
+    obs, *_ = vec.step(vec.action_masks().argmax(axis=1))
+    assert obs["belief"].shape == (2, *vec.single_observation_space["belief"].shape)
+    obs2 = vec.reset_copies([0])
+    obs2["vector"] = np.zeros(1, np.float32)
+    vec.observations()["action_mask"] = None
+    vec.step(vec.action_masks().argmax(axis=1))
+    # 2: observe's copy indices
+    eng, clean = vec._engine, np.zeros(2, bool)
+    out = {k: a.copy() for k, a in vec.observations().items()}
+    for ks, match in (
+        ([2], r"copy index 2 is not in \[0, 2\)"),
+        ([-(10**9)], r"copy index -1000000000 is not in \[0, 2\)"),
+        ([[0]], "1-D array of copy indices"),
+        ([0.5], "1-D array of copy indices"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            eng.observe(np.array(ks), out, clean)
+    # 3: every output array checked whole, and clean
+    acts = vec.action_masks().argmax(axis=1)
+    for key, bad in (
+        ("belief", np.zeros((2, 5), np.float32)),
+        ("vector", np.zeros((2, 3), np.float32)),
+        ("action_mask", np.zeros((2, out["action_mask"].shape[1]), np.int64)),
+        ("examined", np.zeros((2, 72), np.float32)[:, :71]),
+    ):
+        with pytest.raises(ValueError, match=rf"out\['{key}'\] must be a writeable"):
+            eng.step(acts, {**out, key: bad}, clean)
+    with pytest.raises(ValueError, match=r"out\['vector'\] must be .* got nothing"):
+        eng.step(acts, {k: a for k, a in out.items() if k != "vector"}, clean)
+    for bad_clean in (np.zeros(1, bool), np.zeros(2, np.int8), [False, False]):
+        with pytest.raises(
+            ValueError, match=r"clean must be a writeable bool array of shape \(2,\)"
+        ):
+            eng.step(acts, out, bad_clean)
+    # 4: a generator of another bit-generator type is refused before the old one is released
+    held = eng._rngs[1]
+    philox = np.random.Generator(np.random.Philox(0))
+    with pytest.raises(ValueError, match="one bit generator type; copy 1 has Philox"):
+        eng.reset(1, philox)
+    with pytest.raises(ValueError, match="must be a numpy Generator"):
+        eng.reset(1, np.random.RandomState(0))
+    with pytest.raises(ValueError, match=r"copy index must be an integer in \[0, 2\)"):
+        eng.reset(5, np.random.default_rng(0))
+    assert eng._rngs[1] is held
+    eng.step(acts, out, clean)  # still the same generators: the step runs

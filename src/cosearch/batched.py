@@ -204,6 +204,8 @@ class BatchedEventSearch:
         (``target`` fixes the target: n = outside); its hit tests draw from ``rng`` too.
         Then, as there: every belief at the common prior but the truth's, all agents due
         at time 0, the first of them deciding, nothing heard or executed."""
+        k = self._copy_index(k)
+        self._address(rng, k)  # refused before anything changes: the kernels keep addresses
         ep, p0 = self._search.draw_episode(rng, target)
         s, truth = self.s, self._search._truth0
         team = self.w[k, 1]  # Belief._trusted(p0, support): the same values, the same sum
@@ -248,11 +250,21 @@ class BatchedEventSearch:
 
     def bind_rng(self, k: int, rng: np.random.Generator) -> None:
         """Copy k's hit tests draw from ``rng`` (as ``rng.random()`` would)."""
+        k = self._copy_index(k)
+        # the address first: a refused generator must leave the old one bound and alive
+        address = self._address(rng, k)
         self._rngs[k] = rng
-        self._states[k] = self._address(rng, k)
+        self._states[k] = address
+
+    def _copy_index(self, k: Any) -> int:
+        if isinstance(k, bool) or not isinstance(k, int | np.integer) or not 0 <= k < self.b:
+            raise ValueError(f"copy index must be an integer in [0, {self.b}), got {k!r}")
+        return int(k)
 
     def _address(self, rng: np.random.Generator, k: int) -> int:
         """The state address of ``rng``'s bit generator, whose draw the kernels call."""
+        if not isinstance(rng, np.random.Generator):
+            raise ValueError(f"copy {k}'s generator must be a numpy Generator, got {rng!r}")
         c = rng.bit_generator.ctypes
         address = ctypes.cast(c.next_double, ctypes.c_void_p).value or 0
         if self._draw is None:
@@ -285,6 +297,7 @@ class BatchedEventSearch:
         over = np.flatnonzero(self.due < 0)
         if over.size:
             raise ValueError(f"copy {int(over[0])}'s search is over: reset it first")
+        outputs, clean = self._outputs(out), self._clean(clean)
         gain, gain_p = np.zeros(b), np.zeros(b)
         executed = np.zeros(b, np.bool_)
         self._kernels.step(
@@ -296,7 +309,7 @@ class BatchedEventSearch:
             self._tables,
             self._params,
             (gain, gain_p, executed),
-            self._outputs(out),
+            outputs,
             clean,
         )
         bad = np.flatnonzero(self.error)
@@ -311,13 +324,18 @@ class BatchedEventSearch:
 
     def observe(self, ks: np.ndarray, out: dict[str, np.ndarray], clean: np.ndarray) -> None:
         """Write the observation of copies ``ks``' agents due into ``out`` (as :meth:`step`)."""
+        ks = np.asarray(ks)
+        if ks.ndim != 1 or (ks.size and not np.issubdtype(ks.dtype, np.integer)):
+            raise ValueError(f"ks must be a 1-D array of copy indices, got {ks!r}")
+        bad = np.flatnonzero((ks < 0) | (ks >= self.b))
+        if bad.size:
+            raise ValueError(f"copy index {int(ks[bad[0]])} is not in [0, {self.b})")
+        over = [int(k) for k in ks if self.due[k] < 0]
+        if over:
+            raise ValueError(f"copy {over[0]}'s search is over: reset it first")
+        outputs, clean = self._outputs(out), self._clean(clean)
         self._kernels.observe(
-            np.asarray(ks, np.int64),
-            self._state(),
-            self._tables,
-            self._params,
-            self._outputs(out),
-            clean,
+            ks.astype(np.int64), self._state(), self._tables, self._params, outputs, clean
         )
 
     def hit_terms(self, k: int) -> tuple[float, float]:
@@ -373,17 +391,53 @@ class BatchedEventSearch:
         )
 
     def _outputs(self, out: dict[str, np.ndarray]) -> tuple[np.ndarray, ...]:
-        b = self.b
-        arrays = {key: out[key] for key in ("belief", "examined", "vector", "action_mask")}
-        for key, a in arrays.items():  # a reshape of anything else would be a copy
-            if not a.flags.c_contiguous or a.shape[0] != b:
-                raise ValueError(f"out[{key!r}] must be a C-contiguous array of {b} rows")
-        return (
-            arrays["belief"].reshape(b, -1),
-            arrays["examined"].reshape(b, -1),
-            arrays["vector"],
-            arrays["action_mask"],
-        )
+        """``out``'s four arrays as the kernels write them, each checked whole: the kernels
+        index rows without bounds checks, so a short or mistyped array would be written
+        out of bounds."""
+        b, n = self.b, self.model.n
+        rows = {
+            "belief": (n, np.float32),
+            "examined": (n, np.float32),
+            "vector": (9 + 2 * (self.m - 1), np.float32),
+            "action_mask": (self._tables[0].shape[1] * self.n_looks, np.int8),
+        }
+        arrays = []
+        for key, (size, dtype) in rows.items():
+            a = out.get(key)
+            if (
+                not isinstance(a, np.ndarray)
+                or a.dtype != dtype
+                or not a.flags.c_contiguous
+                or not a.flags.writeable
+                or a.ndim < 2
+                or a.shape[0] != b
+                or a[0].size != size
+            ):
+                got = "nothing" if a is None else _describe(a)
+                raise ValueError(
+                    f"out[{key!r}] must be a writeable C-contiguous {np.dtype(dtype).name} "
+                    f"array of {b} rows of {size} values, got {got}"
+                )
+            arrays.append(a.reshape(b, -1) if key in ("belief", "examined") else a)
+        return tuple(arrays)
+
+    def _clean(self, clean: np.ndarray) -> np.ndarray:
+        """The kernels read and write ``clean[k]`` for every copy they observe."""
+        if (
+            not isinstance(clean, np.ndarray)
+            or clean.dtype != np.bool_
+            or clean.shape != (self.b,)
+            or not clean.flags.writeable
+        ):
+            got = _describe(clean) if isinstance(clean, np.ndarray) else repr(clean)
+            raise ValueError(
+                f"clean must be a writeable bool array of shape ({self.b},), got {got}"
+            )
+        return clean
+
+
+def _describe(a: np.ndarray) -> str:
+    return f"{a.dtype} array of shape {a.shape}"
 
 
 def _compiled() -> Any:
