@@ -13,6 +13,7 @@ Example:
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -150,6 +151,16 @@ def build(args: argparse.Namespace, names: list[str], extra: dict | None = None)
     return model, make_env, specs
 
 
+def _number(text: str) -> int | float | None:
+    """An int or float written in ``text`` (1e12 too, which YAML 1.1 reads as a string)."""
+    for parse in (int, float):
+        try:
+            return parse(text.strip())
+        except ValueError:
+            pass
+    return None
+
+
 def check_common(args: argparse.Namespace) -> list[str]:
     """The policy names; a ValueError for unknown policies or a bad episode count."""
     from cosearch.agents.heuristics import POLICIES
@@ -160,6 +171,9 @@ def check_common(args: argparse.Namespace) -> list[str]:
         raise ValueError(
             f"unknown policy {(unknown or [''])[0]!r}; known: {sorted(POLICIES)} or ppo:PATH"
         )
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:  # the results are keyed by name: the second run would replace the first
+        raise ValueError(f"--policies names {twice[0]!r} more than once")
     if args.episodes <= 0:
         raise ValueError(f"--episodes must be > 0, got {args.episodes}")
     if args.seed < 0:
@@ -236,10 +250,8 @@ def sweep_main(argv: list[str]) -> int:
 
     try:
         names = check_common(args)
-        values = [yaml.safe_load(v) for v in args.values.split(",")]
-        if not values or any(
-            isinstance(v, bool) or not isinstance(v, int | float) or v < 0 for v in values
-        ):
+        values = [_number(v) for v in args.values.split(",")]
+        if not values or any(v is None or not math.isfinite(v) or v < 0 for v in values):
             raise ValueError(f"--values must be non-negative numbers, got {args.values!r}")
         if args.param == "agents" and not all(isinstance(v, int) and v >= 1 for v in values):
             raise ValueError(f"--values of agents must be integers >= 1, got {args.values!r}")

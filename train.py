@@ -88,6 +88,8 @@ def fusion_main(argv: list[str]) -> int:
         help="then evaluate the policy with uniform vs learned weights on N paired episodes",
     )  # fmt: skip
     args = p.parse_args(argv)
+    if args.compare < 0:
+        raise ValueError(f"--compare must be >= 0 episodes, got {args.compare}")
     from cosearch.agents.fusion import save_fusion_weights, train_fusion_weights
 
     t0 = time.perf_counter()

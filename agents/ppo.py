@@ -250,7 +250,9 @@ def train(config: TrainConfig, log=print) -> Path:
             if self.n_calls % every == 0:
                 name = f"model_{self.num_timesteps}_steps.zip"
                 save_atomic(self.model, run / "checkpoints" / name)
-            pct = int(100 * (self.num_timesteps - self.start_steps) / config.total_timesteps)
+            # SB3 rounds the run up to whole rollouts: the display stops at 100 %
+            done = (self.num_timesteps - self.start_steps) / config.total_timesteps
+            pct = min(100, int(100 * done))
             if pct != self.last:
                 self.last = pct
                 rate = (self.num_timesteps - self.start_steps) / (time.perf_counter() - self.t0)

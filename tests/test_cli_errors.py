@@ -4,6 +4,7 @@ found before any long work (episodes, rollouts) starts."""
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -38,6 +39,7 @@ def files(tmp_path):
         (tmp_path / name / "model.zip").write_bytes(b"PK")
     bad_out = f"scenario: tiny\nrun_dir: {tmp_path / 'afile' / 'runs'}\nn_copies: 1\n"
     (tmp_path / "bad_out.yaml").write_text(bad_out)
+    os.mkfifo(tmp_path / "fifo.yaml")  # opening it for reading would wait for a writer
     return tmp_path
 
 
@@ -62,6 +64,8 @@ def _one_line(capsys, rc: int, start: str) -> str:
         (["--policies", "ppo:{d}/run_list/model.zip"], "{d}/run_list/config.yaml must hold a"),
         (["--policies", ""], "unknown policy ''"),
         (["--policies", ","], "unknown policy ''"),
+        (["--policies", "random,greedy,random"], "--policies names 'random' more than once"),
+        (["--scenario", "{d}/fifo.yaml"], "scenario file {d}/fifo.yaml is not a regular file"),
     ],
 )
 def test_evaluate_errors(files, capsys, args, message):
@@ -140,3 +144,13 @@ def test_fusion_files_accept_only_finite_weights(tmp_path):
             load_fusion_weights(path)
     path.write_text(json.dumps({"weights": [0.25, 0.75]}))
     assert load_fusion_weights(path) == [0.25, 0.75]
+
+
+def test_cli_details(capsys):
+    """Issue 31 #18: a sweep value in exponent notation is a number; --compare is checked."""
+    rc = evaluate_cli.main(
+        ["sweep", "--scenario", "tiny", "--param", "budget", "--values", "1e12"]
+        + ["--policies", "random", "--episodes", "1", "--out", "unused"]
+    )
+    _one_line(capsys, rc, "budget 1000000000000.0 allows")  # the model's limit, not the parse
+    _one_line(capsys, train_cli.main(["fusion", "--compare", "-1"]), "--compare must be >= 0")

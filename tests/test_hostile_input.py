@@ -401,3 +401,39 @@ def test_search_steps_refuse_out_of_range_operations():
         model.cost.travel_time(-1, 0)
     with pytest.raises(ValueError, match=r"look must lie"):
         model.detection.look_components(-1)
+
+
+def test_audit_round_3_low_cases():
+    """Issue 31 #11, #12, #15, #16: each passed its checks (or was refused) wrongly."""
+    from cosearch.distributions import uniform_prior
+
+    # 11: a spacing beyond the region once reached build_region's IndexError
+    with pytest.raises(ScenarioError, match="viewpoint_spacing 6e\\+18 m must be at most the"):
+        object_search_v1.parallel_env("tiny", robot={"viewpoint_spacing": 6e18})
+    # 12: p_out outside [0, 1] or NaN gave negative or NaN probabilities
+    region = SearchModel(load_scenario("tiny")).region
+    for bad in (1.5, -0.1, float("nan")):
+        with pytest.raises(ValueError, match="p_out must be a probability in \\[0, 1\\]"):
+            uniform_prior(region, p_out=bad)
+    p = uniform_prior(region, p_out=0.25)
+    assert np.all(p >= 0) and p.sum() == pytest.approx(1.0) and p[-1] == 0.25
+    # 15: walls and furniture that no cell of the region holds were dropped silently
+    base = yaml.safe_load((CONFIGS / "tiny.yaml").read_text())
+    size = base["region"]["size"]
+    for key, item, match in (
+        ("walls", {"start": [size[0] + 1, 0.0], "end": [size[0] + 1, 1.0]}, "walls\\[0\\]"),
+        ("walls", {"start": [0.0, -2.0], "end": [1.0, -2.0]}, "walls\\[0\\]"),
+        ("furniture", {"kind": "table", "min": [0, size[1] + 1, 0], "max": [1, size[1] + 2, 1]},
+         "furniture\\[0\\]"),
+    ):  # fmt: skip
+        data = copy.deepcopy(base)
+        data["region"][key] = [item]
+        with pytest.raises(ScenarioError, match=f"{match} lies wholly outside the region"):
+            Scenario.from_dict(data, base_dir=CONFIGS)
+    # 16: NumPy scalars are numbers in every section
+    env = object_search_v1.parallel_env(
+        "tiny",
+        communication={"loss": np.float32(0.25), "delay": np.float64(1.0)},
+        budget=np.int64(20),
+    )
+    assert env.search.communication.loss == pytest.approx(0.25) and env.model.scenario.budget == 20

@@ -25,6 +25,8 @@ import typing
 from collections.abc import Callable, Mapping
 from typing import Any, TypeVar
 
+import numpy as np
+
 __all__ = [
     "ConfigError",
     "Section",
@@ -76,6 +78,11 @@ def between(
     return {"lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open}
 
 
+# NumPy's scalars are numbers too (np.float32 is no float subclass); booleans are not
+_BOOLS = (bool, np.bool_)
+_REALS = (int, float, np.integer, np.floating)
+
+
 def number(
     value: Any,
     where: str,
@@ -86,7 +93,7 @@ def number(
     error: type[ConfigError] = ConfigError,
 ) -> float:
     """``value`` as a finite float within the bounds, or ``error`` naming ``where``."""
-    if isinstance(value, bool) or not isinstance(value, int | float):
+    if isinstance(value, _BOOLS) or not isinstance(value, _REALS):
         raise error(f"{where} must be a number, got {preview(value)}")
     try:
         value = float(value)
@@ -109,13 +116,13 @@ def integer(
     error: type[ConfigError] = ConfigError,
 ) -> int:
     """``value`` as an int within [lo, hi] (a bool is no count), or ``error``."""
-    if isinstance(value, bool) or not isinstance(value, int):
+    if isinstance(value, _BOOLS) or not isinstance(value, int | np.integer):
         raise error(f"{where} must be an integer, got {preview(value)}")
     if lo is not None and value < lo:
         raise error(f"{where} must be >= {lo}, got {preview(value)}")
     if hi is not None and value > hi:
         raise error(f"{where} must be <= {hi}, got {preview(value)}")
-    return value
+    return int(value)
 
 
 def vector(
@@ -165,7 +172,7 @@ def _convert(tp: Any, value: Any, where: str, error: type[ConfigError]) -> Any:
     if tp is int:
         return integer(value, where, error=error)
     if tp is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
+        if isinstance(value, _BOOLS) or not isinstance(value, _REALS):
             raise error(f"{where} must be a number, got {preview(value)}")
         return float(value)
     if tp is str:

@@ -39,6 +39,10 @@ def surface_cells(region: Region, weights: dict[str, float]) -> np.ndarray:
 
 
 def _with_outside(inside: np.ndarray, p_out: float) -> np.ndarray:
+    if isinstance(p_out, bool) or not isinstance(p_out, int | float | np.number):
+        raise ValueError(f"p_out must be a number in [0, 1], got {p_out!r}")
+    if not 0.0 <= p_out <= 1.0:  # NaN too
+        raise ValueError(f"p_out must be a probability in [0, 1], got {p_out!r}")
     total = inside.sum()
     if total <= 0:
         raise ValueError("distribution has no mass inside the region")

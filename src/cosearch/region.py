@@ -249,6 +249,12 @@ def _build_region(
             f"robot.camera_height {robot.camera_height!r} (see region.size, region.walls, "
             "region.furniture)"
         )
+    side = max(nx, ny) * cs
+    if robot.viewpoint_spacing > side:  # also keeps the lattice step a machine integer
+        raise ScenarioError(
+            f"robot.viewpoint_spacing {robot.viewpoint_spacing!r} m must be at most the "
+            f"region's longest side, {side:g} m"
+        )
     step = round(robot.viewpoint_spacing / cs)
     if step < 1:
         raise ScenarioError(

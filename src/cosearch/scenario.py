@@ -13,6 +13,8 @@ from __future__ import annotations
 import copy
 import functools
 import math
+import os
+import stat
 from collections.abc import Mapping
 from dataclasses import dataclass
 from dataclasses import field as _field
@@ -358,11 +360,19 @@ def _region(s: Section, limits: Limits) -> RegionSpec:
             if b <= a:
                 raise ScenarioError(f"{w.key(f'doors[{j}]')} must have a < b, got {_preview(d)}")
             doors.append((a, b))
+        thickness = w.number("thickness", cell, lo=0.0, lo_open=True)
+        for axis in (0, 1):  # a wall that no cell of the region holds would vanish silently
+            a, b = sorted((start[axis], end[axis]))
+            if b + thickness / 2 <= 0.0 or a - thickness / 2 >= size[axis]:
+                raise ScenarioError(
+                    f"{w.path} lies wholly outside the region (size {list(size)}), got "
+                    f"start={list(start)} end={list(end)}"
+                )
         walls.append(
             WallSpec(
                 start,
                 end,
-                w.number("thickness", cell, lo=0.0, lo_open=True),
+                thickness,
                 tuple(doors),
                 w.number("door_height", 2.0, lo=0.0, lo_open=True),
             )
@@ -378,6 +388,10 @@ def _region(s: Section, limits: Limits) -> RegionSpec:
         hi = f.vector("max", 3, lo=0.0)
         if any(b <= a for a, b in zip(lo, hi, strict=True)):
             raise ScenarioError(f"{f.path} needs min < max on every axis, got {lo} {hi}")
+        if any(a >= extent for a, extent in zip(lo, size, strict=True)):
+            raise ScenarioError(
+                f"{f.path} lies wholly outside the region (size {list(size)}), got min {list(lo)}"
+            )
         furniture.append(FurnitureSpec(kind, lo, hi))
         f.done()
     s.done()
@@ -699,10 +713,22 @@ def read_yaml(
     ``what`` and the file. The alias-expanded size is the validator's to check
     (:meth:`Scenario.from_dict` does)."""
     try:
-        with path.open("rb") as f:
+        # non-blocking: opening a FIFO for reading would wait for a writer forever
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except OSError as exc:
+        raise error(f"cannot read {what} {path}: {exc.strerror}") from None
+    try:
+        mode = os.fstat(fd).st_mode
+        if stat.S_ISDIR(mode):
+            raise error(f"cannot read {what} {path}: Is a directory")
+        if not stat.S_ISREG(mode):
+            raise error(f"{what} {path} is not a regular file")
+        with os.fdopen(os.dup(fd), "rb") as f:
             raw = f.read(limits.yaml_bytes + 1)
     except OSError as exc:
         raise error(f"cannot read {what} {path}: {exc.strerror}") from None
+    finally:
+        os.close(fd)
     if len(raw) > limits.yaml_bytes:
         raise error(f"{what} {path} is larger than {limits.yaml_bytes:,} bytes")
     try:
