@@ -1,8 +1,10 @@
 """The disk cache of look tables: same tables, rebuilt when corrupt or stale, keyed by all
 they depend on."""
 
+import io
 import subprocess
 import sys
+import zipfile
 
 import numpy as np
 import pytest
@@ -132,7 +134,7 @@ def test_a_cached_region_equals_a_built_one_and_a_bad_entry_is_rebuilt(cache):
     parts = [scenario.region, robot.camera_height, robot.clearance + 0.1, robot.viewpoint_spacing]
     other = table_cache.model_key(parts, "regions", region_module.REGION_FORMAT)
     assert other != read_key(scenario)
-    assert table_cache.load_arrays("regions", other, region_module._FLOOR) is None
+    assert table_cache.load_arrays("regions", other, region_module._FLOOR, 1 << 30) is None
     # truncated, garbage, or arrays that do not fit the grid: rebuilt, then rewritten
     arrays = {name: getattr(built, name) for name in region_module._FLOOR}
     wrong = dict(arrays, viewpoints=arrays["viewpoints"][:, ::-1].copy())  # (ix, iy) swapped
@@ -161,3 +163,48 @@ def read_key(scenario) -> str:
     robot = scenario.robot
     parts = [scenario.region, robot.camera_height, robot.clearance, robot.viewpoint_spacing]
     return table_cache.model_key(parts, "regions", region_module.REGION_FORMAT)
+
+
+def _npz_claiming(key: str, member: str, header_shape: tuple[int, ...], payload: bytes) -> bytes:
+    """An .npz whose ``member`` has a .npy header claiming ``header_shape`` float64."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        with z.open("key.npy", "w") as f:
+            np.lib.format.write_array(f, np.array(key))
+        with z.open("viewpoint.npy", "w") as f:
+            np.lib.format.write_array(f, np.array(0))
+        head = io.BytesIO()
+        np.lib.format.write_array_header_1_0(
+            head, {"descr": "<f8", "fortran_order": False, "shape": header_shape}
+        )
+        z.writestr(member + ".npy", head.getvalue() + payload)
+    return buf.getvalue()
+
+
+def test_a_cache_file_that_claims_or_inflates_to_huge_arrays_is_rebuilt(cache):
+    """Issue 31 #6: a 300-byte file whose header claims a huge array, or a deflated member
+    that expands to far more than the table can hold, raised an uncaught MemoryError (and
+    every later run failed until the file was deleted)."""
+    det = SearchModel(load_scenario("tiny")).detection
+    built = det._build(0)
+    det.table(0)
+    (path,) = cache.rglob("viewpoint_0.npz")
+    key = det.cache_key
+    claims = _npz_claiming(key, "b_data", (1 << 50,), b"")
+    inflates = _npz_claiming(key, "b_data", (1 << 25,), bytes(8 << 25))  # 256 MiB of zeros
+    assert len(claims) < 1000 and len(inflates) < (1 << 20)
+    for bad in (claims, inflates):
+        path.write_bytes(bad)
+        assert table_cache.load_table(key, 0, det.n_looks, det.region.n) is None
+        again = SearchModel(load_scenario("tiny")).detection
+        assert tables_equal(again.table(0), built)  # rebuilt and rewritten
+        assert table_cache.load_table(key, 0, det.n_looks, det.region.n) is not None
+    # the region cache: the same bound
+    scenario = load_scenario("tiny")
+    region_module.build_region(scenario.region, scenario.robot)
+    (regions,) = (cache / "regions").glob("*.npz")
+    good = regions.read_bytes()
+    rkey = str(np.load(regions)["key"])
+    regions.write_bytes(_npz_claiming(rkey, "path_length", (1 << 50,), b""))
+    region_module.build_region(scenario.region, scenario.robot)
+    assert regions.read_bytes() == good

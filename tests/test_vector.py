@@ -33,6 +33,8 @@ def _singles(scenario, b: int, seed: int, **kwargs):
         # episode and is cleared at a reset (procgen: the support changes with the layout)
         ("tiny", {"communication": {"loss": 0.5, "delay": 1.0}}, False),
         ("office_procgen", {"budget": 20.0}, False),
+        # messages that never arrive: the queue is sized by the budget, not the delay
+        ("tiny", {"communication": {"delay": 1e300}}, True),
     ],
 )
 def test_copy_k_is_a_single_env_seeded_the_same_bit_for_bit(scenario, kwargs, copy):

@@ -147,10 +147,11 @@ class BatchedEventSearch:
             ]
         )
         # bounds of an episode: operations (each takes at least t_min) and events pending
-        # (one per agent, and the messages of the last ``delay`` seconds' operations)
+        # (one per agent, and the messages of the last ``delay`` seconds' operations: no
+        # more than the budget's, so the budget's limits bound the queue whatever the delay)
         t_min = _shortest_operation(search)
         ops = m * (int(search.budget / t_min) + 2)
-        in_flight = 2 * m * (int(comm.delay / t_min) + 2)
+        in_flight = 2 * m * (int(min(comm.delay, search.budget) / t_min) + 2)
         rows = m if self.channel else 1  # knowledge rows
         self.clocks = np.zeros((b, m))
         self.last = np.zeros((b, m))

@@ -189,7 +189,8 @@ def build_region(spec: RegionSpec, robot: RobotSpec) -> Region:
     labels, kinds = _rasterise(spec)
     parts = [spec, robot.camera_height, robot.clearance, robot.viewpoint_spacing]
     key = table_cache.model_key(parts, "regions", REGION_FORMAT)
-    cached = table_cache.load_arrays("regions", key, _FLOOR)
+    floor = labels.shape[1] * labels.shape[2]  # the viewpoints and paths lie on the floor
+    cached = table_cache.load_arrays("regions", key, _FLOOR, 8 * floor * (floor + 64))
     if cached is not None and _fits(cached, labels.shape):
         return Region(
             shape=labels.shape,

@@ -75,6 +75,9 @@ def load_table(
     path = _path(key, viewpoint)
     if path is None or not path.is_file():
         return None
+    # b and EV: at most one entry per look and cell; sensed: one per cell
+    if not _fits_in(path, 8 * (3 * n_looks * n + 2 * n_looks + n) + _SLACK):
+        return None
     try:
         with np.load(path, allow_pickle=False) as f:
             if str(f["key"]) != key or int(f["viewpoint"]) != viewpoint:
@@ -83,7 +86,7 @@ def load_table(
             ev_indices, ev_indptr = f["ev_indices"], f["ev_indptr"]
             ev = _csr(np.ones(ev_indices.size), ev_indices, ev_indptr, n_looks, n)
             sensed = f["sensed"]
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):  # unreadable, truncated
+    except _CORRUPT:  # unreadable, truncated, or a header that claims more than there is
         return None
     if (
         b is None
@@ -119,19 +122,37 @@ def _arrays_path(kind: str, key: str) -> Path | None:
     return None if root is None else root / kind / f"{key[:32]}.npz"
 
 
-def load_arrays(kind: str, key: str, names: tuple[str, ...]) -> dict[str, np.ndarray] | None:
+def load_arrays(
+    kind: str, key: str, names: tuple[str, ...], max_bytes: int
+) -> dict[str, np.ndarray] | None:
     """The arrays ``names`` saved under ``key`` by :func:`save_arrays`, or None if absent,
-    of another key or unreadable (the caller checks that they are consistent)."""
+    of another key, unreadable or larger than ``max_bytes`` uncompressed (the caller checks
+    that they are consistent)."""
     path = _arrays_path(kind, key)
-    if path is None or not path.is_file():
+    if path is None or not path.is_file() or not _fits_in(path, max_bytes + _SLACK):
         return None
     try:
         with np.load(path, allow_pickle=False) as f:
             if str(f["key"]) != key:
                 return None
             return {name: f[name] for name in names}
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
+    except _CORRUPT:
         return None
+
+
+# a cache file that cannot be read as what it should hold: rebuilt, never fatal
+_CORRUPT = (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, MemoryError)
+_SLACK = 1 << 16  # the key, the .npy headers and the zip's own records
+
+
+def _fits_in(path: Path, max_bytes: int) -> bool:
+    """Whether the archive's members, uncompressed, hold at most ``max_bytes``. A member is
+    never read past the size its record states, so this bounds what loading it inflates."""
+    try:
+        with zipfile.ZipFile(path) as z:
+            return sum(info.file_size for info in z.infolist()) <= max_bytes
+    except (OSError, zipfile.BadZipFile, ValueError):
+        return False
 
 
 def save_arrays(kind: str, key: str, arrays: dict[str, np.ndarray]) -> None:
