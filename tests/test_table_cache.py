@@ -5,6 +5,7 @@ import io
 import subprocess
 import sys
 import zipfile
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -208,3 +209,26 @@ def test_a_cache_file_that_claims_or_inflates_to_huge_arrays_is_rebuilt(cache):
     regions.write_bytes(_npz_claiming(rkey, "path_length", (1 << 50,), b""))
     region_module.build_region(scenario.region, scenario.robot)
     assert regions.read_bytes() == good
+
+
+def test_cached_rows_must_be_integer_and_sorted(cache):
+    """Issue 31 #14: rows with unsorted cells or a float indptr were trusted (and the
+    compiled bisection assumes sorted rows)."""
+    det = SearchModel(load_scenario("tiny")).detection
+    built = det._build(0)
+    key, looks, n = det.cache_key, det.n_looks, det.region.n
+    b = built.b
+    row = int(np.flatnonzero(np.diff(b.indptr) > 1)[0])
+    a, z = b.indptr[row], b.indptr[row + 1]
+    swapped = b.indices.copy()
+    swapped[[a, a + 1]] = swapped[[a + 1, a]]  # two cells of one row out of order
+    for indices, indptr in ((swapped, b.indptr), (b.indices, b.indptr.astype(np.float64))):
+        # the arrays as a corrupt file holds them (scipy would sort or cast them)
+        bad = SimpleNamespace(data=b.data, indices=indices, indptr=indptr)
+        table_cache.save_table(key, 0, bad, built.ev, built.sensed)
+        assert table_cache.load_table(key, 0, looks, n) is None
+        again = SearchModel(load_scenario("tiny")).detection
+        assert tables_equal(again.table(0), built)  # rebuilt
+    assert z > a
+    table_cache.save_table(key, 0, b, built.ev, built.sensed)
+    assert table_cache.load_table(key, 0, looks, n) is not None

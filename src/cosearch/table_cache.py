@@ -106,6 +106,8 @@ def _csr(
     """The CSR matrix of these arrays if they are consistent, else None."""
     if data.ndim != 1 or indices.ndim != 1 or indptr.shape != (rows + 1,):
         return None
+    if not (np.issubdtype(indices.dtype, np.integer) and np.issubdtype(indptr.dtype, np.integer)):
+        return None
     if data.size != indices.size or indptr[0] != 0 or indptr[-1] != indices.size:
         return None
     if np.any(np.diff(indptr) < 0) or (
@@ -113,6 +115,12 @@ def _csr(
     ):
         return None
     if not np.all(np.isfinite(data)):
+        return None
+    # each row's cells strictly increasing: the compiled kernels bisect them
+    rising = np.diff(indices) > 0
+    bounds = indptr[1:-1]
+    rising[bounds[(bounds > 0) & (bounds < indices.size)] - 1] = True
+    if not rising.all():
         return None
     return sparse.csr_matrix((data, indices, indptr), shape=(rows, n))
 
