@@ -4,12 +4,13 @@ both are re-exported here."""
 
 from __future__ import annotations
 
+import fcntl
 import io
 import sys
 import time
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 import yaml
@@ -162,15 +163,12 @@ def train(config: TrainConfig, log=print) -> Path:
     Everything is checked (a resumed checkpoint loads, run_name stays in run_dir) before
     anything is written. Checkpoints and model.zip are written atomically. SIGINT or SIGTERM
     stop training at the next step, save model.zip and raise :class:`TrainingInterrupted`."""
-    import signal
-    import threading
 
     import torch
-    from stable_baselines3.common.callbacks import BaseCallback
 
     from cosearch.envs import env_module
     from cosearch.envs.vector import ObjectSearchVectorEnv
-    from cosearch.layouts import LayoutSet, search_models
+    from cosearch.layouts import search_models
 
     from .sb3_env import (
         BatchedDecisionVecEnv,
@@ -210,6 +208,39 @@ def train(config: TrainConfig, log=print) -> Path:
         (run / "checkpoints").mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ValueError(f"cannot create the run directory {run}: {exc.strerror}") from None
+    lock = lock_run(run)  # held until this function returns (or the process dies)
+    try:
+        return _train(config, run, model, venv, model_data, log)
+    finally:
+        lock.close()
+
+
+def lock_run(run: Path) -> IO[str]:
+    """An exclusive lock on ``run`` (its ``.lock`` file), or a ValueError if another
+    training holds it: two runs into one directory would interleave their checkpoints and
+    leave a config.yaml of one beside the model.zip of the other."""
+    f = (run / ".lock").open("a+")
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        f.close()
+        raise ValueError(
+            f"run directory {run} is in use by another training run; choose another "
+            "--run_name (or wait for it to end)"
+        ) from None
+    return f
+
+
+def _train(config: TrainConfig, run: Path, model, venv, model_data, log) -> Path:
+    """:func:`train`'s run, with the run directory locked."""
+    import signal
+    import threading
+
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    from cosearch.layouts import LayoutSet
+
     config_text = yaml.safe_dump({k: _plain(v) for k, v in asdict(config).items()}, sort_keys=False)
     write_atomic(run / "config.yaml", config_text.encode())
     if isinstance(model_data, LayoutSet):  # ahead, in parallel, not lazily in rollouts

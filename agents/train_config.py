@@ -17,6 +17,15 @@ from cosearch.scenario import read_yaml
 
 ALGOS = ("ppo", "maskable_ppo")
 REWARDS = {"v1": REWARDS_V1, "v0": REWARDS_V0}  # the env versions' own reward modes
+# upper bounds of the sizes a config sets (each far above any useful run on one machine)
+MAX_COPIES = 1024
+MAX_ROLLOUT = 1 << 20  # samples in one rollout buffer
+MAX_WIDTH = 4096  # features_dim and convolution channels
+MAX_TIMESTEPS = 10**11
+
+
+def _one_of(value: Any, options: Any) -> tuple[bool, str]:
+    return value in options, f"one of {list(options)}"
 
 
 @dataclass(frozen=True)
@@ -92,37 +101,52 @@ class TrainConfig:
     """checkpoint .zip to continue from (empty: start fresh)"""
 
     def __post_init__(self) -> None:
+        c = self
+        # (holds, what is expected); the upper bounds keep a typo (or a crafted config.yaml
+        # beside a model zip) from allocating until the process is killed
         checks = {
-            "algo": self.algo in ALGOS,
-            "env_version": self.env_version in REWARDS,
-            "total_timesteps": self.total_timesteps > 0,
-            "n_copies": self.n_copies >= 1,
-            "workers": 1 <= self.workers <= self.n_copies,
-            "map_view": self.map_view in MAP_VIEWS,
-            "action_encoding": self.action_encoding in ACTION_ENCODINGS,
-            "reward": self.reward in REWARDS.get(self.env_version, ()),
-            "n_steps": self.n_steps >= 2,
-            "batch_size": self.batch_size >= 2,
-            "n_epochs": self.n_epochs >= 1,
-            "learning_rate": self.learning_rate > 0,
-            "gamma": 0 < self.gamma <= 1,
-            "gae_lambda": 0 <= self.gae_lambda <= 1,
-            "clip_range": self.clip_range > 0,
-            "ent_coef": self.ent_coef >= 0,
-            "features_dim": self.features_dim >= 1,
-            "cnn_channels": len(self.cnn_channels) >= 1 and min(self.cnn_channels) >= 1,
-            "checkpoint_every": self.checkpoint_every >= 1,
-            "threads": self.threads >= 1,
-            "seed": 0 <= self.seed < 2**32,
-            "action_features": not self.action_features or self.action_encoding == "discrete",
-        }
+            "algo": _one_of(c.algo, ALGOS),
+            "env_version": _one_of(c.env_version, REWARDS),
+            "total_timesteps": (0 < c.total_timesteps <= MAX_TIMESTEPS, "in [1, 1e11]"),
+            "n_copies": (1 <= c.n_copies <= MAX_COPIES, f"in [1, {MAX_COPIES}]"),
+            "workers": (1 <= c.workers <= c.n_copies, "in [1, n_copies]"),
+            "map_view": _one_of(c.map_view, MAP_VIEWS),
+            "action_encoding": _one_of(c.action_encoding, ACTION_ENCODINGS),
+            "reward": _one_of(c.reward, REWARDS.get(c.env_version, ())),
+            "n_steps": (2 <= c.n_steps <= MAX_ROLLOUT, f"in [2, {MAX_ROLLOUT}]"),
+            "batch_size": (2 <= c.batch_size <= MAX_ROLLOUT, f"in [2, {MAX_ROLLOUT}]"),
+            "n_epochs": (1 <= c.n_epochs <= 1000, "in [1, 1000]"),
+            "learning_rate": (c.learning_rate > 0, "> 0"),
+            "gamma": (0 < c.gamma <= 1, "in (0, 1]"),
+            "gae_lambda": (0 <= c.gae_lambda <= 1, "in [0, 1]"),
+            "clip_range": (c.clip_range > 0, "> 0"),
+            "ent_coef": (c.ent_coef >= 0, ">= 0"),
+            "features_dim": (1 <= c.features_dim <= MAX_WIDTH, f"in [1, {MAX_WIDTH}]"),
+            "cnn_channels": (
+                1 <= len(c.cnn_channels) <= 8
+                and 1 <= min(c.cnn_channels) <= max(c.cnn_channels) <= MAX_WIDTH,
+                f"1 to 8 layers of 1 to {MAX_WIDTH} channels",
+            ),
+            "checkpoint_every": (c.checkpoint_every >= 1, ">= 1"),
+            "threads": (1 <= c.threads <= 256, "in [1, 256]"),
+            "seed": (0 <= c.seed < 2**32, "in [0, 2**32)"),
+            "action_features": (
+                not c.action_features or c.action_encoding == "discrete",
+                "false unless action_encoding is discrete",
+            ),
+        }  # fmt: skip
+        if c.n_steps * c.n_copies > MAX_ROLLOUT:
+            checks["n_steps"] = (False, f"such that n_steps x n_copies <= {MAX_ROLLOUT}")
         for f in fields(self):  # inf passes "> 0" and turns the logits into NaN
             v = getattr(self, f.name)
             if isinstance(v, float) and not math.isfinite(v):
-                checks[f.name] = False
-        bad = [k for k, ok in checks.items() if not ok]
+                checks[f.name] = (False, "finite")
+        bad = [k for k, (ok, _) in checks.items() if not ok]
         if bad:
-            raise ConfigError(f"bad training config value {bad[0]}={getattr(self, bad[0])!r}")
+            raise ConfigError(
+                f"bad training config value {bad[0]}={getattr(self, bad[0])!r}: expected "
+                f"{checks[bad[0]][1]}"
+            )
         self.scenario_overrides()  # a malformed override is an error here, not mid-run
 
     def scenario_overrides(self) -> dict[str, Any]:

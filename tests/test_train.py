@@ -464,3 +464,21 @@ def test_anneal_lr_decays_the_step_size_to_zero_over_the_run(tmp_path, anneal):
     lr = model.policy.optimizer.param_groups[0]["lr"]
     assert lr == (0.0 if anneal else config.learning_rate)
     assert model.lr_schedule(0.25) == (0.25 if anneal else 1.0) * config.learning_rate
+
+
+def test_a_run_directory_holds_one_training_at_a_time(tmp_path):
+    """Issue 31 #7: a second run into a run directory in use is refused, by name."""
+    from cosearch.agents.ppo import lock_run
+
+    config = small(scenario="tiny", total_timesteps=64, n_steps=32, batch_size=32,
+                   run_dir=str(tmp_path), run_name="shared")  # fmt: skip
+    run = tmp_path / "shared"
+    run.mkdir()
+    held = lock_run(run)  # as another training process holds it
+    with pytest.raises(ValueError, match=r"run directory .*shared is in use by another"):
+        train(config, log=lambda *_: None)
+    assert not (run / "config.yaml").exists()  # nothing of the second run was written
+    held.close()
+    assert train(config, log=lambda *_: None) == run
+    assert (run / "model.zip").is_file()
+    lock_run(run).close()  # released when the run ended

@@ -361,9 +361,9 @@ def _region(s: Section, limits: Limits) -> RegionSpec:
                 raise ScenarioError(f"{w.key(f'doors[{j}]')} must have a < b, got {_preview(d)}")
             doors.append((a, b))
         thickness = w.number("thickness", cell, lo=0.0, lo_open=True)
-        for axis in (0, 1):  # a wall that no cell of the region holds would vanish silently
-            a, b = sorted((start[axis], end[axis]))
-            if b + thickness / 2 <= 0.0 or a - thickness / 2 >= size[axis]:
+        for k in (0, 1):  # a wall that no cell of the region holds would vanish silently
+            first, last = sorted((start[k], end[k]))
+            if last + thickness / 2 <= 0.0 or first - thickness / 2 >= size[k]:
                 raise ScenarioError(
                     f"{w.path} lies wholly outside the region (size {list(size)}), got "
                     f"start={list(start)} end={list(end)}"
