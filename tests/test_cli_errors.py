@@ -33,7 +33,11 @@ def files(tmp_path):
     (tmp_path / "inf.yaml").write_text("learning_rate: .inf\n")
     (tmp_path / "boolint.yaml").write_text("n_copies: true\n")
     (tmp_path / "list.yaml").write_text("- 1\n")
-    for name, text in (("run_bool", "n_copies: true\n"), ("run_list", "- 1\n")):
+    for name, text in (
+        ("run_bool", "n_copies: true\n"),
+        ("run_list", "- 1\n"),
+        ("run_huge", "env_version: v1\nfeatures_dim: 3000000000\n"),
+    ):
         (tmp_path / name).mkdir()
         (tmp_path / name / "config.yaml").write_text(text)
         (tmp_path / name / "model.zip").write_bytes(b"PK")
@@ -62,6 +66,7 @@ def _one_line(capsys, rc: int, start: str) -> str:
         (["--out", "{d}/afile/sub"], "--out {d}/afile/sub is not a writable directory"),
         (["--policies", "ppo:{d}/run_bool/model.zip"], "n_copies in {d}/run_bool/config.yaml"),
         (["--policies", "ppo:{d}/run_list/model.zip"], "{d}/run_list/config.yaml must hold a"),
+        (["--policies", "ppo:{d}/run_huge/model.zip"], "features_dim=3000000000: expected in"),
         (["--policies", ""], "unknown policy ''"),
         (["--policies", ","], "unknown policy ''"),
         (["--policies", "random,greedy,random"], "--policies names 'random' more than once"),
@@ -90,6 +95,8 @@ def test_evaluate_errors(files, capsys, args, message):
         (["--config", "{d}/adir"], "cannot read training config {d}/adir"),
         (["--seed", "-1"], "seed=-1"),
         (["--n_copies", "two"], "--n_copies expects int, got 'two'"),
+        (["--n_copies", "100000000"], "n_copies=100000000: expected in [1, 1024]"),
+        (["--features_dim", "3000000000"], "features_dim=3000000000: expected in [1, 4096]"),
         (["--fusion", "{d}/adir"], "cannot read fusion weights file {d}/adir"),
         (["--config", "{d}/bad_out.yaml"], "cannot create the run directory {d}/afile/runs/"),
     ],
