@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from dataclasses import fields
@@ -126,6 +127,16 @@ def fusion_main(argv: list[str]) -> int:
     return 0
 
 
+def _writable_parent(path: Path) -> bool:
+    """Whether ``path``'s directory exists and is writable, or can be created."""
+    parent = path.parent
+    while not parent.exists():
+        if parent == parent.parent:
+            return False
+        parent = parent.parent
+    return parent.is_dir() and os.access(parent, os.W_OK)
+
+
 def tune_main(argv: list[str]) -> int:
     p = argparse.ArgumentParser(description="tune a heuristic's parameters with optuna")
     p.add_argument("--policy", required=True, choices=["greedy", "paper", "paper_norm", "linear"])
@@ -137,6 +148,10 @@ def tune_main(argv: list[str]) -> int:
     p.add_argument("--env", default="v1", choices=["v1", "v0"])
     p.add_argument("--out", default=None, help="JSON of the result and every trial")
     args = p.parse_args(argv)
+    if args.out:  # found now, not after every trial has run
+        out = Path(args.out)
+        if out.is_dir() or not _writable_parent(out):
+            raise ValueError(f"--out {out} must be a file path in a writable directory")
     from cosearch.agents.tuning import tune
 
     def progress(done: int, total: int, j: float) -> None:

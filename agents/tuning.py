@@ -82,6 +82,11 @@ def tune(
     for name, value in (("trials", trials), ("episodes", episodes)):
         if value < 1:
             raise ValueError(f"{name} must be >= 1, got {value}")
+    # before any table is built: episode seeds and optuna's sampler seed
+    if not 0 <= seed <= 2**63 - episodes:
+        raise ValueError(f"seed must be >= 0 (episodes seed, seed + 1, ...), got {seed}")
+    if not 0 <= study_seed < 2**32:
+        raise ValueError(f"study_seed must be in [0, 2**32), got {study_seed}")
     models = search_models(load_scenario(scenario))
     if isinstance(models, LayoutSet):
         models.build_tables()

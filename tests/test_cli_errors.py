@@ -161,3 +161,19 @@ def test_cli_details(capsys):
     )
     _one_line(capsys, rc, "budget 1000000000000.0 allows")  # the model's limit, not the parse
     _one_line(capsys, train_cli.main(["fusion", "--compare", "-1"]), "--compare must be >= 0")
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--seed", "-1"], "seed must be >= 0 (episodes seed, seed + 1, ...), got -1"),
+        (["--study_seed", "-3"], "study_seed must be in [0, 2**32), got -3"),
+        (["--out", "{d}/adir"], "--out {d}/adir must be a file path in a writable directory"),
+        (["--out", "{d}/afile/t.json"], "--out {d}/afile/t.json must be a file path in"),
+    ],
+)
+def test_tune_errors_come_before_any_trial(files, capsys, args, message):
+    """Issue 31 #10: found before the layouts' tables are built or a trial runs (the
+    default scenario, office_procgen, would build every layout's tables first)."""
+    argv = ["tune", "--policy", "greedy", "--trials", "1", *[a.format(d=files) for a in args]]
+    _one_line(capsys, train_cli.main(argv), message.format(d=files))
