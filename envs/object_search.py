@@ -402,6 +402,7 @@ class ObjectSearchEnv(ParallelEnv):
         above; the ``"3d"`` map view only: ``"2d"`` sums the belief over z)."""
         if self.map_view != "3d":
             raise ValueError(f"decoding needs map_view='3d', this env has {self.map_view!r}")
+        self._check_observation(obs)
         vec = np.asarray(obs["vector"], dtype=np.float64)
         f = {name: vec[s] for name, s in self._vector_layout.items()}
         pan_cs = np.concatenate([f["cos_pan"], f["sin_pan"]])
@@ -422,6 +423,34 @@ class ObjectSearchEnv(ParallelEnv):
             ),
             allowed=None if mask is None else mask.reshape(len(MOVES), -1).astype(bool),
         )
+
+    def _check_observation(self, obs: Any) -> None:
+        """A ValueError naming the first field of ``obs`` that this env could not have
+        written: missing, of another shape, not finite, or outside its space's bounds."""
+        if not isinstance(obs, Mapping):
+            raise ValueError(f"an observation must be a dict of arrays, got {type(obs).__name__}")
+        space = self.observation_space(self.possible_agents[0])
+        for key, sub in space.spaces.items():
+            if key not in obs:
+                if key in ("action_mask", "action_features", "occupancy"):
+                    continue  # the decoder does not read them
+                raise ValueError(f"the observation has no {key!r} (expected {list(space.spaces)})")
+            try:
+                a = np.asarray(obs[key], dtype=np.float64)
+            except (TypeError, ValueError):
+                raise ValueError(f"observation {key!r} must be numeric") from None
+            if a.shape != sub.shape:
+                raise ValueError(f"observation {key!r} must have shape {sub.shape}, got {a.shape}")
+            if not np.all(np.isfinite(a)):
+                raise ValueError(f"observation {key!r} holds non-finite values")
+            if np.any(a < sub.low) or np.any(a > sub.high):
+                raise ValueError(
+                    f"observation {key!r} must lie in [{sub.low.min():g}, {sub.high.max():g}], "
+                    f"got values in [{a.min():g}, {a.max():g}]"
+                )
+        p_out = np.asarray(obs["vector"])[self._vector_layout["p_out"]]
+        if np.asarray(obs["belief"]).sum() + p_out.sum() <= 0:
+            raise ValueError("observation 'belief' (with p_out) holds no probability mass")
 
     # -- spaces ----------------------------------------------------------------------------
 

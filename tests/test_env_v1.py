@@ -634,9 +634,26 @@ def test_decode_observation_gives_back_what_the_agent_knows(version, office_mode
         last = obs[a]
         obs, _, _, _, infos = env.step(random_actions(env, obs, infos, rng))
     assert most > 1  # counts above one were decoded, not just 0 / 1
-    bad = dict(last, vector=np.full(env.vector_size, 2.0, np.float32))
+    # issue 31 #13: what this env could not have written is named, not decoded
+    vec, belief = last["vector"], last["belief"]
+    for bad, match in (
+        (dict(last, vector=np.full(env.vector_size, 2.0, np.float32)), r"'vector' must lie in"),
+        (dict(last, vector=vec[:-1]), rf"'vector' must have shape \({env.vector_size},\)"),
+        (dict(last, belief=np.full_like(belief, np.nan)), "'belief' holds non-finite values"),
+        (dict(last, belief=belief[0]), "'belief' must have shape"),
+        (dict(last, examined=-last["examined"] - 1), "'examined' must lie in"),
+        ({k: v for k, v in last.items() if k != "belief"}, "has no 'belief'"),
+        (dict(last, belief=np.zeros_like(belief), vector=np.where(
+            np.arange(vec.size) == env.vector_layout["p_out"].start, 0.0, vec)),
+         "holds no probability mass"),
+        ([1, 2], "must be a dict of arrays, got list"),
+    ):  # fmt: skip
+        with pytest.raises(ValueError, match=match):
+            env.decode_observation(bad)
+    off = vec.copy()
+    off[env.vector_layout["x"]] = 0.123  # within the bounds, at no viewpoint
     with pytest.raises(ValueError, match="is not a viewpoint"):
-        env.decode_observation(bad)
+        env.decode_observation(dict(last, vector=off))
     flat = env_module(version).parallel_env("tiny", map_view="2d")
     obs, _ = flat.reset(seed=0)
     with pytest.raises(ValueError, match="map_view='3d'"):
