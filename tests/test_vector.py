@@ -335,3 +335,30 @@ def test_the_compiled_engines_public_calls_check_what_they_write():
         eng.reset(5, np.random.default_rng(0))
     assert eng._rngs[1] is held
     eng.step(acts, out, clean)  # still the same generators: the step runs
+
+
+@needs_numba
+@pytest.mark.parametrize("comm", [{}, {"loss": 0.5, "delay": 1.0}])
+def test_a_compiled_vector_env_copies_and_continues_as_the_original(comm):
+    """Issue 31 #17: pickled or deep-copied mid-episode, the compiled vector env (ctypes
+    pointers and generator addresses inside) continues bit for bit as the original."""
+    import copy
+    import pickle
+
+    vec = ObjectSearchVectorEnv(3, "tiny", engine="compiled", communication=comm)
+    vec.reset(seed=0)
+    for _ in range(15):
+        vec.step(vec.action_masks().argmax(axis=1))
+    copies = [pickle.loads(pickle.dumps(vec)), copy.deepcopy(vec)]
+    assert all(c.engine == "compiled" for c in copies)
+    rng = np.random.default_rng(5)
+    for _ in range(150):
+        masks = vec.action_masks()
+        acts = np.array([rng.choice(np.flatnonzero(m)) for m in masks])
+        want = vec.step(acts)
+        for c in copies:
+            got = c.step(acts)
+            for key in want[0]:
+                np.testing.assert_array_equal(got[0][key], want[0][key])
+            for a, b in zip(got[1:4], want[1:4], strict=True):
+                np.testing.assert_array_equal(a, b)

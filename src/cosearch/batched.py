@@ -249,6 +249,27 @@ class BatchedEventSearch:
             self._chan_rngs[k] = chan = rng.spawn(1)[0]
             self._chan[k] = self._address(chan, k)
 
+    # -- copies: the kernels, the draw function and the generators' state addresses are
+    # this process's; a copy (pickle, deepcopy, a spawn worker) rebinds its own generators
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        for name in ("_kernels", "_draw", "_draw_address", "_states", "_chan"):
+            state.pop(name, None)
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._kernels = _compiled()
+        self._draw = None
+        self._states = np.zeros(self.b, np.uint64)
+        self._chan = np.zeros(self.b, np.uint64)
+        for k in range(self.b):
+            if self._rngs[k] is not None:
+                self._states[k] = self._address(self._rngs[k], k)
+            if self._chan_rngs[k] is not None:
+                self._chan[k] = self._address(self._chan_rngs[k], k)
+
     def bind_rng(self, k: int, rng: np.random.Generator) -> None:
         """Copy k's hit tests draw from ``rng`` (as ``rng.random()`` would)."""
         k = self._copy_index(k)
