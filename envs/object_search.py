@@ -431,6 +431,7 @@ class ObjectSearchEnv(ParallelEnv):
             raise ValueError(f"an observation must be a dict of arrays, got {type(obs).__name__}")
         space = self.observation_space(self.possible_agents[0])
         for key, sub in space.spaces.items():
+            assert isinstance(sub, spaces.Box)  # every field of the Dict is a Box
             if key not in obs:
                 if key in ("action_mask", "action_features", "occupancy"):
                     continue  # the decoder does not read them
