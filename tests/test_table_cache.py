@@ -116,6 +116,38 @@ def test_threads_sharing_a_model_keep_the_cache_consistent(tmp_path, monkeypatch
     assert det.cached_bytes <= 3 * 2**20 or len(det._tables) == 1
 
 
+def test_the_cache_removes_what_it_counted_even_if_a_table_changes(tmp_path, monkeypatch):
+    """Issue 31 #19: the byte count once drifted from the tables held. A table's size was a
+    property read again at eviction; scipy can swap a matrix's index arrays (sort, format
+    checks), which changed it. The count added is now the count removed, so the byte count
+    is exact whatever a table does while it is cached (here: under threads, with every
+    cached table's index arrays swapped as scipy would)."""
+    import threading
+
+    monkeypatch.setenv("COSEARCH_CACHE", str(tmp_path))
+    det = SearchModel(load_scenario("office"), cache_bytes=2 * 2**20).detection
+    barrier = threading.Barrier(4)
+
+    def work(k):
+        barrier.wait()
+        for v in [(k + i) % 12 for i in range(30)]:
+            tab = det.table(v)
+            tab.b.indices = tab.b.indices.copy()  # no longer the array ``cells`` is
+            tab.omega  # noqa: B018 - a lazily derived matrix, as ES reads it
+
+    threads = [threading.Thread(target=work, args=(k,)) for k in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert det.cached_bytes == sum(det._sizes.values())
+    assert set(det._sizes) == set(det._tables)
+    for v in range(12, 40):  # evict everything held during the threads
+        det.table(v)
+    assert det.cached_bytes == sum(det._sizes[v] for v in det._tables)
+    assert det.cached_bytes == sum(t.nbytes for t in det._tables.values())
+
+
 def _floor(region) -> dict:
     return {name: getattr(region, name) for name in ("labels", *region_module._FLOOR)}
 

@@ -131,9 +131,12 @@ class LookTable:
         object.__setattr__(self, "upd_vals", self.b.data[keep])
         object.__setattr__(self, "upd_miss", 1.0 - self.b.data[keep])  # one multiply per update
 
-    @property
+    @functools.cached_property
     def nbytes(self) -> int:
-        """Bytes held by the table's arrays (what the bounded cache counts)."""
+        """Bytes held by the arrays the table was built with (what the bounded cache
+        counts), fixed at the first read: scipy may later swap a matrix's index arrays
+        (which would change the identity test below), and the lazily derived ``omega`` and
+        ``b_support`` are not counted."""
         m = (self.b, self.ev)
         extra = [self.sensed, self.upd_indptr, self.upd_cells, self.upd_vals, self.upd_miss]
         extra += [
@@ -215,6 +218,7 @@ class DetectionModel:
         # the LRU cache of tables; the lock keeps it and its byte count consistent when
         # threads share one model (envs of a vector env in threads)
         self._tables: OrderedDict[int, LookTable] = OrderedDict()
+        self._sizes: dict[int, int] = {}  # viewpoint -> the bytes counted for its table
         self._bytes = 0
         self._lock = threading.Lock()
         self._centres = region.cell_centres()
@@ -354,10 +358,12 @@ class DetectionModel:
                 self._tables.move_to_end(viewpoint)
                 return tab
             self._tables[viewpoint] = built
-            self._bytes += built.nbytes
+            # the count added is the count removed: exact whatever the table does meanwhile
+            self._sizes[viewpoint] = size = built.nbytes
+            self._bytes += size
             while self._bytes > self.cache_bytes and len(self._tables) > 1:
-                _, old = self._tables.popitem(last=False)
-                self._bytes -= old.nbytes
+                old, _ = self._tables.popitem(last=False)
+                self._bytes -= self._sizes.pop(old)
         return built
 
     @property
