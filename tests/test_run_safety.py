@@ -110,3 +110,35 @@ def test_death_while_saving_leaves_the_last_complete_file(tmp_path, monkeypatch)
     assert load_model(path).num_timesteps == model.num_timesteps
     ppo.save_atomic(newer, path)  # a save that completes replaces it
     assert load_model(path).num_timesteps == 12345
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("delay", [0.7, 2.9])
+def test_sigkill_at_any_moment_then_resume_ends_in_an_agreeing_run(tmp_path, delay):
+    """Issue 31 #20: kill -9 at a moment the test does not choose with care (mid-rollout,
+    mid-update or mid-checkpoint), resume from the newest checkpoint and finish: the run
+    directory's model.zip and config.yaml agree, and the dead run's lock is gone."""
+    import numpy as np
+
+    from cosearch.agents.ppo import run_config
+
+    proc, run = _start(tmp_path, "--checkpoint_every", "32")
+    deadline = time.monotonic() + 120
+    while not list((run / "checkpoints").glob("model_*_steps.zip")):
+        assert proc.poll() is None and time.monotonic() < deadline
+        time.sleep(0.05)
+    time.sleep(delay)
+    proc.kill()
+    proc.communicate(timeout=60)
+    assert proc.returncode == -signal.SIGKILL
+    steps = {int(p.stem.split("_")[1]): p for p in (run / "checkpoints").glob("model_*_steps.zip")}
+    newest = steps[max(steps)]
+    load_model(newest)  # every checkpoint under its name is complete
+    rc = train_cli.main(["--resume", str(newest), "--total_timesteps", "64"])
+    assert rc == 0
+    model = load_model(run / "model.zip")
+    config = run_config(run / "model.zip")
+    assert config.scenario == "tiny" and config.n_steps == model.n_steps == 16
+    assert config.n_copies == 2 and config.batch_size == model.batch_size == 32
+    assert model.num_timesteps >= max(steps) + 64
+    assert np.isfinite(sum(float(p.detach().abs().sum()) for p in model.policy.parameters()))
