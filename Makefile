@@ -50,11 +50,12 @@ bench: setup
 	$(PY) benchmarks/record.py benchmarks/workers.py
 	$(PY) benchmarks/record.py benchmarks/bench_train.py
 
-# The scenario mutation fuzz of the suite with more cases (the suite runs 300).
+# The scenario mutation fuzz and the entry-point fuzz with more cases (the suite runs 300
+# and 200).
 FUZZ_EXAMPLES ?= 20000
 fuzz: setup
 	COSEARCH_FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) $(PY) -m pytest -q tests/test_hostile_input.py \
-		-k fuzz --hypothesis-show-statistics
+		-k "fuzz" --hypothesis-show-statistics
 
 # The random-action soak with the invariant checks (not part of make test).
 SOAK_STEPS ?= 1000000

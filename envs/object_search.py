@@ -437,9 +437,12 @@ class ObjectSearchEnv(ParallelEnv):
                     continue  # the decoder does not read them
                 raise ValueError(f"the observation has no {key!r} (expected {list(space.spaces)})")
             try:
-                a = np.asarray(obs[key], dtype=np.float64)
+                a = np.asarray(obs[key])
             except (TypeError, ValueError):
-                raise ValueError(f"observation {key!r} must be numeric") from None
+                a = np.asarray(None)
+            if a.dtype.kind not in "biuf":
+                raise ValueError(f"observation {key!r} must be real numbers, got {a.dtype}")
+            a = a.astype(np.float64)
             if a.shape != sub.shape:
                 raise ValueError(f"observation {key!r} must have shape {sub.shape}, got {a.shape}")
             if not np.all(np.isfinite(a)):

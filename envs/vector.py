@@ -3,6 +3,7 @@ arrays with a leading batch axis (:class:`ObjectSearchVectorEnv`)."""
 
 from __future__ import annotations
 
+import reprlib
 from typing import Any
 
 import numpy as np
@@ -115,6 +116,9 @@ class ObjectSearchVectorEnv:
             raise ValueError(
                 f"seed must be None, an integer or {b} seeds (one per copy), got {seed!r}"
             )
+        for k, s in enumerate(seeds):  # all checked before any copy resets: all or nothing
+            if s is not None and (isinstance(s, BOOLS) or not isinstance(s, INTEGERS) or s < 0):
+                raise ValueError(f"seed of copy {k} must be None or an integer >= 0, got {s!r}")
         self._started = False
         if self.copy:
             self._buf = {key: np.empty_like(buf) for key, buf in self._buf.items()}
@@ -207,7 +211,10 @@ class ObjectSearchVectorEnv:
         finished copies themselves, e.g. TorchRL)."""
         if not self._started:
             raise RuntimeError("call reset() before reset_copies()")
-        ks = [int(k) for k in np.asarray(indices, dtype=np.int64).ravel()]
+        arr = np.asarray(indices)
+        if arr.size and arr.dtype.kind not in "iu":  # floats would be truncated, or overflow
+            raise ValueError(f"copy indices must be integers, got {reprlib.repr(indices)}")
+        ks = arr.ravel().tolist()
         bad = [k for k in ks if not 0 <= k < self.num_envs]
         if bad:
             raise ValueError(f"copy index {bad[0]} is not in [0, {self.num_envs})")

@@ -437,3 +437,24 @@ def test_audit_round_3_low_cases():
         budget=np.int64(20),
     )
     assert env.search.communication.loss == pytest.approx(0.25) and env.model.scenario.budget == 20
+
+
+def test_the_public_numeric_entry_points_survive_a_fuzz():
+    """Issue 31: every public numeric entry point (single envs, vector env, the compiled
+    engine's calls, decode_observation, the scenario overrides) under arbitrary arguments
+    works or raises a ValueError / TypeError / RuntimeError, in its own process, so that a
+    segfault or a heap abort fails this test instead of killing the suite
+    (tests/fuzz_entry_points.py; ``make fuzz`` runs it with more examples)."""
+    import subprocess
+    import sys
+
+    examples = os.environ.get("COSEARCH_FUZZ_EXAMPLES", "200")
+    script = Path(__file__).with_name("fuzz_entry_points.py")
+    out = subprocess.run(
+        [sys.executable, str(script), "--examples", examples],
+        capture_output=True,
+        text=True,
+        timeout=3600,
+    )
+    assert out.returncode == 0, (out.returncode, out.stdout[-2000:], out.stderr[-4000:])
+    assert out.stdout.count("no defect") == 4, out.stdout

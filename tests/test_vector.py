@@ -116,6 +116,14 @@ def test_bad_vector_input_is_named():
         vec.step([0, 10**6])
     with pytest.raises(ValueError, match="one per copy"):
         vec.reset(seed=[1, 2, 3])
+    # found by the entry-point fuzz: a bad seed left the env unstarted, a float index was
+    # truncated (or overflowed)
+    with pytest.raises(ValueError, match="seed of copy 0 must be None or an integer >= 0"):
+        vec.reset(seed=-1)
+    vec.step([0, 0])  # still started
+    for bad in ([0.0, 1.0], [9.3e18], True):
+        with pytest.raises(ValueError, match="copy indices must be integers"):
+            vec.reset_copies(bad)
 
 
 @pytest.mark.parametrize(

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import reprlib
 from typing import Any
 
 import numpy as np
@@ -416,6 +417,8 @@ class BatchedEventSearch:
         """``out``'s four arrays as the kernels write them, each checked whole: the kernels
         index rows without bounds checks, so a short or mistyped array would be written
         out of bounds."""
+        if not isinstance(out, dict):
+            raise ValueError(f"out must be a dict of arrays, got {_describe(out)}")
         b, n = self.b, self.model.n
         rows = {
             "belief": (n, np.float32),
@@ -435,7 +438,7 @@ class BatchedEventSearch:
                 or a.shape[0] != b
                 or a[0].size != size
             ):
-                got = "nothing" if a is None else _describe(a)
+                got = "nothing" if key not in out else _describe(a)
                 raise ValueError(
                     f"out[{key!r}] must be a writeable C-contiguous {np.dtype(dtype).name} "
                     f"array of {b} rows of {size} values, got {got}"
@@ -451,15 +454,17 @@ class BatchedEventSearch:
             or clean.shape != (self.b,)
             or not clean.flags.writeable
         ):
-            got = _describe(clean) if isinstance(clean, np.ndarray) else repr(clean)
+            got = _describe(clean)
             raise ValueError(
                 f"clean must be a writeable bool array of shape ({self.b},), got {got}"
             )
         return clean
 
 
-def _describe(a: np.ndarray) -> str:
-    return f"{a.dtype} array of shape {a.shape}"
+def _describe(a: Any) -> str:
+    if isinstance(a, np.ndarray):
+        return f"{a.dtype} array of shape {a.shape}"
+    return f"{type(a).__name__} {reprlib.repr(a)}"
 
 
 def _compiled() -> Any:
