@@ -350,6 +350,8 @@ class BatchedEventSearch:
         ks = np.asarray(ks)
         if ks.ndim != 1 or (ks.size and not np.issubdtype(ks.dtype, np.integer)):
             raise ValueError(f"ks must be a 1-D array of copy indices, got {ks!r}")
+        if not ks.size:
+            ks = np.zeros(0, np.int64)
         bad = np.flatnonzero((ks < 0) | (ks >= self.b))
         if bad.size:
             raise ValueError(f"copy index {int(ks[bad[0]])} is not in [0, {self.b})")
