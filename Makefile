@@ -5,14 +5,18 @@ PY := $(VENV)/bin/python
 # CPU build on this machine's disk; installed only when torch is not importable yet.
 TORCH_SPEC ?= torch==2.13.0
 
-.PHONY: setup test test-fast run bench lint fuzz soak results clean
+.PHONY: setup setup-run test test-fast run bench lint fuzz soak results clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 
-setup: $(PY)
+# make run needs the train extra only; make test installs the rest
+setup-run: $(PY)
 	$(PY) -c "import torch" 2>/dev/null || $(PY) -m pip install -q "$(TORCH_SPEC)"
+	$(PY) -m pip install -q -e ".[train]"
+
+setup: setup-run
 	$(PY) -m pip install -q -e ".[train,dev,rl,tune]"
 
 lint: setup
@@ -30,7 +34,7 @@ test-fast: setup
 # The main job: a short default training on office, then the evaluation table with PPO
 # beside the heuristics.
 RUN_STEPS ?= 40000
-run: setup
+run: setup-run
 	$(PY) train.py --config configs/train/office_ppo.yaml --total_timesteps $(RUN_STEPS) \
 		--run_name make_run
 	$(PY) evaluate.py --scenario office --episodes 20 --seed 0 --out results/office \

@@ -215,6 +215,13 @@ def train(config: TrainConfig, log=print) -> Path:
         lock.close()
 
 
+def _clock(seconds: float) -> str:
+    """``m:ss`` (or ``h:mm:ss``) of a time estimate."""
+    m, sec = divmod(int(round(seconds)), 60)
+    h, m = divmod(m, 60)
+    return f"{h}:{m:02d}:{sec:02d}" if h else f"{m}:{sec:02d}"
+
+
 def lock_run(run: Path) -> IO[str]:
     """An exclusive lock on ``run`` (its ``.lock`` file), or a ValueError if another
     training holds it: two runs into one directory would interleave their checkpoints and
@@ -286,8 +293,14 @@ def _train(config: TrainConfig, run: Path, model, venv, model_data, log) -> Path
             pct = min(100, int(100 * done))
             if pct != self.last:
                 self.last = pct
-                rate = (self.num_timesteps - self.start_steps) / (time.perf_counter() - self.t0)
-                print(f"\rtraining {pct:3d}%  {rate:6.0f} agent-steps/s", end="", file=sys.stderr)
+                taken = self.num_timesteps - self.start_steps
+                rate = taken / (time.perf_counter() - self.t0)
+                left = max(0, config.total_timesteps - taken) / max(rate, 1e-9)
+                print(
+                    f"\rtraining {pct:3d}%  {rate:6.0f} decisions/s  {_clock(left)} left ",
+                    end="",
+                    file=sys.stderr,
+                )
             return not stop
 
     handlers = {}
@@ -313,7 +326,7 @@ def _train(config: TrainConfig, run: Path, model, venv, model_data, log) -> Path
     if stop:
         name = signal.Signals(stop[0]).name
         raise TrainingInterrupted(
-            f"{name} at {model.num_timesteps} agent-steps: saved {run / 'model.zip'} "
+            f"{name} at {model.num_timesteps} decisions: saved {run / 'model.zip'} "
             f"(continue with --resume {run / 'model.zip'})",
             stop[0],
             run,
@@ -321,7 +334,7 @@ def _train(config: TrainConfig, run: Path, model, venv, model_data, log) -> Path
     steps = model.num_timesteps - start
     per_step = 1 if config.env_version == "v1" else model_data.m
     log(
-        f"trained {steps} agent-steps in {wall:.0f} s: {steps / wall:.0f} agent-steps/s, "
+        f"trained {steps} decisions in {wall:.0f} s: {steps / wall:.0f} decisions/s, "
         f"{steps / wall / per_step:.0f} env-steps/s ({model_data.m} agents, "
         f"{config.n_copies} env copies, {config.env_version}); {split.summary(wall)}; "
         f"run directory {run}"

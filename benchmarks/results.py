@@ -139,7 +139,7 @@ _agents = Run(
     ["sweep", "--param", "agents", "--values", "1,2,4,8", *_sweep_common]
     + ["--policies", "paper,paper_tuned,paper_norm_tuned,greedy_tuned"],
 )
-_with_ppo = f"greedy_tuned,paper_tuned,independent,central,{PPO}"
+_with_ppo = f"greedy_tuned,paper_tuned,independent,central,rate,{PPO}"
 _budget = Run(
     "sweep_budget_procgen",
     ["sweep", "--param", "budget", "--values", "30,60,120", *_sweep_common]
@@ -154,7 +154,7 @@ _loss = Run(
 _delay = Run(
     "sweep_delay_procgen",
     ["sweep", "--param", "delay", "--values", "0,2,5", *_sweep_common]
-    + ["--policies", f"greedy_tuned,paper_tuned,independent,{PPO}"],
+    + ["--policies", f"greedy_tuned,paper_tuned,independent,rate,{PPO}"],
 )
 _office_loss = [
     Run(
@@ -387,7 +387,10 @@ TABLES = [
     Table(
         "budget_loss_procgen",
         [_budget, _loss],
-        rows=[("", p, []) for p in (PPO, "greedy_tuned", "paper_tuned", "central", "independent")],
+        rows=[
+            ("", p, [])
+            for p in (PPO, "rate", "greedy_tuned", "paper_tuned", "central", "independent")
+        ],
         lead=[""],
         sweep_columns=[("sweep_budget_procgen", v, f"K = {v}") for v in ("30", "60", "120")]
         + [("sweep_loss_procgen", v, f"loss {v}") for v in ("0.25", "0.5", "0.75", "1")],
@@ -396,7 +399,7 @@ TABLES = [
     Table(
         "delay_procgen",
         [_delay],
-        rows=[("", p, []) for p in (PPO, "greedy_tuned", "paper_tuned", "independent")],
+        rows=[("", p, []) for p in (PPO, "rate", "greedy_tuned", "paper_tuned", "independent")],
         lead=[""],
         sweep_columns=[("sweep_delay_procgen", v, f"delay {v} s") for v in ("0", "2", "5")],
         labels={PPO: "ppo:pretrained"},
