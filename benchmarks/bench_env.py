@@ -3,9 +3,9 @@ in the same run.
 
 Prints figures (not a timed test). Every env is driven the same way: actions are sampled
 outside the clock (with the action mask where the env gives one) and only ``reset`` and
-``step`` are timed. References: MPE simple_spread_v3 (mpe2, 3 agents) and SISL pursuit (v6;
-v5 before pettingzoo 1.28); they are skipped with a note if not installed (``pip install
-mpe2 "pettingzoo[sisl]"``).
+``step`` are timed. References: MPE simple_spread_v4 (v3 before mpe2 1.2; 3 agents) and
+SISL pursuit (v6; v5 before pettingzoo 1.28); simple_spread missing is an error (``pip
+install mpe2 "pettingzoo[sisl]"``, as ``make bench`` does).
 Run: ``python benchmarks/bench_env.py [--steps N]``.
 """
 
@@ -209,14 +209,29 @@ def replay_breakdown(env, steps: int, seed: int = 1) -> dict[str, float]:
     return {k: v / len(ops) for k, v in out.items()}
 
 
+def simple_spread():
+    """(name, module) of MPE's simple_spread: v4 from mpe2 1.2 on, v3 before. A missing
+    reference is an error: the figures are ratios against it."""
+    try:
+        import mpe2
+    except ImportError:
+        raise SystemExit(
+            "the reference env needs mpe2: pip install mpe2 (make bench does)"
+        ) from None
+    import importlib
+
+    for name in ("simple_spread_v4", "simple_spread_v3"):
+        try:
+            return name, importlib.import_module(f"mpe2.{name}")
+        except ImportError:
+            continue
+    raise SystemExit(f"mpe2 {getattr(mpe2, '__version__', '?')} has no simple_spread_v4 or v3")
+
+
 def references(steps: int) -> dict[str, float]:
     out = {}
-    try:
-        from mpe2 import simple_spread_v3
-
-        out["simple_spread_v3"] = drive(simple_spread_v3.parallel_env(), steps)
-    except ImportError:
-        print("  (mpe2 not installed: pip install mpe2)")
+    name, spread = simple_spread()
+    out[name] = drive(spread.parallel_env(), steps)
     try:  # pettingzoo >= 1.28 renames it pursuit_v6 (v5 raises DeprecatedEnv, an ImportError)
         from pettingzoo import sisl
 

@@ -1,7 +1,7 @@
 """Cold start: a fresh process imports cosearch.envs, builds office and takes 1,000 random
 valid v1 decisions; wall time with the look tables in the disk cache and without it, beside
-a plain 4-agent PettingZoo env (MPE simple_spread_v3, N = 4, 1,000 random steps) run the
-same way in the same run, and the import of ``cosearch.envs`` alone.
+a plain 4-agent PettingZoo env (MPE simple_spread_v4, v3 before mpe2 1.2; N = 4, 1,000
+random steps) run the same way in the same run, and the import of ``cosearch.envs`` alone.
 Prints figures (not a timed test). Run: ``python benchmarks/cold_start.py``
 (the reference needs ``pip install mpe2``; it is skipped with a note without it)."""
 
@@ -28,8 +28,11 @@ for _ in range(1000):
 
 
 REFERENCE = """
-from mpe2 import simple_spread_v3
-env = simple_spread_v3.parallel_env(N=4)
+try:
+    from mpe2 import simple_spread_v4 as spread
+except ImportError:  # mpe2 before 1.2
+    from mpe2 import simple_spread_v3 as spread
+env = spread.parallel_env(N=4)
 obs, infos = env.reset(seed=0)
 for _ in range(1000):
     if not env.agents:
@@ -57,12 +60,13 @@ def main() -> None:
     print(f"  import cosearch.envs alone {imports:.2f} s (python itself {python:.2f} s)")
     try:
         import mpe2  # noqa: F401
-    except ImportError:
-        print("  reference skipped: pip install mpe2")
-        return
+    except ImportError:  # the figure is a ratio against it: no reference, no figure
+        raise SystemExit(
+            "the reference env needs mpe2: pip install mpe2 (make bench does)"
+        ) from None
     ref = min(wall(dict(os.environ), REFERENCE) for _ in range(2))
     print(
-        f"  simple_spread_v3 (N = 4), import + 1,000 random steps: {ref:.2f} s; "
+        f"  simple_spread (N = 4), import + 1,000 random steps: {ref:.2f} s; "
         f"office warm / reference {warm / ref:.2f}"
     )
 

@@ -2,9 +2,12 @@
 docs/bench is only as good as the run that printed it): each on a tiny case, in its own
 process, since some swap methods for timers or stubs while they run."""
 
+import importlib.util
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -42,3 +45,15 @@ def test_bench_vector_runs_every_part_on_a_tiny_case():
 def test_compiled_floor_runs_beside_the_engine():
     printed = _run("compiled_floor.py", "--copies", "1", "2", "--decisions", "200")
     assert "B =   2:" in printed and "ObjectSearchVectorEnv, B = 2" in printed, printed
+
+
+def test_a_missing_reference_env_is_an_error_not_a_skip(monkeypatch):
+    """bench_env's figures are ratios against MPE's simple_spread: without mpe2 the script
+    stops with the install line (it printed a note and went on before)."""
+    path = ROOT / "benchmarks" / "bench_env.py"
+    spec = importlib.util.spec_from_file_location("bench_env_under_test", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    monkeypatch.setitem(sys.modules, "mpe2", None)  # import mpe2 -> ImportError
+    with pytest.raises(SystemExit, match="the reference env needs mpe2: pip install mpe2"):
+        module.simple_spread()
