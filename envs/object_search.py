@@ -297,6 +297,9 @@ class ObjectSearchEnv(ParallelEnv):
         else:
             self._action_space = spaces.MultiDiscrete(np.array(self.action_nvec))
         self.state_space = spaces.Box(-1.0, 1.0, (self.model.n + 2 + 7 * m,), np.float32)
+        # the dicts some libraries read instead of the methods (skrl's PettingZoo wrapper)
+        self.observation_spaces = dict.fromkeys(self.possible_agents, self._observation_space)
+        self.action_spaces = dict.fromkeys(self.possible_agents, self._action_space)
         self.np_random = np.random.default_rng()
         self._renderer = None
         self._started = False  # reset() was called

@@ -113,3 +113,18 @@ def test_call_order_and_argument_mistakes_raise_clear_errors(version):
     env.reset(seed=np.int64(0), options={"target": np.int64(n)})
     assert env.search.episode.target == n
     assert env.state().shape == env.state_space.shape
+
+
+@pytest.mark.parametrize("version", ["v0", "v1"])
+def test_the_space_dicts_match_the_space_methods(version):
+    """skrl's PettingZoo wrapper reads ``observation_spaces`` / ``action_spaces`` dicts from
+    ``env.unwrapped`` (an AttributeError before)."""
+    from cosearch.envs import env_module
+
+    mod = env_module(version)
+    for env in (mod.parallel_env("tiny"), mod.env("tiny")):
+        u = env.unwrapped
+        assert set(u.observation_spaces) == set(u.action_spaces) == set(env.possible_agents)
+        for a in env.possible_agents:
+            assert u.observation_spaces[a] == env.observation_space(a)
+            assert u.action_spaces[a] == env.action_space(a)
