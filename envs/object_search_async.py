@@ -12,6 +12,8 @@ from cosearch.envs.wrappers import wrap
 from cosearch.events import EventSearch, Outcome
 
 REWARDS_V1 = ("expected", "sparse", "p_detect")
+REWARD_CREDITS = ("team", "decision")
+MASKED_ACTIONS = ("allow", "raise")
 
 
 class ObjectSearchV1Env(ObjectSearchEnv):
@@ -138,6 +140,13 @@ class ObjectSearchV1Env(ObjectSearchEnv):
       (uniform), or ``"own"``: no fusion, each agent starts from its own prior (a control).
     - ``render_agent``: index of the agent whose belief is drawn, or None for the team's.
     - ``action_features``: add the ``action_features`` observation (default False).
+    - ``reward_credit``: ``"team"`` (default: every live agent receives the team reward of
+      the step) or ``"decision"``: each completed operation's reward goes to the agent whose
+      operation it was (0 to the others), so the rewards summed over agents and steps are
+      the episode's team return (J in expectation), as libraries that sum over agents
+      report it; rewards ``"expected"`` and ``"sparse"`` (the finder's).
+    - ``masked_actions``: ``"allow"`` (default: an action the mask excludes is executed and
+      flagged in ``infos["masked_action"]``) or ``"raise"`` (a ValueError naming it).
     - ``**overrides``: scenario keys, validated like the file (e.g. ``budget=30.0``,
       ``communication={"loss": 0.3}``, ``repeat_looks="independent"``).
 
@@ -169,8 +178,25 @@ class ObjectSearchV1Env(ObjectSearchEnv):
         fusion_weights: Any = None,
         render_agent: int | None = None,
         action_features: bool = False,
+        reward_credit: str = "team",
+        masked_actions: str = "allow",
         **overrides: Any,
     ) -> None:
+        if reward_credit not in REWARD_CREDITS:
+            raise ValueError(
+                f"reward_credit must be one of {list(REWARD_CREDITS)}, got {reward_credit!r}"
+            )
+        if reward_credit == "decision" and reward == "p_detect":
+            raise ValueError(
+                "reward_credit 'decision' needs reward 'expected' or 'sparse' (a p_detect "
+                "gain is the team's, not one operation's)"
+            )
+        if masked_actions not in MASKED_ACTIONS:
+            raise ValueError(
+                f"masked_actions must be one of {list(MASKED_ACTIONS)}, got {masked_actions!r}"
+            )
+        self.reward_credit = reward_credit
+        self.masked_actions = masked_actions
         super().__init__(
             scenario,
             render_mode,
@@ -234,6 +260,11 @@ class ObjectSearchV1Env(ObjectSearchEnv):
         move, look = self.parse_action(name, actions[name])
         shown = self._obs[i].get("action_mask")  # the mask the decider was shown
         masked = shown is not None and not shown[move * self.model.detection.n_looks + look]
+        if masked and self.masked_actions == "raise":
+            raise ValueError(
+                f"action {actions[name]!r} of {name} is excluded by its action_mask "
+                "(masked_actions='raise')"
+            )
         out = s.decide(move, look, self.np_random)
         reward = self.decision_reward(out)
         found = s.found_by is not None
@@ -248,7 +279,10 @@ class ObjectSearchV1Env(ObjectSearchEnv):
         else:
             index = self._index
             observations = {a: obs[index[a]] for a in agents}
-        rewards = dict.fromkeys(agents, float(reward))
+        if self.reward_credit == "team":
+            rewards = dict.fromkeys(agents, float(reward))
+        else:
+            rewards = self._credited(agents, out)
         terminations = dict.fromkeys(agents, found)
         truncations = dict.fromkeys(agents, False)
         # only the decider can run out of budget: at its decision
@@ -264,6 +298,19 @@ class ObjectSearchV1Env(ObjectSearchEnv):
         if self.render_mode == "human":
             self.render()
         return observations, rewards, terminations, truncations, infos
+
+    def _credited(self, agents: list[str], out: Outcome) -> dict[str, float]:
+        """``reward_credit="decision"``: each completion's reward to its own agent."""
+        rewards = dict.fromkeys(agents, 0.0)
+        budget = self.search.budget
+        for c in out.completions:
+            if self.reward_mode == "expected":
+                r = c.q * (1.0 - c.end / budget)
+            else:  # sparse: the detecting completion's
+                r = 1.0 - c.end / budget if c.detected else 0.0
+            # a completing agent is live: it decides next, or the detection ends everyone
+            rewards[self.possible_agents[c.agent]] += r
+        return rewards
 
     def decision_reward(self, out: Outcome) -> float:
         """The team reward of one decision's outcome, in the env's reward mode."""

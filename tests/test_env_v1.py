@@ -728,3 +728,54 @@ def test_fusion_off_starts_each_agent_from_its_own_prior():
         object_search_v1.parallel_env("office_mixed", fusion_weights="mine")
     with pytest.raises(ValueError, match="does not cover this configuration: fusion_weights 'own'"):
         ObjectSearchVectorEnv(2, "tiny", engine="compiled", fusion_weights="own")
+
+
+@pytest.mark.parametrize("reward", ["expected", "sparse"])
+def test_decision_credit_gives_each_completion_to_its_agent(reward):
+    """reward_credit="decision": the rewards summed over agents equal the team reward of
+    every step (so an episode's sum over agents is its team return, not m times it), and
+    only agents whose operation completed in the step receive any."""
+    team = object_search_v1.parallel_env("office", reward=reward)
+    own = object_search_v1.parallel_env("office", reward=reward, reward_credit="decision")
+    rng = np.random.default_rng(0)
+    credited = 0
+    for seed in range(4):
+        obs_t, _ = team.reset(seed=seed)
+        obs_o, _ = own.reset(seed=seed)
+        total_t = total_o = 0.0
+        while team.agents:
+            a = team.deciding[0]
+            act = {a: int(rng.choice(np.flatnonzero(obs_t[a]["action_mask"])))}
+            obs_t, r_t, *_ = team.step(act)
+            obs_o, r_o, *_ = own.step(act)
+            assert set(r_o) <= set(r_t)
+            step_team = next(iter(r_t.values()), 0.0)
+            assert sum(r_o.values()) == pytest.approx(step_team, abs=1e-12)
+            done_by = {own.possible_agents[c.agent] for c in own.search._completed}
+            assert all(v == 0.0 for k, v in r_o.items() if k not in done_by)
+            credited += sum(1 for k, v in r_o.items() if v > 0.0)
+            total_t += step_team
+            total_o += sum(r_o.values())
+        assert total_o == pytest.approx(total_t, abs=1e-12)
+        assert own.agents == []
+    assert credited > 0
+    with pytest.raises(ValueError, match="reward_credit must be one of"):
+        object_search_v1.parallel_env("tiny", reward_credit="agent")
+    with pytest.raises(ValueError, match="reward_credit 'decision' needs reward"):
+        object_search_v1.parallel_env("tiny", reward="p_detect", reward_credit="decision")
+
+
+def test_masked_actions_can_raise():
+    env = object_search_v1.parallel_env("tiny", masked_actions="raise")
+    obs, _ = env.reset(seed=0)
+    a = env.deciding[0]
+    excluded = int(np.flatnonzero(obs[a]["action_mask"] == 0)[0])
+    with pytest.raises(ValueError, match=f"action {excluded} of {a} is excluded by its"):
+        env.step({a: excluded})
+    obs, *_ = env.step({a: int(np.flatnonzero(obs[a]["action_mask"])[0])})  # state unchanged
+    lax = object_search_v1.parallel_env("tiny")
+    obs, _ = lax.reset(seed=0)
+    _, _, _, _, infos = lax.step({a: excluded})
+    assert infos[a]["masked_action"]
+    with pytest.raises(ValueError, match="masked_actions must be one of"):
+        object_search_v1.parallel_env("tiny", masked_actions="warn")
