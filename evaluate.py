@@ -68,6 +68,11 @@ def parse_args(argv: list[str], sweep: bool = False) -> argparse.Namespace:
         default=None,
         help="scenario keys as a YAML mapping, e.g. '{communication: {loss: 0.5}}'",
     )
+    p.add_argument(
+        "--wide",
+        action="store_true",
+        help="every metric on the terminal (default: J, success and time; all in --out)",
+    )
     return p.parse_args(argv)
 
 
@@ -231,10 +236,10 @@ def main(argv: list[str] | None = None) -> int:
         f"{args.scenario} ({args.env}): {args.episodes} paired episodes per policy, seeds "
         f"{args.seed}..{args.seed + args.episodes - 1}, K = {model.scenario.budget} s "
         "(time censored at K); J (exact) from each episode's failure path; mean [95 % CI]",
-        *table_rows(summary),
+        *table_rows(summary, wide=args.wide),
     )
     for b, d in diffs.items():
-        show(f"paired differences, policy - {b} (mean [95 % CI]):", *table_rows(d, True))
+        show(f"paired differences, policy - {b} (mean [95 % CI]):", *table_rows(d, True, args.wide))
     if args.out:
         meta = vars(args) | {"budget": model.scenario.budget}
         write_results(Path(args.out), records, curves, summary, diffs, model.scenario.budget, meta)

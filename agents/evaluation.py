@@ -301,9 +301,12 @@ def format_table(summary: dict, differences: bool = False) -> str:
     return _grid(*table_rows(summary, differences))
 
 
-def table_rows(summary: dict, differences: bool = False) -> tuple[list[str], list[list[str]]]:
-    """(header, rows) of the results table: 'mean [95 % CI]' per metric. P[F] at K and the
-    AUCs (frozen at the detection, so not the objective) stay in the CSV and JSON only."""
+def table_rows(
+    summary: dict, differences: bool = False, wide: bool = True
+) -> tuple[list[str], list[list[str]]]:
+    """(header, rows) of the results table: 'mean [95 % CI]' per metric (``wide=False``:
+    J (exact), success and time only, to fit a terminal). P[F] at K and the AUCs (frozen at
+    the detection, so not the objective) stay in the CSV and JSON only."""
     cols = [
         ("j", "J (exact)", "{:.3f}"),
         ("success", "success", "{:.3f}"),
@@ -315,6 +318,8 @@ def table_rows(summary: dict, differences: bool = False) -> tuple[list[str], lis
     ]
     if differences:
         cols = cols[:-1]
+    if not wide:
+        cols = cols[:3]
 
     def cell(v, fmt):
         m, lo, hi = v

@@ -78,3 +78,19 @@ def test_sweep_writes_csv_and_png_and_refuses_bad_values(tmp_path):
         "--policies", "paper", "--episodes", "2", "--out", str(tmp_path / "m"),
     )  # fmt: skip
     assert agents.returncode == 0, agents.stderr
+
+
+def test_the_default_table_fits_a_terminal(capsys, monkeypatch):
+    """Issue 32: the default evaluation table was about 180 columns; J, success and time fit
+    in 120, and --wide shows every metric."""
+    import evaluate as evaluate_cli
+
+    monkeypatch.setenv("COLUMNS", "300")  # let rich draw at its natural width
+    argv = ["--scenario", "tiny", "--episodes", "2", "--policies", "random,greedy"]
+    argv += ["--baseline", "random"]
+    assert evaluate_cli.main(argv) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert max(len(line) for line in lines) <= 120, max(len(line) for line in lines)
+    assert evaluate_cli.main([*argv, "--wide"]) == 0
+    wide = capsys.readouterr().out
+    assert "redundant" in wide and "messages" in wide and max(map(len, wide.splitlines())) > 120
