@@ -284,6 +284,18 @@ def sweep_main(argv: list[str]) -> int:
     out = Path(args.out)
     write_sweep(out / "sweep.csv", args.param, rows)
     plot_sweep(out / "sweep.png", args.param, rows, f"{args.scenario} ({args.env})")
+    # the summary: J (exact) per policy (rows) and value (columns), mean [95 % CI]
+    cell = {(r["value"], r["policy"]): r["j"] for r in rows}
+    show(
+        f"{args.scenario} ({args.env}): J (exact) by {args.param}, {args.episodes} paired "
+        f"episodes per point, seeds {args.seed}..{args.seed + args.episodes - 1}",
+        ["policy", *(f"{args.param} {v:g}" for v in values)],
+        [
+            [name, *(f"{cell[v, name][0]:.3f} [{cell[v, name][1]:.3f}, {cell[v, name][2]:.3f}]"
+                     for v in values)]
+            for name in names
+        ],
+    )  # fmt: skip
     print(f"wrote {out}/sweep.csv and sweep.png ({args.episodes} paired episodes per point)")
     return 0
 

@@ -94,9 +94,14 @@ def fusion_main(argv: list[str]) -> int:
     from cosearch.agents.fusion import save_fusion_weights, train_fusion_weights
 
     t0 = time.perf_counter()
+
+    def progress(done: int, total: int) -> None:
+        print(f"\rlearning: set {done}/{total}", end="", file=sys.stderr)
+
     result = train_fusion_weights(
-        args.scenario, args.sets, args.policy, args.seed, env_version=args.env, score=args.score
+        args.scenario, args.sets, args.policy, args.seed, progress, args.env, args.score
     )
+    print(file=sys.stderr)
     save_fusion_weights(result, args.out)
     print(
         f"{result['sets']} sets ({result['draws']} draws) in {time.perf_counter() - t0:.0f} s; "
@@ -121,9 +126,11 @@ def fusion_main(argv: list[str]) -> int:
             },
             args.compare,
             seed=10_000 + args.seed,  # episodes unseen in training
+            progress=lambda d, t: print(f"\rcomparing: episode {d}/{t}", end="", file=sys.stderr),
         )
+        print(file=sys.stderr)
         print(f"\n{args.policy}, minus uniform weights, {args.compare} paired episodes:")
-        print(format_table(paired_differences(records, "uniform"), differences=True))
+        print(format_table(paired_differences(records, "uniform"), differences=True, wide=False))
     return 0
 
 

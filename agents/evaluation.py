@@ -296,9 +296,9 @@ def plot_curves(path: Path, curves: dict[str, np.ndarray], budget: float) -> Non
     plt.close(fig)
 
 
-def format_table(summary: dict, differences: bool = False) -> str:
+def format_table(summary: dict, differences: bool = False, wide: bool = True) -> str:
     """An aligned text table of ``summarize`` (or ``paired_differences``) output."""
-    return _grid(*table_rows(summary, differences))
+    return _grid(*table_rows(summary, differences, wide))
 
 
 def table_rows(
