@@ -135,3 +135,34 @@ def test_wrapper_forwards_the_env_attributes():
     assert env.deciding == ["searcher_0"] and env.model.m == 2
     assert env.unwrapped is env.env and env.state().shape == env.state_space.shape
     assert object_search_v1.parallel_env("tiny").__class__.__name__ == "ObjectSearchV1Env"
+
+
+def test_the_single_agent_gymnasium_view_passes_gymnasiums_checker():
+    """Issue 32: a decision-level gymnasium.Env (shared parameters) that gymnasium's own
+    env checker accepts, whose return is the team's return in the parallel env."""
+    import numpy as np
+    from gymnasium.utils.env_checker import check_env
+
+    from cosearch.envs import object_search_v1
+    from cosearch.envs.single import DecisionEnv
+
+    env = DecisionEnv("tiny")
+    check_env(env, skip_render_check=True)
+    par = object_search_v1.parallel_env("tiny")
+    for seed in range(3):
+        obs, info = env.reset(seed=seed)
+        pobs, _ = par.reset(seed=seed)
+        total = ptotal = 0.0
+        done = False
+        while not done:
+            a = int(np.flatnonzero(env.action_masks())[-1])
+            assert info["agent"] == par.deciding[0]
+            np.testing.assert_array_equal(obs["belief"], pobs[par.deciding[0]]["belief"])
+            obs, r, done, truncated, info = env.step(a)
+            assert not truncated
+            pobs, pr, *_ = par.step({par.deciding[0]: a})
+            total += r
+            ptotal += next(iter(pr.values()))
+        assert not par.agents and total == ptotal
+    with pytest.raises(RuntimeError, match="call reset"):
+        env.step(0)
