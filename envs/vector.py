@@ -8,6 +8,8 @@ from typing import Any
 
 import numpy as np
 from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
 
 from cosearch import batched
 from cosearch._checks import BOOLS, INTEGERS
@@ -18,9 +20,10 @@ from cosearch.envs.object_search_async import ObjectSearchV1Env
 ENV_OPTIONS = ("action_encoding", "map_view", "reward", "fusion_weights", "action_features")
 
 
-class ObjectSearchVectorEnv:
-    """``num_envs`` independent copies of object_search_v1, one slot per copy: the agent
-    due to decide in that copy (busy agents have nothing to decide, so they have no slot).
+class ObjectSearchVectorEnv(VectorEnv):
+    """A ``gymnasium.vector.VectorEnv`` (autoreset in the same step) of ``num_envs``
+    independent copies of object_search_v1, one slot per copy: the agent due to decide in
+    that copy (busy agents have nothing to decide, so they have no slot).
 
     ``reset`` and ``step`` return numpy arrays with a leading axis of length ``num_envs``:
     observations as a dict of the single env's fields (``single_observation_space``,
@@ -56,7 +59,11 @@ class ObjectSearchVectorEnv:
     ``envs[k].search`` are not stepped (their models and generators are used).
     """
 
-    metadata: dict[str, Any] = {"name": "object_search_v1_vector", "autoreset_mode": "same-step"}
+    metadata: dict[str, Any] = {
+        "name": "object_search_v1_vector",
+        "autoreset_mode": AutoresetMode.SAME_STEP,  # gymnasium's vector wrappers read it
+    }
+    render_mode = None
 
     def __init__(
         self,
@@ -83,6 +90,9 @@ class ObjectSearchVectorEnv:
         self.single_observation_space: spaces.Dict = first.observation_space(self.agent_names[0])
         self.single_action_space: spaces.Space = first.action_space(self.agent_names[0])
         b = self.num_envs
+        self.observation_space = batch_space(self.single_observation_space, b)
+        self.action_space = batch_space(self.single_action_space, b)
+        self.closed = False
         self._buf = {
             key: np.zeros((b, *space.shape), dtype=space.dtype)
             for key, space in self.single_observation_space.spaces.items()
@@ -233,9 +243,10 @@ class ObjectSearchVectorEnv:
         """(num_envs, n_actions) bool: the action mask of every copy's agent due."""
         return self._buf["action_mask"].astype(bool)
 
-    def close(self) -> None:
+    def close(self, **kwargs: Any) -> None:
         for env in self.envs:
             env.close()
+        self.closed = True
 
     # -- internals -------------------------------------------------------------------------
 

@@ -370,3 +370,27 @@ def test_a_compiled_vector_env_copies_and_continues_as_the_original(comm):
                 np.testing.assert_array_equal(got[0][key], want[0][key])
             for a, b in zip(got[1:4], want[1:4], strict=True):
                 np.testing.assert_array_equal(a, b)
+
+
+def test_the_vector_env_is_a_gymnasium_vector_env():
+    """Issue 32: gymnasium's vector wrappers accept it (RecordEpisodeStatistics refused it),
+    and the returns it records are the episodes' team returns."""
+    import gymnasium
+    from gymnasium.wrappers.vector import RecordEpisodeStatistics
+
+    vec = ObjectSearchVectorEnv(3, "tiny")
+    assert isinstance(vec, gymnasium.vector.VectorEnv)
+    assert vec.metadata["autoreset_mode"] == gymnasium.vector.AutoresetMode.SAME_STEP
+    assert vec.action_space.shape == (3,) and vec.observation_space["belief"].shape[0] == 3
+    wrapped = RecordEpisodeStatistics(vec)
+    wrapped.reset(seed=0)
+    returns = []
+    for _ in range(300):
+        *_, infos = wrapped.step(vec.action_masks().argmax(axis=1))
+        if "episode" in infos:
+            done = infos["_episode"]
+            np.testing.assert_allclose(infos["episode"]["r"][done], infos["episode_return"][done])
+            returns += infos["episode"]["r"][done].tolist()
+    assert len(returns) >= 5
+    wrapped.close()
+    assert vec.closed
