@@ -1,2 +1,1 @@
-"""Entry points for other RL libraries (each in its own extra); see the README's
-"Other RL libraries" section."""
+"""Entry points for other RL libraries (each in its own extra); see docs/integrations.md."""

@@ -1,13 +1,29 @@
-"""The README's Python examples run as written."""
+"""The Python examples of the README and of docs/ run as written."""
 
 import re
 from pathlib import Path
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 
 
-def test_readme_python_blocks_run():
-    blocks = re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
-    assert blocks
+@pytest.mark.parametrize("path", DOCS, ids=lambda p: p.name)
+def test_python_blocks_run(path):
+    blocks = re.findall(r"```python\n(.*?)```", path.read_text(), flags=re.S)
     for code in blocks:
-        exec(compile(code, "README.md", "exec"), {})
+        exec(compile(code, str(path.relative_to(ROOT)), "exec"), {})
+
+
+def test_the_readme_and_the_docs_hold_examples():
+    counts = {p.name: len(re.findall(r"```python\n", p.read_text())) for p in DOCS}
+    assert counts["README.md"] >= 1 and counts["integrations.md"] >= 1 and counts["usage.md"] >= 1
+
+
+def test_the_readme_is_a_front_door_with_working_links():
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 200
+    for link in re.findall(r"\]\(([^)#]+)\)", text):
+        if not link.startswith("http"):
+            assert (ROOT / link).exists(), link
