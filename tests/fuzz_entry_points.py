@@ -52,6 +52,17 @@ def arrays(max_side: int = 6) -> st.SearchStrategy:
     )
 
 
+def fuzz_settings(examples: int):
+    """The same examples on every run (derandomized, no database), no deadline."""
+    return settings(
+        max_examples=examples,
+        deadline=None,
+        derandomize=True,
+        database=None,
+        suppress_health_check=list(HealthCheck),
+    )
+
+
 def _call(f, *args, **kwargs) -> None:
     try:
         f(*args, **kwargs)
@@ -78,8 +89,7 @@ def fuzz_single_envs(examples: int) -> None:
     for env in envs:
         env.reset(seed=0)
 
-    @settings(max_examples=examples, deadline=None, derandomize=True, database=None,
-              suppress_health_check=list(HealthCheck))  # fmt: skip
+    @fuzz_settings(examples)
     @given(
         which=st.integers(0, 1),
         action=st.one_of(numbers(), arrays()),
@@ -120,8 +130,7 @@ def fuzz_vector_env(examples: int) -> None:
     for v in vecs:
         v.reset(seed=0)
 
-    @settings(max_examples=examples, deadline=None, derandomize=True, database=None,
-              suppress_health_check=list(HealthCheck))  # fmt: skip
+    @fuzz_settings(examples)
     @given(
         which=st.integers(0, 2),
         actions=st.one_of(arrays(), numbers()),
@@ -151,8 +160,7 @@ def fuzz_engine(examples: int) -> None:
     out = {k: a.copy() for k, a in vec.observations().items()}
     shapes = {k: a.shape for k, a in out.items()}
 
-    @settings(max_examples=examples, deadline=None, derandomize=True, database=None,
-              suppress_health_check=list(HealthCheck))  # fmt: skip
+    @fuzz_settings(examples)
     @given(
         actions=st.one_of(arrays(), numbers()),
         ks=st.one_of(arrays(), numbers()),
@@ -201,8 +209,7 @@ def fuzz_scenario_overrides(examples: int) -> None:
         leaf, lambda inner: st.dictionaries(st.text(max_size=8), inner, max_size=3), max_leaves=6
     )
 
-    @settings(max_examples=examples, deadline=None, derandomize=True, database=None,
-              suppress_health_check=list(HealthCheck))  # fmt: skip
+    @fuzz_settings(examples)
     @given(overrides=st.dictionaries(keys, values, max_size=3))
     def run(overrides):
         _call(object_search_v1.parallel_env, "tiny", **overrides)
