@@ -209,8 +209,8 @@ _team_runs = [
         f"team_m{m}",
         ["--scenario", "office_procgen", "--override"]
         + [f"{{layouts: {{split: test}}, agents: {{count: {m}, starts: random}}}}"]
-        + ["--policies", f"greedy_tuned,paper_tuned,independent,central,{model}"]
-        + ["--episodes", "100", "--seed", "0", "--baseline", "greedy_tuned"],
+        + ["--policies", f"greedy_tuned,paper_tuned,independent,central,rate,{model}"]
+        + ["--episodes", "100", "--seed", "0", "--baseline", "greedy_tuned,rate"],
     )
     for m, model in _team_models.items()
 ]
@@ -431,8 +431,9 @@ TABLES = [
         trains=_team_trains,
         grid_rows=[(r.name, r.name.removeprefix("team_m")) for r in _team_runs],
         grid_columns=[("ppo", "ppo (1 seed per m)", None)]
-        + [(p, p, None) for p in ("greedy_tuned", "paper_tuned", "central", "independent")]
-        + [("ppo", "ppo − greedy_tuned (paired)", "greedy_tuned")],
+        + [(p, p, None) for p in ("rate", "greedy_tuned", "paper_tuned", "central", "independent")]
+        + [("ppo", "ppo − greedy_tuned (paired)", "greedy_tuned")]
+        + [("ppo", "ppo − rate (paired)", "rate")],
     ),
     Table(
         "office_v1_loss",
