@@ -437,6 +437,7 @@ class BatchedEventSearch:
                 or not a.flags.c_contiguous
                 or not a.flags.writeable
                 or a.ndim < 2
+                or (a.ndim != 2 and key in ("vector", "action_mask"))  # rows the kernels index
                 or a.shape[0] != b
                 or a[0].size != size
             ):
