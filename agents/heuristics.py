@@ -492,6 +492,7 @@ POLICIES: dict[str, Callable[[Any], Policy]] = {
     # rollout over the failure path with ``rate`` as the base (a centralised reference)
     "planner": RolloutPlanner,
     "planner_truth": lambda env: RolloutPlanner(env, PlannerParams(score="truth")),
+    "planner_own": lambda env: RolloutPlanner(env, PlannerParams(knowledge="own")),
     # with two bases, rate and linear_tuned: each candidate completed by both
     "planner2": lambda env: RolloutPlanner(
         env, bases=(None, load_params("linear_tuned", LinearParams))

@@ -135,10 +135,13 @@ class PlannerParams:
     base rule itself). score: what a plan is scored on, ``"team"`` (the area under P[F](t)
     on the team's fused prior and every executed look: the pooled knowledge) or ``"truth"``
     (under the scenario's true distribution: an oracle of the distribution, not of the
-    target)."""
+    target). knowledge: what the due agent plans on, ``"central"`` (the search itself) or
+    ``"own"`` (``EventSearch.view_of``: only what the agent knows, decentralised; the same
+    as central on the perfect channel)."""
 
     width: int = field(default=4, metadata=between(lo=1, hi=10_000))
     score: str = "team"
+    knowledge: str = "central"
 
     def __post_init__(self) -> None:
         if isinstance(self.width, bool) or not isinstance(self.width, int):
@@ -146,6 +149,10 @@ class PlannerParams:
         check_fields(self)
         if self.score not in ("team", "truth"):
             raise ValueError(f"score must be 'team' or 'truth', got {self.score!r}")
+        if self.knowledge not in ("central", "own"):
+            raise ValueError(f"knowledge must be 'central' or 'own', got {self.knowledge!r}")
+        if self.knowledge == "own" and self.score == "truth":
+            raise ValueError("a decentralised planner (knowledge 'own') scores on its team belief")
 
 
 class RolloutPlanner(Policy):
@@ -161,9 +168,11 @@ class RolloutPlanner(Policy):
     on the perfect channel, where every agent can rebuild the team's pooled knowledge from
     the broadcasts, it is also what decentralised agents running the same planner would do.
 
-    It reads the true search state, so on an imperfect channel it knows more than the
-    agents do (on a lossy one its copies even draw the losses the search will draw): there
-    it is a centralised reference, not a decentralised policy.
+    With ``knowledge="central"`` it reads the true search state, so on an imperfect channel
+    it knows more than the agents do (on a lossy one its copies even draw the losses the
+    search will draw): there it is a centralised reference. With ``knowledge="own"``
+    (``planner_own``) each agent plans on ``EventSearch.view_of`` itself: only the
+    operations it heard of, its teammates where it last heard of them, no message in flight.
 
     ``expansions`` counts the simulated decisions, ``planning_seconds`` the time spent (its
     compute, for J-against-compute tables).
@@ -217,6 +226,8 @@ class RolloutPlanner(Policy):
         agent = search.due
         if agent is None:
             raise ValueError("the search is over: no agent is due")
+        if self.params.knowledge == "own":
+            search = search.view_of(agent)
         rows, allowed = self._rows(search, agent)
         candidates: list[int] = []
         for w in self.bases:  # each base's best actions, the first base's first

@@ -4,6 +4,7 @@ bound on J and the exact optimum of the fixed-view instances."""
 from __future__ import annotations
 
 import copy
+import heapq
 import pickle
 
 import numpy as np
@@ -24,9 +25,10 @@ from cosearch.agents.rules import (
 )
 from cosearch.envs import object_search_v1
 from cosearch.envs.features import N_ACTION_FEATURES
-from cosearch.events import EventSearch
+from cosearch.events import _COMPLETE, _DELIVER, EventSearch
 from cosearch.layouts import search_models
 from cosearch.limits import j_upper_bound, knapsack_j, optimal_team_j
+from cosearch.scenario import CommunicationSpec
 
 
 @pytest.fixture(scope="module")
@@ -204,6 +206,86 @@ def test_planner_of_width_one_is_its_base_rule(office):
     rate = failure_path_j(env, make_policy("rate", env), 21)
     planner = RolloutPlanner(object_search_v1.parallel_env(office), PlannerParams(width=1))
     assert failure_path_j(planner.env, planner, 21) == rate
+
+
+def _delayed_search(office, steps: int = 40) -> EventSearch:
+    """office with a 3 s message delay and losses, ``steps`` greedy-ish decisions in."""
+    search = EventSearch(office, communication=CommunicationSpec(delay=3.0, loss=0.3))
+    rng = np.random.default_rng(4)
+    search.reset(rng, target=office.n)
+    for k in range(steps):
+        allowed = search.allowed_actions(search.due).ravel()
+        a = int(np.flatnonzero(allowed)[(7 * k) % np.count_nonzero(allowed)])
+        search.decide(*divmod(a, office.detection.n_looks), rng)
+    return search
+
+
+def _view_state(view: EventSearch) -> tuple:
+    return (
+        view.team.probabilities().tobytes(),
+        [b.probabilities().tobytes() for b in view.beliefs],
+        sorted((e[0], e[1], e[2]) for e in view._events),
+        [tuple(st) for st in view.states],
+        view._fresh.tobytes(),
+        view._delivered.counts.tobytes(),
+    )
+
+
+def test_a_view_holds_only_what_its_agent_knows(office):
+    """EventSearch.view_of: on a delayed, lossy channel the view of the agent due has no
+    message in flight, a teammate's pending operation only if the agent heard of it, every
+    teammate knowing what the agent knows, the team belief as the prior updated with the
+    failures the agent knows of; and it is the same whatever the agent has not heard (here:
+    a message in flight to a teammate, dropped)."""
+    search = _delayed_search(office)
+    i = search.due
+    view = search.view_of(i)
+    known = {op for op, mask in search._heard.items() if mask >> i & 1}
+    assert _DELIVER not in {e[1] for e in view._events}
+    for e in view._events:
+        if e[1] == _COMPLETE:
+            assert e[2] == i or e[3] in known
+    team = view.team.probabilities()
+    for j in range(office.m):
+        if j != i:
+            np.testing.assert_array_equal(view._fresh[j], view._fresh[i])
+            np.testing.assert_array_equal(view.beliefs[j].probabilities(), team)
+    own = search.beliefs[i].probabilities()
+    np.testing.assert_array_equal(view.beliefs[i].probabilities(), own)
+    # the pooled belief has every failure the agent knows of: its own and the heard ones
+    expected = search.beliefs[i].copy()
+    for op, j, vp, look in search._failed:
+        if j != i and op in known:
+            expected._update(*office.detection.table(vp).update_args(look))
+    np.testing.assert_allclose(team, expected.probabilities())
+    in_flight = [e for e in search._events if e[1] == _DELIVER and i not in e[4][0]]
+    assert in_flight, "the scenario must have a message in flight to a teammate"
+    t, _, sender, op = in_flight[0][:4]
+    other = search.copy()
+    other._events = [
+        e for e in other._events if (e[0], e[1], e[2], e[3]) != (t, _DELIVER, sender, op)
+    ]
+    heapq.heapify(other._events)
+    assert _view_state(other.view_of(i)) == _view_state(view)
+    # the view runs on, as a search does, and never detects
+    while view.due is not None:
+        allowed = view.allowed_actions(view.due).ravel()
+        view.decide(*divmod(int(np.flatnonzero(allowed)[0]), office.detection.n_looks), None)
+    assert view.found_by is None
+
+
+def test_the_decentralised_planner_is_the_central_one_on_the_perfect_channel(office):
+    """On the perfect channel every agent knows every selected operation at once, so its
+    view is the search and planner_own plays planner's failure path exactly."""
+    js = {}
+    for name in ("planner", "planner_own"):
+        env = _env(office, name)
+        js[name] = failure_path_j(env, make_policy(name, env), 31)
+    assert js["planner_own"] == js["planner"]
+    with pytest.raises(ValueError, match="knowledge must be 'central' or 'own'"):
+        PlannerParams(knowledge="shared")
+    with pytest.raises(ValueError, match="scores on its team belief"):
+        PlannerParams(knowledge="own", score="truth")
 
 
 def test_planner_refuses_v0():

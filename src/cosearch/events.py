@@ -171,6 +171,9 @@ class EventSearch(SearchBase):
         }
     )  # fmt: skip
 
+    # lists of immutable tuples: a copy needs its own list, not its own tuples
+    _SHALLOW = frozenset({"_failed"})
+
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
         del state["_fresh_rows"]  # views of _fresh: rebuilt from the copy's own array
@@ -195,7 +198,9 @@ class EventSearch(SearchBase):
                     memo[id(shared)] = shared
         other = _copy.copy(self)
         for name, value in vars(self).items():
-            if name not in self._SHARED:
+            if name in self._SHALLOW:
+                setattr(other, name, list(value))
+            elif name not in self._SHARED:
                 setattr(other, name, _copy.deepcopy(value, memo))
         other._fresh_rows = list(other._fresh)
         if target is not None:
@@ -203,6 +208,68 @@ class EventSearch(SearchBase):
             if other.episode is not None:
                 other.episode = dataclasses.replace(other.episode, target=other._target)
         return other
+
+    def view_of(self, agent: int) -> EventSearch:
+        """A what-if copy holding only what ``agent`` knows now (target outside): planning
+        on it is decentralised. On the perfect channel every agent knows every selected
+        operation the moment it is selected, so the view is the search itself. Otherwise:
+
+        - the team's belief (and every teammate's) is the common prior updated with the
+          failures ``agent`` knows of: its own and its teammates' heard operations that
+          completed; its own belief stays its own;
+        - a teammate's pending operation stays pending only if ``agent`` heard of it; a
+          teammate busy with an unheard one is idle at its last heard viewpoint, due now;
+        - messages in flight are dropped (nobody knows of them yet), and every teammate
+          knows what ``agent`` knows (its knowledge rows are ``agent``'s; E counts as
+          ``agent``'s plus its own operations), an approximation: ``agent`` cannot know
+          what its teammates heard;
+        - future message losses draw from a fixed stream, not the search's own."""
+        agent = as_index(agent, self.model.m, "agent")
+        view = self.copy(target=self._n)
+        if self._shared:
+            return view
+        heard = self._heard
+        known = {op for op, mask in heard.items() if mask >> agent & 1}
+        events: list[tuple[float, int, int, Any, Any]] = []
+        unheard: set[int] = set()
+        for event in view._events:
+            kind, j, op = event[1], event[2], event[3]
+            if kind == _DELIVER:
+                continue
+            if kind == _COMPLETE and j != agent and op not in known:
+                unheard.add(j)
+                continue
+            events.append(event)
+        where = view._known_viewpoints[agent]
+        for j in sorted(unheard):  # as far as agent knows, j is idle where it last was
+            view.states[j] = CameraState(int(where[j]), 0, 0, 0)
+            view.clocks[j] = view.now
+            view.busy[j] = False
+            events.append((view.now, _DECIDE, j, view._seq, None))
+            view._seq += 1
+        heapq.heapify(events)
+        view._events = events
+        pooled = view.beliefs[agent].copy()
+        for op, j, vp, look in self._failed:
+            if j != agent and op in known:
+                pooled._update(*self._det.table(vp).update_args(look))
+        view.team = pooled
+        view.truth = pooled.copy()  # no view scores on a truth its agent does not know
+        assert view._delivered is not None
+        counts = view._delivered.counts
+        mine = counts[agent] + self._selected[agent]
+        for j in range(self.model.m):
+            if j == agent:
+                continue
+            view.beliefs[j] = pooled.copy()
+            view._fresh[j] = view._fresh[agent]
+            view._known_viewpoints[j] = list(where)
+            view._known_viewpoints[j][agent] = view.states[agent].viewpoint
+            counts[j] = mine
+            view._delivered._stale[j] = None  # every cell may have changed
+        if view._channel_rng is not None:
+            view._channel_rng = np.random.default_rng(0)
+        return view
 
     # -- episode ---------------------------------------------------------------------------
 
@@ -251,6 +318,8 @@ class EventSearch(SearchBase):
         ]
         self._seq = m
         self._completed: list[Completion] = []
+        # (op, agent, viewpoint, look) of every completed failure, for views by agent
+        self._failed: list[tuple[int, int, int, int]] = []
 
     def known_repeats(self, agent: int) -> np.ndarray | None:
         """(moves, looks) bool: operations the agent knows the team selected, while repeats carry no
@@ -396,6 +465,7 @@ class EventSearch(SearchBase):
                 q, p_f, _ = Belief._update_three(
                     (self.truth, team, self.beliefs[agent]), idx, val, miss
                 )
+                self._failed.append((op, agent, vp, look))
             late = 1.0 - end / self.budget
             self._gain += q * late
             self.expected_return += q * late
