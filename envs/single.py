@@ -5,7 +5,7 @@ the action its action, the reward the team reward until the next decision (with
 ``reward="expected"`` the return is an unbiased estimate of J). The episode terminates at a
 detection or when every agent's budget is spent (both are terminal: the remaining budget is
 in the observation), so ``truncated`` is False. ``action_masks()`` is the due agent's mask
-(sb3-contrib's MaskablePPO reads it); ``info["action_mask"]`` holds it too.
+(sb3-contrib's MaskablePPO reads it); it is also the observation's ``action_mask``.
 """
 
 from __future__ import annotations
@@ -51,9 +51,9 @@ class DecisionEnv(gymnasium.Env):
         obs, rewards, _, _, infos = self.par.step({agent: action})
         # the team's reward of the decision (every live agent's, or their sum when credited
         # per decision)
+        # (rewards holds every agent live at the step: never empty)
         values = list(rewards.values())
-        team = sum(values) if self.par.reward_credit == "decision" else values[0]
-        reward = float(team) if values else 0.0
+        reward = float(sum(values) if self.par.reward_credit == "decision" else values[0])
         if not self.par.agents:  # the team's episode is over
             last = {k: v.copy() for k, v in self._obs.items()}
             found = self.par.search.found_by

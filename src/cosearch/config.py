@@ -27,6 +27,8 @@ from typing import Any, TypeVar
 
 import numpy as np
 
+from cosearch._checks import BOOLS, INTEGERS
+
 __all__ = [
     "ConfigError",
     "Section",
@@ -79,8 +81,7 @@ def between(
 
 
 # NumPy's scalars are numbers too (np.float32 is no float subclass); booleans are not
-_BOOLS = (bool, np.bool_)
-_REALS = (int, float, np.integer, np.floating)
+_REALS = (*INTEGERS, float, np.floating)
 
 
 def number(
@@ -93,7 +94,7 @@ def number(
     error: type[ConfigError] = ConfigError,
 ) -> float:
     """``value`` as a finite float within the bounds, or ``error`` naming ``where``."""
-    if isinstance(value, _BOOLS) or not isinstance(value, _REALS):
+    if isinstance(value, BOOLS) or not isinstance(value, _REALS):
         raise error(f"{where} must be a number, got {preview(value)}")
     try:
         value = float(value)
@@ -116,7 +117,7 @@ def integer(
     error: type[ConfigError] = ConfigError,
 ) -> int:
     """``value`` as an int within [lo, hi] (a bool is no count), or ``error``."""
-    if isinstance(value, _BOOLS) or not isinstance(value, int | np.integer):
+    if isinstance(value, BOOLS) or not isinstance(value, INTEGERS):
         raise error(f"{where} must be an integer, got {preview(value)}")
     if lo is not None and value < lo:
         raise error(f"{where} must be >= {lo}, got {preview(value)}")
@@ -172,7 +173,7 @@ def _convert(tp: Any, value: Any, where: str, error: type[ConfigError]) -> Any:
     if tp is int:
         return integer(value, where, error=error)
     if tp is float:
-        if isinstance(value, _BOOLS) or not isinstance(value, _REALS):
+        if isinstance(value, BOOLS) or not isinstance(value, _REALS):
             raise error(f"{where} must be a number, got {preview(value)}")
         return float(value)
     if tp is str:
