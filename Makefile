@@ -25,11 +25,11 @@ lint: setup
 	$(PY) -m mypy
 
 test: lint
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n 2
 
 # For development: the suite without the slow tests (wheel installs, throwaway venvs).
 test-fast: setup
-	$(PY) -m pytest -q -m "not slow"
+	$(PY) -m pytest -q -n 2 -m "not slow"
 
 # The main job: a short default training on office, then the evaluation table with PPO
 # beside the heuristics.

@@ -3,6 +3,7 @@
 import os
 import subprocess
 import sys
+import sysconfig
 import venv
 from pathlib import Path
 
@@ -38,9 +39,18 @@ def wheel(tmp_path_factory):
     return next(dist.glob("cosearch-*.whl"))
 
 
-def fresh_venv(path: Path, *requirements: str) -> Path:
+def fresh_venv(path: Path, *requirements: str, over_this_venv: bool = False) -> Path:
+    """A new venv with ``requirements``. With ``over_this_venv``, the running venv's
+    site-packages come after the new venv's own: pip installs only what they lack or pin
+    differently (never touching the running venv), so torch is not unpacked again."""
     venv.create(path, with_pip=True)
     py = path / "bin" / "python"
+    if over_this_venv:
+        own = subprocess.run(
+            [str(py), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+            capture_output=True, text=True, check=True,
+        ).stdout.strip()  # fmt: skip
+        Path(own, "_running_venv.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
     pip(py, "install", "-q", *requirements)
     return py
 
@@ -112,9 +122,10 @@ def test_the_wheel_ships_the_layouts_and_the_pretrained_model(wheel):
 def test_agilerl_ippo_recipe_in_its_own_venv(tmp_path, wheel):
     """AgileRL pins pettingzoo 1.26.1 and tensordict 0.13 (the main venv's torchrl needs
     0.15), so its recipe (tests/recipes/agilerl_ippo.py) runs in a venv of its own. AgileRL
-    2.58 imports peft without depending on it, hence peft here."""
+    2.58 imports peft without depending on it, hence peft here. The venv lies over this
+    one (torch 2.13.0 from here); its own pettingzoo and tensordict come first."""
     py = fresh_venv(
-        tmp_path / "venv", "torch==2.13.0", "agilerl==2.58.0", "peft==0.21.0", str(wheel)
+        tmp_path / "venv", "agilerl==2.58.0", "peft==0.21.0", str(wheel), over_this_venv=True
     )
     recipe = ROOT / "tests" / "recipes" / "agilerl_ippo.py"
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
@@ -125,6 +136,7 @@ def test_agilerl_ippo_recipe_in_its_own_venv(tmp_path, wheel):
     import json
 
     figures = json.loads(out.stdout.strip().splitlines()[-1])
+    assert figures["pettingzoo"] == "1.26.1"  # AgileRL's pin, not this venv's
     assert figures["loss_finite"] and figures["episodes"] >= 3
     # AgileRL's own mask handling still fails; once it works, the recipe should use masks
     assert figures["masks_fail"]

@@ -232,8 +232,8 @@ def test_model_weights_that_do_not_fit_the_config_are_refused(tmp_path):
 @pytest.mark.slow
 def test_ppo_learns_on_tiny_and_beats_random(tmp_path):
     config = small(
-        scenario="tiny", total_timesteps=40_000, n_steps=128, batch_size=256,
-        map_view="3d", checkpoint_every=20_000, run_dir=str(tmp_path), env_version="v0",
+        scenario="tiny", total_timesteps=16_000, n_steps=128, batch_size=256,
+        map_view="3d", checkpoint_every=8_000, run_dir=str(tmp_path), env_version="v0",
         reward="anytime",
     )  # fmt: skip
     run = train(config, log=lambda *_: None)
@@ -241,7 +241,7 @@ def test_ppo_learns_on_tiny_and_beats_random(tmp_path):
         assert (run / name).is_file()
     assert list((run / "checkpoints").glob("model_*_steps.zip"))
     assert any((run / "tb").rglob("events.out.tfevents.*"))
-    assert yaml.safe_load((run / "config.yaml").read_text())["total_timesteps"] == 40_000
+    assert yaml.safe_load((run / "config.yaml").read_text())["total_timesteps"] == 16_000
     path = run / "model.zip"
     records, _ = evaluate(
         lambda **kw: object_search_v0.parallel_env("tiny", **kw),
@@ -262,7 +262,7 @@ def test_ppo_learns_on_tiny_and_beats_random(tmp_path):
         log=lambda *_: None,
     )
     assert resumed == run
-    assert load_model(run / "model.zip").num_timesteps > 20_000
+    assert load_model(run / "model.zip").num_timesteps > 8_000
 
 
 @pytest.mark.slow

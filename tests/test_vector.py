@@ -38,7 +38,8 @@ def _singles(scenario, b: int, seed: int, **kwargs):
     ],
 )
 def test_copy_k_is_a_single_env_seeded_the_same_bit_for_bit(scenario, kwargs, copy):
-    b, seed, steps = 3, 11, 150
+    # with action features each new procgen layout builds every viewpoint's tables (~2 s)
+    b, seed, steps = 3, 11, 40 if kwargs.get("action_features") else 150
     vec = ObjectSearchVectorEnv(b, scenario, copy=copy, **kwargs)
     covered = scenario != "office_procgen"  # layouts drawn per episode
     assert vec.engine == ("compiled" if covered and _kernels.HAVE_NUMBA else "python")

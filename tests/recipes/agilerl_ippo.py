@@ -20,6 +20,7 @@ import json
 import sys
 
 import numpy as np
+import pettingzoo
 from agilerl.algorithms import IPPO
 from agilerl.vector.pz_async_vec_env import AsyncPettingZooVecEnv
 
@@ -65,6 +66,7 @@ def main(steps: int = 64, copies: int = 2) -> dict:
     losses = agent.learn((*stacked, obs, done))
     env.close()
     return {
+        "pettingzoo": pettingzoo.__version__,
         "masks_fail": masks_fail,
         "masked": masked,
         "episodes": episodes,
