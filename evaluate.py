@@ -124,13 +124,13 @@ def build(args: argparse.Namespace, names: list[str], extra: dict | None = None)
     ``extra`` merged over ``--override``; every mistake is a one-line ValueError."""
     from cosearch import load_scenario
     from cosearch.agents.heuristics import ENV_OPTIONS, POLICIES
-    from cosearch.envs import env_module
+    from cosearch.envs import native_env
     from cosearch.layouts import LayoutSet, search_models
     from cosearch.scenario import merge_mappings, parse_overrides
 
     override = parse_overrides(args.override or "", "--override")
     model = search_models(load_scenario(args.scenario, **merge_mappings(override, extra or {})))
-    make = env_module(args.env).parallel_env
+    make = native_env(args.env)
 
     def make_env(**kw):
         return make(model, **kw)

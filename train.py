@@ -111,11 +111,11 @@ def fusion_main(argv: list[str]) -> int:
         from cosearch import SearchModel, load_scenario
         from cosearch.agents.evaluation import evaluate, format_table, paired_differences
         from cosearch.agents.heuristics import ENV_OPTIONS, POLICIES
-        from cosearch.envs import env_module
+        from cosearch.envs import native_env
 
         model = SearchModel(load_scenario(args.scenario))
         factory = POLICIES[args.policy]
-        make = env_module(args.env).parallel_env
+        make = native_env(args.env)
         options = ENV_OPTIONS.get(args.policy, {})
         records, _ = evaluate(
             lambda **kw: make(model, **options, **kw),

@@ -46,9 +46,9 @@ def train_fusion_weights(
         raise ValueError(f"sets must be > 0, got {sets}")
     if policy not in POLICIES:
         raise ValueError(f"unknown policy {policy!r}; known: {sorted(POLICIES)}")
-    from cosearch.envs import env_module
+    from cosearch.envs import native_env
 
-    make = env_module(env_version).parallel_env
+    make = native_env(env_version)
     model = search_models(load_scenario(scenario))
     m = model.m
     options = ENV_OPTIONS.get(policy, {})

@@ -166,7 +166,7 @@ def train(config: TrainConfig, log=print) -> Path:
 
     import torch
 
-    from cosearch.envs import env_module
+    from cosearch.envs import native_env
     from cosearch.envs.vector import ObjectSearchVectorEnv
     from cosearch.layouts import search_models
 
@@ -186,7 +186,7 @@ def train(config: TrainConfig, log=print) -> Path:
     torch.manual_seed(config.seed)
     model_data = search_models(config.load_scenario())
     kwargs = env_kwargs(config)
-    make = env_module(config.env_version).parallel_env
+    make = native_env(config.env_version)
     Vec = DecisionVecEnv if config.env_version == "v1" else SharedParameterVecEnv
     venv: ProcessVecEnv | DecisionVecEnv | SharedParameterVecEnv | BatchedDecisionVecEnv
     if config.workers > 1:
@@ -385,12 +385,12 @@ def build_model(config: TrainConfig, env, teammates: int, tensorboard_log: str |
 def _config_vec_env(config: TrainConfig, scenario=None):
     """One env copy of a run's config behind its SB3 adapter: the model's spaces
     (``scenario``: the config's, already loaded)."""
-    from cosearch.envs import env_module
+    from cosearch.envs import native_env
     from cosearch.layouts import search_models
 
     from .sb3_env import DecisionVecEnv, SharedParameterVecEnv
 
     data = search_models(scenario or config.load_scenario())
-    make = env_module(config.env_version).parallel_env
+    make = native_env(config.env_version)
     Vec = DecisionVecEnv if config.env_version == "v1" else SharedParameterVecEnv
     return Vec(lambda: make(data, **env_kwargs(config)), 1, config.seed)

@@ -75,7 +75,7 @@ def tune(
     default values' J on the same episodes, and every trial."""
     import optuna
 
-    from cosearch.envs import env_module
+    from cosearch.envs import native_env
 
     if policy not in SPACES:
         raise ValueError(f"policy must be one of {sorted(SPACES)}, got {policy!r}")
@@ -90,7 +90,7 @@ def tune(
     models = search_models(load_scenario(scenario))
     if isinstance(models, LayoutSet):
         models.build_tables()
-    make = env_module(env_version).parallel_env
+    make = native_env(env_version)
 
     def mean_j(values: dict[str, float]) -> float:
         records, _ = evaluate(

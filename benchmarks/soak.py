@@ -19,7 +19,7 @@ from collections import Counter
 import numpy as np
 
 from cosearch import SearchModel, load_scenario
-from cosearch.envs import env_module
+from cosearch.envs import native_env
 
 TOL = 1e-5  # float32 observations
 
@@ -57,7 +57,7 @@ def soak(scenario: str = "office", version: str = "v1", steps: int = 10_000, see
     """Runs ``steps`` agent-steps; returns the counts (``nan``, ``violations`` by kind,
     ``episodes``, ``agent_steps``) and the memory and time figures."""
     model = SearchModel(load_scenario(scenario))
-    env = env_module(version).parallel_env(model)
+    env = native_env(version)(model)
     space = env.observation_space(env.possible_agents[0])
     rng = np.random.default_rng(seed)
     budget = model.scenario.budget

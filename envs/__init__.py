@@ -34,4 +34,13 @@ def env_module(version: str):
     return importlib.import_module(f"cosearch.envs.object_search_{version}")
 
 
-__all__ = ["ENV_ID", "ENV_IDS", "ENV_VERSIONS", "env_module"]
+def native_env(version: str):
+    """The plain ParallelEnv class of ``object_search_<version>``: the env's own Dict
+    observations, and finished agents leave ``agents`` (the PettingZoo convention). The
+    package's own evaluation, training and tuning step it; ``parallel_env`` wraps it where
+    its defaults differ (v1: ``finished="wait"``)."""
+    module = env_module(version)
+    return module.ObjectSearchV1Env if version == "v1" else module.ObjectSearchEnv
+
+
+__all__ = ["ENV_ID", "ENV_IDS", "ENV_VERSIONS", "env_module", "native_env"]

@@ -442,7 +442,7 @@ class ObjectSearchV1AEC(AECEnv):
         scenario: Any = "office",
         render_mode: str | None = None,
         observation_layout: str = "dict",
-        finished: str = "leave",
+        finished: str = "wait",
         **kwargs,
     ) -> None:
         super().__init__()

@@ -17,7 +17,7 @@ def parallel_env(
     scenario="office",
     render_mode=None,
     observation_layout: str = "dict",
-    finished: str = "leave",
+    finished: str = "wait",
     **kwargs,
 ):
     """The native ParallelEnv (one decision per step); see :class:`ObjectSearchV1Env`."""

@@ -1,8 +1,10 @@
 """Observation layouts other RL libraries want, and a mode in which finished agents wait.
 
 ``object_search_v0/v1.parallel_env(..., observation_layout=..., finished=...)`` (and
-``env(...)``) apply :class:`LayoutWrapper`; the default (``"dict"``, ``"leave"``) is the
-plain env. Layouts, each tested with the library that wants it (tests/test_integrations.py):
+``env(...)``) apply :class:`LayoutWrapper`, except for ``"dict"`` with ``"leave"``, which is
+the plain env. The defaults: ``"dict"`` in both versions; ``finished="wait"`` in v1 (what
+skrl, BenchMARL, Tianshou and AgileRL need), ``"leave"`` in v0 (unchanged). Layouts, each
+tested with the library that wants it (tests/test_integrations.py):
 
 - ``"dict"``: the env's own ``Dict(belief, examined, occupancy, vector[, action_mask]...)``.
 - ``"observation"``: ``{"observation": flat Box, "action_mask": (N,) int8}``: PettingZoo
@@ -111,7 +113,8 @@ class LayoutWrapper(ParallelEnv):
         if finished not in FINISHED_MODES:
             raise ValueError(f"finished must be one of {list(FINISHED_MODES)}, got {finished!r}")
         self.env = env
-        self.layout, self.finished = layout, finished
+        # not ``layout``: that is a layout family's index, read through to the env
+        self.observation_layout, self.finished = layout, finished
         self.metadata = env.metadata
         self.possible_agents = list(env.possible_agents)
         self.render_mode = env.render_mode
@@ -185,17 +188,17 @@ class LayoutWrapper(ParallelEnv):
     # -- layout ----------------------------------------------------------------------------
 
     def _encode(self, obs: dict, info: dict):
-        if self.layout == "dict":
+        if self.observation_layout == "dict":
             return obs
         flat = self.codec.encode(obs)
-        if self.layout == "flat":
+        if self.observation_layout == "flat":
             if MASK_KEY in obs:  # discrete: the mask goes to the infos
                 info[MASK_KEY] = obs[MASK_KEY]
             elif MASK_KEY in info:  # multidiscrete: one flat vector instead of the tuple
                 parts = info.pop(MASK_KEY)
                 info.setdefault(FLAT_MASK_KEY, np.concatenate(parts).astype(np.int8))
             return flat
-        return {self.layout: flat, MASK_KEY: obs[MASK_KEY]}
+        return {self.observation_layout: flat, MASK_KEY: obs[MASK_KEY]}
 
     def _waiting_info(self, last: dict) -> dict:
         """A waiting agent's info: that of its last step, its own step's figures at zero,

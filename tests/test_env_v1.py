@@ -435,7 +435,7 @@ def test_busy_agents_are_marked_and_their_actions_ignored():
 def test_reset_observations_of_waiting_agents_are_their_own(kwargs):
     """At reset the waiting agents' observations are built from the due agent's maps (every
     agent holds the common prior): they must equal a fresh build of each agent's own."""
-    env = object_search_v1.parallel_env("office", **kwargs)
+    env = object_search_v1.parallel_env("office", finished="leave", **kwargs)
     obs, _ = env.reset(seed=3)
     for i, agent in enumerate(env.possible_agents[1:], start=1):
         fresh = env._observe(i)
@@ -735,8 +735,10 @@ def test_decision_credit_gives_each_completion_to_its_agent(reward):
     """reward_credit="decision": the rewards summed over agents equal the team reward of
     every step (so an episode's sum over agents is its team return, not m times it), and
     only agents whose operation completed in the step receive any."""
-    team = object_search_v1.parallel_env("office", reward=reward)
-    own = object_search_v1.parallel_env("office", reward=reward, reward_credit="decision")
+    team = object_search_v1.parallel_env("office", reward=reward, finished="leave")
+    own = object_search_v1.parallel_env(
+        "office", reward=reward, reward_credit="decision", finished="leave"
+    )
     rng = np.random.default_rng(0)
     credited = 0
     for seed in range(4):

@@ -317,3 +317,118 @@ def test_torchrl_batched_env_with_a_collector_never_takes_a_masked_action():
         episodes += int(batch["next", "done"].sum())
     collector.shutdown()
     assert episodes >= 10
+
+
+@pytest.mark.parametrize("algo", ["ippo", "mappo"])
+def test_skrl_ippo_and_mappo_train_on_the_defaults(algo):
+    """skrl's own PettingZoo wrapper, memories, trainer and IPPO / MAPPO on object_search_v1
+    with zero env arguments (it reads ``observation_spaces`` from ``env.unwrapped`` and every
+    agent's entry in every step: v1's default ``finished="wait"``). skrl has no action
+    masks: the policy reads the mask from its flattened observation (skrl's own unflatten)
+    and masks its logits, so no decision is one the mask excludes."""
+    pytest.importorskip("skrl")
+    from skrl.envs.wrappers.torch import wrap_env
+    from skrl.memories.torch import RandomMemory
+    from skrl.models.torch import CategoricalMixin, DeterministicMixin, Model
+    from skrl.multi_agents.torch.ippo import IPPO, IPPO_CFG
+    from skrl.multi_agents.torch.mappo import MAPPO, MAPPO_CFG
+    from skrl.trainers.torch import SequentialTrainer
+    from skrl.utils.spaces.torch import unflatten_tensorized_space
+
+    class Policy(CategoricalMixin, Model):
+        def __init__(self, observation_space, action_space, device):
+            Model.__init__(
+                self, observation_space=observation_space, action_space=action_space, device=device
+            )
+            CategoricalMixin.__init__(self)
+            self.space = observation_space
+            vector = observation_space["vector"].shape[0]
+            self.net = torch.nn.Sequential(
+                torch.nn.Linear(vector, 32), torch.nn.Tanh(), torch.nn.Linear(32, action_space.n)
+            )
+
+        def compute(self, inputs, role=""):
+            obs = unflatten_tensorized_space(self.space, inputs["observations"])
+            logits = self.net(obs["vector"])
+            return logits.masked_fill(obs["action_mask"] < 0.5, -1e9), {}
+
+    class Value(DeterministicMixin, Model):
+        def __init__(self, space, action_space, device, key):
+            kwargs = {key: space, "action_space": action_space, "device": device}
+            Model.__init__(self, **kwargs)
+            DeterministicMixin.__init__(self)
+            self.key = key
+            size = space["vector"].shape[0] if key == "observation_space" else space.shape[0]
+            self.space = space
+            self.net = torch.nn.Sequential(torch.nn.Linear(size, 32), torch.nn.Tanh(),
+                                           torch.nn.Linear(32, 1))  # fmt: skip
+
+        def compute(self, inputs, role=""):
+            if self.key == "observation_space":
+                x = unflatten_tensorized_space(self.space, inputs["observations"])["vector"]
+            else:
+                x = inputs["states"]
+            return self.net(x), {}
+
+    torch.manual_seed(0)
+    plain = object_search_v1.parallel_env("tiny")
+    step = plain.step
+    excluded = decisions = 0
+
+    def counting_step(actions):  # what the env says of each decision skrl makes
+        nonlocal excluded, decisions
+        out = step(actions)
+        for info in out[4].values():
+            if info["executed"] or info["masked_action"]:
+                decisions += 1
+                excluded += int(info["masked_action"])
+        return out
+
+    plain.step = counting_step
+    env = wrap_env(plain, wrapper="pettingzoo")
+    agents = env.possible_agents
+    obs_space, act_space = env.observation_spaces, env.action_spaces
+    critic_space, key = (
+        (env.observation_spaces, "observation_space")
+        if algo == "ippo"
+        else (env.state_spaces, "state_space")
+    )
+    models = {
+        a: {
+            "policy": Policy(obs_space[a], act_space[a], env.device),
+            "value": Value(critic_space[a], act_space[a], env.device, key),
+        }
+        for a in agents
+    }
+    memories = {a: RandomMemory(memory_size=32, device=env.device) for a in agents}
+    common = {"rollouts": 32, "learning_epochs": 2, "mini_batches": 2}
+    # skrl 2.1.1's config expansion refuses its own empty-dict defaults (a {} is "keys that
+    # do not match the agents"): they are given per agent
+    kwargs = ("learning_rate_scheduler", "observation_preprocessor", "state_preprocessor",
+              "value_preprocessor")  # fmt: skip
+    common.update({f"{k}_kwargs": {a: {} for a in agents} for k in kwargs})
+    if algo == "ippo":
+        agent = IPPO(possible_agents=agents, models=models, memories=memories,
+                     observation_spaces=obs_space, action_spaces=act_space,
+                     state_spaces=env.state_spaces, device=env.device,
+                     cfg=IPPO_CFG(**common))  # fmt: skip
+    else:
+        agent = MAPPO(possible_agents=agents, models=models, memories=memories,
+                      observation_spaces=obs_space, action_spaces=act_space,
+                      state_spaces=env.state_spaces, device=env.device,
+                      cfg=MAPPO_CFG(**common))  # fmt: skip
+    before = [p.detach().clone() for p in models[agents[0]]["policy"].parameters()]
+    trainer = SequentialTrainer(
+        env=env,
+        agents=agent,
+        cfg={
+            "timesteps": 160,
+            "headless": True,
+            "disable_progressbar": True,
+            "close_environment_at_exit": False,
+        },
+    )
+    trainer.train()
+    after = list(models[agents[0]]["policy"].parameters())
+    assert any(not torch.equal(b, a) for b, a in zip(before, after, strict=True))  # it learned
+    assert decisions >= 100 and excluded == 0, (decisions, excluded)

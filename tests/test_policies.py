@@ -244,7 +244,7 @@ def test_heuristics_and_action_features_agree_on_every_action():
     from cosearch.envs import object_search_v1
     from cosearch.envs.features import action_feature_rows
 
-    env = object_search_v1.parallel_env("office", action_features=True)
+    env = object_search_v1.parallel_env("office", action_features=True, finished="leave")
     greedy, paper = GreedyPolicy(env), PaperPolicy(env)
     obs, infos = env.reset(seed=4)
     s, model = env.search, env.model

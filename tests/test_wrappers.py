@@ -99,7 +99,7 @@ def _play(env, seed, rng_seed):
 def test_finished_agents_wait_for_the_team(version, layout):
     mod = MODULES[version]
     # budget 12 s with the target outside: agents run out of budget one by one
-    leave = mod.parallel_env("tiny", budget=12.0, observation_layout=layout)
+    leave = mod.parallel_env("tiny", budget=12.0, observation_layout=layout, finished="leave")
     wait = mod.parallel_env("tiny", budget=12.0, observation_layout=layout, finished="wait")
     n = len(wait.possible_agents)
     early = 0
@@ -134,7 +134,12 @@ def test_wrapper_forwards_the_env_attributes():
     env.reset(seed=0)
     assert env.deciding == ["searcher_0"] and env.model.m == 2
     assert env.unwrapped is env.env and env.state().shape == env.state_space.shape
-    assert object_search_v1.parallel_env("tiny").__class__.__name__ == "ObjectSearchV1Env"
+    native = object_search_v1.parallel_env("tiny", finished="leave")
+    assert native.__class__.__name__ == "ObjectSearchV1Env"
+    default = object_search_v1.parallel_env("tiny")  # v1's default: finished agents wait
+    assert isinstance(default, LayoutWrapper) and default.finished == "wait"
+    assert default.observation_layout == "dict"
+    assert object_search_v0.parallel_env("tiny").__class__.__name__ == "ObjectSearchEnv"
 
 
 def test_the_single_agent_gymnasium_view_passes_gymnasiums_checker():
