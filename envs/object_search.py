@@ -211,6 +211,8 @@ class ObjectSearchEnv(ParallelEnv):
       (uniform), or ``"own"``: no fusion, each agent starts from its own prior (a control).
     - ``render_agent``: index of the agent whose belief is drawn, or None for the team's.
     - ``action_features``: add the ``action_features`` observation (default False).
+    - ``max_cycles``: None (default) or the steps per episode: every live agent is truncated
+      in step ``max_cycles`` (PettingZoo's convention; its max_cycles_test passes).
     - ``**overrides``: scenario keys, validated like the file (e.g. ``budget=30.0``).
 
     ## Version history
@@ -238,8 +240,14 @@ class ObjectSearchEnv(ParallelEnv):
         fusion_weights: Any = None,
         render_agent: int | None = None,
         action_features: bool = False,
+        max_cycles: int | None = None,
         **overrides: Any,
     ) -> None:
+        if max_cycles is not None and (
+            not isinstance(max_cycles, INTEGERS) or isinstance(max_cycles, BOOLS) or max_cycles < 1
+        ):
+            raise ValueError(f"max_cycles must be an integer >= 1 or None, got {max_cycles!r}")
+        self.max_cycles = None if max_cycles is None else int(max_cycles)
         for name, value, allowed in (
             ("render_mode", render_mode, (None, *self.metadata["render_modes"])),
             ("action_encoding", action_encoding, ACTION_ENCODINGS),
@@ -582,6 +590,7 @@ class ObjectSearchEnv(ParallelEnv):
         if core:
             self.search.reset(self.np_random, target=target)
         self._started = True
+        self._cycles = 0  # steps of this episode (v0's max_cycles)
         self.agents = list(self.possible_agents)
         return target
 
@@ -623,7 +632,10 @@ class ObjectSearchEnv(ParallelEnv):
         observations = {a: self._observe(self._index[a]) for a in agents}
         rewards = dict.fromkeys(agents, float(reward))
         terminations = dict.fromkeys(agents, found)
-        truncations = {a: (not found) and not self.search.live[self._index[a]] for a in agents}
+        self._cycles += 1
+        cut = self.max_cycles is not None and self._cycles >= self.max_cycles
+        live = self.search.live
+        truncations = {a: not found and (cut or not live[self._index[a]]) for a in agents}
         infos = {a: self._info(self._index[a], by_agent.get(self._index[a])) for a in agents}
         self.agents = [a for a in agents if not (terminations[a] or truncations[a])]
         if self.render_mode == "human":

@@ -110,7 +110,10 @@ class ObjectSearchV1Env(ObjectSearchEnv):
       index and ``["found_time"]`` its completion time, both -1 until found (not None, which
       tensor libraries cannot stack, nor NaN, which PettingZoo's seed tests cannot compare).
     - Truncation: an agent whose selected operation does not fit in its remaining budget is
-      truncated (the operation is not executed); the episode ends when no agent is left.
+      truncated (the operation is not executed), and with ``max_cycles`` an agent that falls
+      due after its last decision; the episode ends when no agent is left. (What finished
+      agents see until then is the ``finished`` argument of ``parallel_env`` / ``env``:
+      ``"wait"`` by default, see :mod:`cosearch.envs.wrappers`.)
     - Actions of agents that already finished are ignored.
 
     ## Infos
@@ -147,6 +150,12 @@ class ObjectSearchV1Env(ObjectSearchEnv):
       report it; rewards ``"expected"`` and ``"sparse"`` (the finder's).
     - ``masked_actions``: ``"allow"`` (default: an action the mask excludes is executed and
       flagged in ``infos["masked_action"]``) or ``"raise"`` (a ValueError naming it).
+    - ``max_cycles``: None (default) or each agent's decisions per episode: an agent that
+      falls due after its last one is truncated in that step without being asked (its last
+      operation ran to its end); the episode ends when no agent is left. PettingZoo's
+      max_cycles_test: its AEC half holds (each agent has max_cycles turns and its final
+      one); its parallel half counts parallel steps, single decisions here, so it does not
+      apply. The compiled vector engine does not cover it (the Python one steps it).
     - ``**overrides``: scenario keys, validated like the file (e.g. ``budget=30.0``,
       ``communication={"loss": 0.3}``, ``repeat_looks="independent"``).
 
@@ -180,6 +189,7 @@ class ObjectSearchV1Env(ObjectSearchEnv):
         action_features: bool = False,
         reward_credit: str = "team",
         masked_actions: str = "allow",
+        max_cycles: int | None = None,
         **overrides: Any,
     ) -> None:
         if reward_credit not in REWARD_CREDITS:
@@ -206,6 +216,7 @@ class ObjectSearchV1Env(ObjectSearchEnv):
             fusion_weights,
             render_agent,
             action_features,
+            max_cycles,
             **overrides,
         )
         self._busy_mask = np.zeros(self.n_actions, np.int8)
@@ -215,7 +226,9 @@ class ObjectSearchV1Env(ObjectSearchEnv):
         self._mate_list = [m.tolist() for m in self._mates]
 
     def _make_search(self, fusion_weights: Any) -> EventSearch:
-        return EventSearch(self.model, fusion_weights)
+        search = EventSearch(self.model, fusion_weights)
+        search.max_decisions = self.max_cycles  # checked by the base class
+        return search
 
     has_due = True
 
@@ -285,16 +298,19 @@ class ObjectSearchV1Env(ObjectSearchEnv):
             rewards = self._credited(agents, out)
         terminations = dict.fromkeys(agents, found)
         truncations = dict.fromkeys(agents, False)
-        # only the decider can run out of budget: at its decision
-        truncated = not found and not out.decision.executed
-        truncations[name] = truncated
         infos = self._infos(agents, i, out.decision, len(out.completions))
         if name in infos:
             infos[name]["masked_action"] = masked
         if found:
             self.agents = []
-        elif truncated:
-            self.agents = [a for a in agents if a != name]
+        else:
+            # done in this step: the decider whose operation does not fit its budget, and
+            # (max_cycles) agents that fell due after their last decision
+            live, index = s.live, self._index
+            gone = [a for a in agents if not live[index[a]]]
+            if gone:
+                truncations.update(dict.fromkeys(gone, True))
+                self.agents = [a for a in agents if live[index[a]]]
         if self.render_mode == "human":
             self.render()
         return observations, rewards, terminations, truncations, infos

@@ -1,6 +1,7 @@
 """Observation layouts and the finished-agents-wait mode (cosearch.envs.wrappers)."""
 
 import itertools
+import types
 import warnings
 
 import numpy as np
@@ -171,3 +172,76 @@ def test_the_single_agent_gymnasium_view_passes_gymnasiums_checker():
         assert not par.agents and total == ptotal
     with pytest.raises(RuntimeError, match="call reset"):
         env.step(0)
+
+
+def _seeded_module(mod, seed: int):
+    """``mod`` for PettingZoo's max_cycles_test, which resets without a seed and samples
+    unseeded actions: every env it builds starts from ``seed`` (a detection within the
+    first cycles would end the episode early and cut its counts)."""
+    from pettingzoo.utils import BaseParallelWrapper, BaseWrapper
+
+    class Parallel(BaseParallelWrapper):
+        def reset(self, seed_=None, options=None):
+            for a in self.possible_agents:
+                self.action_space(a).seed(seed)
+            return self.env.reset(seed=seed, options=options)
+
+    class AEC(BaseWrapper):
+        def reset(self, seed_=None, options=None):
+            for a in self.possible_agents:
+                self.action_space(a).seed(seed)
+            self.env.reset(seed=seed, options=options)
+
+    return types.SimpleNamespace(
+        parallel_env=lambda **kw: Parallel(mod.parallel_env(**kw)),
+        env=lambda **kw: AEC(mod.env(**kw)),
+    )
+
+
+def test_max_cycles_in_pettingzoos_convention():
+    """v0 (lockstep) passes PettingZoo's max_cycles_test. In v1 ``max_cycles`` is each
+    agent's number of decisions: the AEC half of that test holds (every agent has
+    max_cycles turns and its final one), while its parallel half counts parallel steps,
+    which in v1 are single decisions (m * max_cycles of them), so that half fails by design."""
+    from pettingzoo.test import max_cycles_test
+
+    max_cycles_test(_seeded_module(object_search_v0, 1))  # seed 0 detects in cycle 3
+    with pytest.raises(AssertionError):
+        max_cycles_test(_seeded_module(object_search_v1, 1))
+    for finished in ("wait", "leave"):
+        aec = object_search_v1.env("office", max_cycles=4, finished=finished)
+        aec.reset(seed=0)
+        turns = dict.fromkeys(aec.possible_agents, 0)
+        for agent in aec.agent_iter():
+            turns[agent] += 1
+            done = aec.terminations[agent] or aec.truncations[agent]
+            mask = aec.observe(agent)["action_mask"]
+            aec.step(None if done else int(np.flatnonzero(mask)[0]))
+        assert set(turns.values()) == {5}, turns
+    par = object_search_v1.parallel_env("office", max_cycles=4, finished="leave")
+    obs, _ = par.reset(seed=0)
+    steps, m = 0, len(par.possible_agents)
+    while par.agents:
+        a = par.deciding[0]
+        obs, _, _, truncs, _ = par.step({a: int(np.flatnonzero(obs[a]["action_mask"])[0])})
+        steps += 1
+    assert steps == 4 * m and par.search.decisions == [4] * m
+    with pytest.raises(ValueError, match="max_cycles must be an integer >= 1 or None, got 0"):
+        object_search_v1.parallel_env("tiny", max_cycles=0)
+    with pytest.raises(ValueError, match="max_cycles must be an integer >= 1 or None, got True"):
+        object_search_v0.parallel_env("tiny", max_cycles=True)
+
+
+def test_pettingzoos_conversions_the_clock_ordered_env_supports():
+    """v1 is natively both parallel and AEC. ``parallel_to_aec(parallel_env())`` passes
+    PettingZoo's AEC api_test; ``aec_to_parallel(env())`` does not apply: PettingZoo's
+    wrapper needs agents that step in a cycle, and v1's AEC order is the clock's."""
+    from pettingzoo.utils.conversions import aec_to_parallel, parallel_to_aec
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        pzt.api_test(parallel_to_aec(object_search_v1.parallel_env("tiny")), num_cycles=50)
+        with pytest.raises(AssertionError, match="expects agents to step in a cycle"):
+            pzt.parallel_api_test(aec_to_parallel(object_search_v1.env("tiny")), num_cycles=300)
+        # v0 is lockstep: its AEC env (PettingZoo's own conversion) converts back
+        pzt.parallel_api_test(aec_to_parallel(object_search_v0.env("tiny")), num_cycles=50)

@@ -152,6 +152,9 @@ class EventSearch(SearchBase):
         self._others_array = [np.array(o, dtype=np.intp) for o in self._others]
         self._truth0 = Belief(model.truth, det.support_cells)  # checked once, copied per reset
         self.due: int | None = None
+        # an agent's decisions per episode (None: unlimited); one that falls due after its
+        # last is done there, without deciding (the env's ``max_cycles``)
+        self.max_decisions: int | None = None
         # until the first reset: a search that is over (nobody due, no events)
         self._channel_rng: np.random.Generator | None = None
         self._start_events()
@@ -168,6 +171,7 @@ class EventSearch(SearchBase):
             "episode", "p0", "communication", "repeat_looks", "_shared", "_vp_xy", "_parts",
             "_n", "_det", "_no_repeats", "_dests", "_dest_rows", "_valid", "_valid_looks",
             "_m1", "_range2", "_others", "_others_array", "_truth0", "_fresh_rows",
+            "max_decisions",
         }
     )  # fmt: skip
 
@@ -306,6 +310,7 @@ class EventSearch(SearchBase):
         self._newest_heard = [-np.inf] * rows  # latest send time of a message each row holds
         # plain lists, as above
         self.last_decision = [0.0] * m
+        self.decisions = [0] * m
         self.busy = [False] * m
         self.now = 0.0
         self.expected_return = 0.0  # sum of q (1 - t / K): its expectation is J
@@ -363,6 +368,7 @@ class EventSearch(SearchBase):
             )
         vp, invalid, start, end = self._timed_operation(agent, move, look)
         self.last_decision[agent] = start
+        self.decisions[agent] += 1
         self._completed = []
         self._gain = self._gain_p = 0.0
         if not fits_budget(end, self.budget):
@@ -410,6 +416,8 @@ class EventSearch(SearchBase):
                 self._complete(agent, op, vp, look, start, ev, table, t, rng)
             elif kind == _DELIVER:
                 self._deliver(agent, op, *data)
+            elif self.max_decisions is not None and self.decisions[agent] >= self.max_decisions:
+                self.live[agent] = False  # its decisions are spent: done, not asked again
             else:
                 self.due = agent
                 if self._newest_heard[self._row[agent]] > t:
