@@ -20,7 +20,9 @@ def parallel_env(
     finished: str = "wait",
     **kwargs,
 ):
-    """The native ParallelEnv (one decision per step); see :class:`ObjectSearchV1Env`."""
+    """The ParallelEnv (one decision per step); see :class:`ObjectSearchV1Env`. Finished
+    agents wait for the team by default (``finished="wait"``; ``"leave"``: the plain env);
+    see :mod:`cosearch.envs.wrappers`."""
     env = ObjectSearchV1Env(scenario=scenario, render_mode=render_mode, **kwargs)
     return wrap(env, observation_layout, finished)
 

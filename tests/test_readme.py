@@ -27,3 +27,16 @@ def test_the_readme_is_a_front_door_with_working_links():
     for link in re.findall(r"\]\(([^)#]+)\)", text):
         if not link.startswith("http"):
             assert (ROOT / link).exists(), link
+
+
+def test_the_api_reference_is_what_the_code_gives():
+    """docs/api.md is docs/make_api.py's rendering of the code as it is now."""
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, str(ROOT / "docs" / "make_api.py"), "check"],
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
