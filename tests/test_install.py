@@ -167,3 +167,27 @@ def test_mypy_checks_every_core_module_strictly():
     }
     assert set(strict["module"]) == core
     assert strict["disallow_any_generics"] and strict["disallow_untyped_calls"]
+
+
+@pytest.mark.slow
+def test_benchmarl_mappo_recipe_in_its_own_venv(tmp_path, wheel):
+    """BenchMARL 1.5.2 pins torchrl < 0.12 (the main venv's torchrl is 0.15), so its recipe
+    (tests/recipes/benchmarl_mappo.py, a custom task) runs in a venv of its own, over this
+    one. BenchMARL also requires torchvision, whose PyPI build does not import beside the
+    CPU torch and whose matching torch is a CUDA build of several GB: it is installed with
+    ``--no-deps`` (it imports neither torchvision nor av), then torchrl 0.11 and hydra-core,
+    so torch stays the CPU wheel."""
+    py = fresh_venv(tmp_path / "venv", "--no-deps", "benchmarl==1.5.2", over_this_venv=True)
+    pip(py, "install", "-q", "torchrl>=0.10,<0.12", "hydra-core", str(wheel))
+    recipe = ROOT / "tests" / "recipes" / "benchmarl_mappo.py"
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    out = subprocess.run(
+        [str(py), str(recipe), "2", "200"], cwd=tmp_path, env=env, capture_output=True, text=True
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    import json
+
+    figures = json.loads(out.stdout.strip().splitlines()[-1])
+    assert figures["torchrl"].startswith("0.11") and figures["torch"].endswith("+cpu")
+    assert figures["batches"] == 2 and figures["decisions"] == 400
+    assert figures["excluded"] == 0 and figures["learned"]  # masked, and it trained
