@@ -81,7 +81,9 @@ def versions(model, steps: int, refs: dict[str, float], pairs: int = 7) -> None:
     """v1 beside v0 on one scenario: decisions/s (v0: env-steps/s x agents deciding per
     step) over ``pairs`` interleaved pairs of runs, so machine noise hits both alike: the
     best of each, and the median and range of the pairs' ratios."""
-    v0, v1 = object_search_v0.parallel_env(model), object_search_v1.parallel_env(model)
+    # both plain envs (v1's default wraps it so that finished agents wait)
+    v0 = object_search_v0.parallel_env(model)
+    v1 = object_search_v1.parallel_env(model, finished="leave")
     drive(v0, steps // 4)
     drive(v1, steps // 4)
     best = {"v0": (0.0, 0.0), "v1": (0.0, 0.0)}

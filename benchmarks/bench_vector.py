@@ -178,7 +178,7 @@ def main() -> None:
     args = parser.parse_args()
     _kernels.use_numba()  # warm speed: the compiled kernels from the start
     model = SearchModel(load_scenario(args.scenario))
-    single = object_search_v1.parallel_env(model)
+    single = object_search_v1.parallel_env(model, finished="leave")  # the plain env
     copy = args.copy == "true"
     fast = {b: ObjectSearchVectorEnv(b, model, copy=copy) for b in args.copies}
     vecs = {b: ObjectSearchVectorEnv(b, model, copy=copy, engine="python") for b in args.copies}
@@ -250,7 +250,7 @@ def main() -> None:
     print(f"    its decision (us, wrapped timers): {parts}")
 
     def build_single():
-        env = object_search_v1.parallel_env(model)
+        env = object_search_v1.parallel_env(model, finished="leave")
         env.reset(seed=0)
         return env
 

@@ -230,11 +230,18 @@ class LayoutWrapper(ParallelEnv):
             self.agents = []
             return out
         obs, rewards, terms, truncs, infos = self.env.step(actions)  # ignores finished agents
-        out_obs = {a: self._encode(obs[a], infos[a]) for a in obs}
+        if self.observation_layout == "dict":
+            out_obs = dict(obs)
+        else:
+            out_obs = {a: self._encode(obs[a], infos[a]) for a in obs}
         if self.finished == "leave":
             self.agents = list(self.env.agents)
             return out_obs, rewards, terms, truncs, infos
         team_done = not self.env.agents
+        if not self._status and (team_done or len(self.env.agents) == len(self.possible_agents)):
+            # nobody waits (every agent still searches, or all end together): the env's step
+            self.agents = [] if team_done else list(self.possible_agents)
+            return out_obs, rewards, terms, truncs, infos
         for a in list(obs):
             if (terms[a] or truncs[a]) and not team_done:
                 self._status[a] = (bool(terms[a]), bool(truncs[a]), infos[a])
