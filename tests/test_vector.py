@@ -395,3 +395,18 @@ def test_the_vector_env_is_a_gymnasium_vector_env():
     assert len(returns) >= 5
     wrapped.close()
     assert vec.closed
+
+
+def test_the_engines_error_codes_have_names():
+    """The kernels write a copy's error by name (cosearch.batched's codes), never a bare
+    number, and every code but NO_ERROR has its message."""
+    import inspect
+    import re
+
+    from cosearch import _batched_kernels, batched
+
+    source = inspect.getsource(_batched_kernels)
+    assert not re.findall(r"error\[[^\]]*\]\s*(?:=|==|!=)\s*\d", source)
+    codes = {batched.NO_ERROR, batched.CERTAIN_DETECTION, batched.TOO_MANY_OPERATIONS,
+             batched.TOO_MANY_EVENTS}  # fmt: skip
+    assert len(codes) == 4 and set(batched._ERRORS) == codes - {batched.NO_ERROR}

@@ -11,6 +11,7 @@ import numpy as np
 
 from cosearch import _numba_kernels as nb
 from cosearch._kernels import njit_cached
+from cosearch.batched import CERTAIN_DETECTION, NO_ERROR, TOO_MANY_EVENTS, TOO_MANY_OPERATIONS
 
 jit = njit_cached(nogil=True)
 # Belief's constants (tests/test_vector.py checks they agree): literals, since a cached
@@ -104,6 +105,8 @@ def settle(w, tot, logs, j, removed):  # type: ignore[no-untyped-def]  # pragma:
 
 # event kinds, in their order at one instant (as cosearch.events)
 COMPLETE, DELIVER, DECIDE = 0, 1, 2
+# a copy's error codes are cosearch.batched's NO_ERROR, CERTAIN_DETECTION, ... (numba folds
+# such globals into the compiled code)
 
 
 @jit
@@ -204,7 +207,7 @@ def send(k, sender, op, r, t, draw, chan, state, tables, params):  # type: ignor
     if delay == 0.0:
         deliver(k, sender, op, recv, r, t, state, tables)
     elif not push(k, state, t + delay, DELIVER, sender, op, r, recv, t):
-        error[k] = 3
+        error[k] = TOO_MANY_EVENTS
 
 
 @jit
@@ -324,7 +327,7 @@ def complete(k, j, op, r, end, draw, states, chan, state, tables, params, acc): 
         for x in range(3):
             p[x] = settle(w[k], tot[k], logs[k], rows[x], removed[x])
             if p[x] < 0.0:
-                error[k] = 1
+                error[k] = CERTAIN_DETECTION
                 return
         late = 1.0 - end / budget
         gain[k] += p[0] * late
@@ -332,7 +335,7 @@ def complete(k, j, op, r, end, draw, states, chan, state, tables, params, acc): 
     if params[4] != 0.0:  # the failure message
         send(k, j, op, r, end, draw, chan, state, tables, params)
     if not push(k, state, end, DECIDE, j, seq[k], 0, 0, 0.0):
-        error[k] = 3
+        error[k] = TOO_MANY_EVENTS
     seq[k] += 1
 
 
@@ -378,7 +381,7 @@ def step(draw, states, chan, actions, state, tables, params, acc, outputs, clean
             op = seq[k]
             seq[k] += 1
             if op >= heard.shape[1]:
-                error[k] = 2
+                error[k] = TOO_MANY_OPERATIONS
             if not channel:  # the intention reaches every teammate now
                 for i in range(m):
                     if i != a:
@@ -389,14 +392,14 @@ def step(draw, states, chan, actions, state, tables, params, acc, outputs, clean
                     tot_e[ev_c[q]] += 1
                 fresh[k, 0, vp, look] = 0
                 known[k, 0, a] = vp
-            elif error[k] == 0:
+            elif error[k] == NO_ERROR:
                 fresh[k, a, vp, look] = 0
                 send(k, a, op, r, start, draw, chan, state, tables, params)
             if not push(k, state, end, COMPLETE, a, op, r, 0, start):
-                error[k] = 3
+                error[k] = TOO_MANY_EVENTS
         # EventSearch._next: completions and deliveries until a decision is due or the end
         due[k] = -1
-        while found_by[k] < 0 and error[k] == 0:
+        while found_by[k] < 0 and error[k] == NO_ERROR:
             e = earliest(k, state)
             if e < 0:
                 break

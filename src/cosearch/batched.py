@@ -45,10 +45,13 @@ _FULL = -1  # npend: every cell of the examined map may have changed (read them 
 _PENDING = 256  # EV rows kept per agent before a full recompute, as ExaminationMaps does
 # the uniform draw of a NumPy bit generator's C interface, called with its state address
 _NEXT_DOUBLE = ctypes.CFUNCTYPE(ctypes.c_double, ctypes.c_uint64)
+# a copy's error code (``BatchedEventSearch.error``), written by the kernels
+NO_ERROR, CERTAIN_DETECTION, TOO_MANY_OPERATIONS, TOO_MANY_EVENTS = 0, 1, 2, 3
 _ERRORS = {
-    1: "action detects the target with certainty; a failure is impossible",
-    2: "more operations in an episode than the budget allows (a bound of the engine)",
-    3: "more events pending than the budget allows (a bound of the engine)",
+    CERTAIN_DETECTION: "action detects the target with certainty; a failure is impossible",
+    TOO_MANY_OPERATIONS: "more operations in an episode than the budget allows (a bound "
+    "of the engine)",
+    TOO_MANY_EVENTS: "more events pending than the budget allows (a bound of the engine)",
 }
 
 
@@ -192,7 +195,7 @@ class BatchedEventSearch:
         self.target = np.zeros(b, np.int64)
         self.found_by = np.full(b, -1, np.int64)
         self.found_time = np.full(b, -1.0)
-        self.error = np.zeros(b, np.int64)  # 0, or an _ERRORS key
+        self.error = np.zeros(b, np.int64)  # NO_ERROR, or an _ERRORS key
         self.hit_row = np.full(b, -1, np.int64)  # the detecting look's row, per copy
         self._states = np.zeros(b, np.uint64)  # each copy's bit generator state address
         self._chan = np.zeros(b, np.uint64)  # and its channel generator's (lossy channels)
@@ -245,7 +248,7 @@ class BatchedEventSearch:
         self.target[k] = ep.target
         self.found_by[k] = -1
         self.found_time[k] = -1.0
-        self.error[k] = 0
+        self.error[k] = NO_ERROR
         self.hit_row[k] = -1
         self.bind_rng(k, rng)
         if self._params[6] > 0.0:  # losses draw from their own stream, as EventSearch's
@@ -341,7 +344,7 @@ class BatchedEventSearch:
         if bad.size:
             k = int(bad[0])
             message = f"copy {k}: {_ERRORS[int(self.error[k])]}"
-            if self.error[k] == 1:
+            if self.error[k] == CERTAIN_DETECTION:
                 raise CertainDetection(message)
             raise RuntimeError(message)
         # a copy that detected the target earlier was reset before this step (checked above)
