@@ -160,6 +160,11 @@ class LayoutWrapper(ParallelEnv):
         self._status: dict[str, tuple[bool, bool, dict]] = {}
         self.agents: list[str] = []
 
+    @property
+    def deciding(self) -> list[str]:
+        """v1's agents due to act (read at every step: not through ``__getattr__``)."""
+        return self.env.deciding
+
     def __getattr__(self, name: str) -> Any:
         if name.startswith("_") or name == "env":
             raise AttributeError(name)
