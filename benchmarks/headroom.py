@@ -9,6 +9,8 @@ simulated decisions per decision) and, with --out DIR, writes it to DIR/<DIR's n
     python benchmarks/headroom.py --scenario office --episodes 20 --seed 0
     python benchmarks/headroom.py --scenario office_procgen \
         --override "{layouts: {split: test}}" --episodes 20 --seed 0
+    python benchmarks/headroom.py --scenario office --override \
+        "{communication: {delay: 5.0, loss: 0.3}}" --own_widths 2,4,8 --truth_widths none
 """
 
 from __future__ import annotations
@@ -31,6 +33,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--rules", default="rate,greedy_rate,linear_tuned,greedy_tuned,paper_tuned")
     p.add_argument("--widths", default="2,4,8", help="planner widths (team score)")
     p.add_argument("--truth_widths", default="8", help="planner widths scored on the truth")
+    p.add_argument(
+        "--own_widths", default="none", help="widths of the decentralised planner (planner_own)"
+    )
     p.add_argument("--out", default=None, help="directory for the JSON of every episode")
     args = p.parse_args(argv)
 
@@ -46,8 +51,13 @@ def main(argv: list[str] | None = None) -> int:
     model = search_models(load_scenario(args.scenario, **parse_overrides(args.override or "")))
     seeds = range(args.seed, args.seed + args.episodes)
     rules = [r for r in args.rules.split(",") if r]
-    planners = [(int(w), "team") for w in args.widths.split(",") if w]
-    planners += [(int(w), "truth") for w in args.truth_widths.split(",") if w]
+
+    def widths(spec: str) -> list[int]:  # "2,4,8", or "none"
+        return [int(w) for w in spec.split(",") if w and w != "none"]
+
+    planners = [(w, "team", "central") for w in widths(args.widths)]
+    planners += [(w, "truth", "central") for w in widths(args.truth_widths)]
+    planners += [(w, "team", "own") for w in widths(args.own_widths)]
     j: dict[str, list[float]] = {}
     cost: dict[str, tuple[float, float]] = {}
     bounds: dict[int, float] = {}
@@ -68,10 +78,12 @@ def main(argv: list[str] | None = None) -> int:
                 starts = env.search.episode.starts
                 bound_travel.append(j_upper_bound(env.model, starts=starts))
         print(f"{name}: {time.perf_counter() - started:.0f} s", file=sys.stderr)
-    for width, score in planners:
+    for width, score, knowledge in planners:
         env = object_search_v1.parallel_env(model)
-        planner = RolloutPlanner(env, PlannerParams(width=width, score=score))
-        name = f"planner_w{width}" + ("_truth" if score == "truth" else "")
+        params = PlannerParams(width=width, score=score, knowledge=knowledge)
+        planner = RolloutPlanner(env, params)
+        name = ("planner_own" if knowledge == "own" else "planner") + f"_w{width}"
+        name += "_truth" if score == "truth" else ""
         j[name] = [failure_path_j(env, planner, s) for s in seeds]
         cost[name] = (
             1e3 * planner.planning_seconds / planner.decisions,

@@ -320,6 +320,27 @@ _headroom = {
     "headroom_procgen": ScriptRun(
         "headroom_procgen", "headroom.py", [*TEST_LAYOUTS, *_headroom_args]
     ),
+    # a delayed, lossy channel: the decentralised planner beside the central one
+    "headroom_channel": ScriptRun(
+        "headroom_channel",
+        "headroom.py",
+        [
+            "--scenario",
+            "office",
+            "--override",
+            "{communication: {delay: 5.0, loss: 0.3}}",
+            "--episodes",
+            "20",
+            "--seed",
+            "0",
+            "--widths",
+            "2,4,8",
+            "--own_widths",
+            "2,4,8",
+            "--truth_widths",
+            "none",
+        ],
+    ),  # fmt: skip
 }
 
 
