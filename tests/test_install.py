@@ -55,6 +55,20 @@ def fresh_venv(path: Path, *requirements: str, over_this_venv: bool = False) -> 
     return py
 
 
+def run_recipe(py: Path, recipe: str, cwd: Path, *args: str) -> dict:
+    """Run tests/recipes/``recipe`` with the venv's python outside the repository; the JSON
+    figures it prints last."""
+    import json
+
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    path = ROOT / "tests" / "recipes" / recipe
+    out = subprocess.run(
+        [str(py), str(path), *args], cwd=cwd, env=env, capture_output=True, text=True
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
 def run_outside(py: Path, code: str, cwd: Path) -> subprocess.CompletedProcess:
     """Run ``code`` with the venv's python outside the repository (no PYTHONPATH), so only
     the installed package can be imported."""
@@ -127,15 +141,7 @@ def test_agilerl_ippo_recipe_in_its_own_venv(tmp_path, wheel):
     py = fresh_venv(
         tmp_path / "venv", "agilerl==2.58.0", "peft==0.21.0", str(wheel), over_this_venv=True
     )
-    recipe = ROOT / "tests" / "recipes" / "agilerl_ippo.py"
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    out = subprocess.run(
-        [str(py), str(recipe), "64", "2"], cwd=tmp_path, env=env, capture_output=True, text=True
-    )
-    assert out.returncode == 0, out.stderr[-3000:]
-    import json
-
-    figures = json.loads(out.stdout.strip().splitlines()[-1])
+    figures = run_recipe(py, "agilerl_ippo.py", tmp_path, "64", "2")
     assert figures["pettingzoo"] == "1.26.1"  # AgileRL's pin, not this venv's
     assert figures["loss_finite"] and figures["episodes"] >= 3
     # AgileRL's own mask handling still fails; once it works, the recipe should use masks
@@ -179,15 +185,7 @@ def test_benchmarl_mappo_recipe_in_its_own_venv(tmp_path, wheel):
     so torch stays the CPU wheel."""
     py = fresh_venv(tmp_path / "venv", "--no-deps", "benchmarl==1.5.2", over_this_venv=True)
     pip(py, "install", "-q", "torchrl>=0.10,<0.12", "hydra-core", str(wheel))
-    recipe = ROOT / "tests" / "recipes" / "benchmarl_mappo.py"
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    out = subprocess.run(
-        [str(py), str(recipe), "2", "200"], cwd=tmp_path, env=env, capture_output=True, text=True
-    )
-    assert out.returncode == 0, out.stderr[-3000:]
-    import json
-
-    figures = json.loads(out.stdout.strip().splitlines()[-1])
+    figures = run_recipe(py, "benchmarl_mappo.py", tmp_path, "2", "200")
     assert figures["torchrl"].startswith("0.11") and figures["torch"].endswith("+cpu")
     assert figures["batches"] == 2 and figures["decisions"] == 400
     assert figures["excluded"] == 0 and figures["learned"]  # masked, and it trained
