@@ -14,7 +14,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from cosearch._checks import BOOLS, INTEGERS, as_index
+from cosearch._checks import BOOLS, INTEGERS, as_count, as_index
 from cosearch.camera import CameraState
 from cosearch.envs.encoding import ExaminedEncoding
 from cosearch.envs.features import ACTION_FEATURES as ACTION_FEATURES  # the names, public
@@ -243,11 +243,11 @@ class ObjectSearchEnv(ParallelEnv):
         max_cycles: int | None = None,
         **overrides: Any,
     ) -> None:
-        if max_cycles is not None and (
-            not isinstance(max_cycles, INTEGERS) or isinstance(max_cycles, BOOLS) or max_cycles < 1
-        ):
-            raise ValueError(f"max_cycles must be an integer >= 1 or None, got {max_cycles!r}")
-        self.max_cycles = None if max_cycles is None else int(max_cycles)
+        self.max_cycles = (
+            None
+            if max_cycles is None
+            else as_count(max_cycles, "max_cycles", "an integer >= 1 or None")
+        )
         for name, value, allowed in (
             ("render_mode", render_mode, (None, *self.metadata["render_modes"])),
             ("action_encoding", action_encoding, ACTION_ENCODINGS),

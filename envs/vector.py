@@ -12,7 +12,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from cosearch import batched
-from cosearch._checks import BOOLS, INTEGERS
+from cosearch._checks import BOOLS, INTEGERS, as_count
 from cosearch.envs.object_search import scenario_source
 from cosearch.envs.object_search_async import ObjectSearchV1Env
 
@@ -73,8 +73,7 @@ class ObjectSearchVectorEnv(VectorEnv):
         engine: str = "auto",
         **kwargs: Any,
     ) -> None:
-        if isinstance(num_envs, BOOLS) or not isinstance(num_envs, INTEGERS) or num_envs < 1:
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        num_envs = as_count(num_envs, "num_envs")
         if kwargs.get("action_encoding", "discrete") != "discrete":
             raise ValueError(
                 "ObjectSearchVectorEnv takes one Discrete action per copy: action_encoding "
@@ -82,7 +81,7 @@ class ObjectSearchVectorEnv(VectorEnv):
             )
         options = {k: kwargs.pop(k) for k in ENV_OPTIONS if k in kwargs}
         source = scenario_source(scenario, kwargs)  # one model shared by every copy
-        self.envs = [ObjectSearchV1Env(source, **options) for _ in range(int(num_envs))]
+        self.envs = [ObjectSearchV1Env(source, **options) for _ in range(num_envs)]
         self.num_envs = len(self.envs)
         self.copy = bool(copy)
         first = self.envs[0]

@@ -94,3 +94,11 @@ def as_index(x: object, size: int, name: str) -> int:
     if not 0 <= x < size:
         raise ValueError(f"{name} must lie in [0, {size}), got {x!r}")
     return int(x)
+
+
+def as_count(x: object, name: str, expected: str = "an integer >= 1") -> int:
+    """An integer >= 1 (a bool or a float is refused, not truncated); ``expected`` is what
+    the error says the argument must be."""
+    if isinstance(x, BOOLS) or not isinstance(x, INTEGERS) or x < 1:
+        raise ValueError(f"{name} must be {expected}, got {x!r}")
+    return int(x)
