@@ -303,9 +303,10 @@ class ObjectSearchV1Env(ObjectSearchEnv):
             infos[name]["masked_action"] = masked
         if found:
             self.agents = []
-        else:
+        elif not out.decision.executed or self.max_cycles is not None:
             # done in this step: the decider whose operation does not fit its budget, and
-            # (max_cycles) agents that fell due after their last decision
+            # (max_cycles) agents that fell due after their last decision; no other step
+            # changes who is live
             live, index = s.live, self._index
             gone = [a for a in agents if not live[index[a]]]
             if gone:

@@ -236,7 +236,7 @@ class LayoutWrapper(ParallelEnv):
             return out
         obs, rewards, terms, truncs, infos = self.env.step(actions)  # ignores finished agents
         if self.observation_layout == "dict":
-            out_obs = dict(obs)
+            out_obs = obs  # a new dict at every step of the env: ours to change
         else:
             out_obs = {a: self._encode(obs[a], infos[a]) for a in obs}
         if self.finished == "leave":
