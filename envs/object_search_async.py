@@ -8,6 +8,7 @@ import numpy as np
 from pettingzoo import AECEnv
 
 from cosearch.envs.object_search import ObjectSearchEnv
+from cosearch._checks import as_count
 from cosearch.envs.wrappers import wrap
 from cosearch.events import EventSearch, Outcome
 
@@ -110,8 +111,9 @@ class ObjectSearchV1Env(ObjectSearchEnv):
       index and ``["found_time"]`` its completion time, both -1 until found (not None, which
       tensor libraries cannot stack, nor NaN, which PettingZoo's seed tests cannot compare).
     - Truncation: an agent whose selected operation does not fit in its remaining budget is
-      truncated (the operation is not executed), and with ``max_cycles`` an agent that falls
-      due after its last decision; the episode ends when no agent is left. (What finished
+      truncated (the operation is not executed), with ``max_decisions`` an agent that falls
+      due after its last decision, and with ``max_cycles`` every live agent in the last
+      step; the episode ends when no agent is left. (What finished
       agents see until then is the ``finished`` argument of ``parallel_env`` / ``env``:
       ``"wait"`` by default, see :mod:`cosearch.envs.wrappers`.)
     - Actions of agents that already finished are ignored.
@@ -150,12 +152,15 @@ class ObjectSearchV1Env(ObjectSearchEnv):
       report it; rewards ``"expected"`` and ``"sparse"`` (the finder's).
     - ``masked_actions``: ``"allow"`` (default: an action the mask excludes is executed and
       flagged in ``infos["masked_action"]``) or ``"raise"`` (a ValueError naming it).
-    - ``max_cycles``: None (default) or each agent's decisions per episode: an agent that
+    - ``max_cycles``: None (default) or the parallel steps per episode: every live agent is
+      truncated in step ``max_cycles`` (PettingZoo's parallel convention: a parallel step is
+      a cycle; here it is one decision of the team). The AEC env :func:`env` takes
+      ``max_cycles`` in PettingZoo's AEC convention instead, as each agent's turns, which is
+      ``max_decisions``; PettingZoo's max_cycles_test passes on both halves.
+    - ``max_decisions``: None (default) or each agent's decisions per episode: an agent that
       falls due after its last one is truncated in that step without being asked (its last
-      operation ran to its end); the episode ends when no agent is left. PettingZoo's
-      max_cycles_test: its AEC half holds (each agent has max_cycles turns and its final
-      one); its parallel half counts parallel steps, single decisions here, so it does not
-      apply. The compiled vector engine does not cover it (the Python one steps it).
+      operation ran to its end); the episode ends when no agent is left. The compiled
+      vector engine covers neither limit (the Python one steps them).
     - ``**overrides``: scenario keys, validated like the file (e.g. ``budget=30.0``,
       ``communication={"loss": 0.3}``, ``repeat_looks="independent"``).
 
@@ -190,8 +195,14 @@ class ObjectSearchV1Env(ObjectSearchEnv):
         reward_credit: str = "team",
         masked_actions: str = "allow",
         max_cycles: int | None = None,
+        max_decisions: int | None = None,
         **overrides: Any,
     ) -> None:
+        self.max_decisions = (
+            None
+            if max_decisions is None
+            else as_count(max_decisions, "max_decisions", "an integer >= 1 or None")
+        )
         if reward_credit not in REWARD_CREDITS:
             raise ValueError(
                 f"reward_credit must be one of {list(REWARD_CREDITS)}, got {reward_credit!r}"
@@ -227,7 +238,7 @@ class ObjectSearchV1Env(ObjectSearchEnv):
 
     def _make_search(self, fusion_weights: Any) -> EventSearch:
         search = EventSearch(self.model, fusion_weights)
-        search.max_decisions = self.max_cycles  # checked by the base class
+        search.max_decisions = self.max_decisions
         return search
 
     has_due = True
@@ -301,11 +312,15 @@ class ObjectSearchV1Env(ObjectSearchEnv):
         infos = self._infos(agents, i, out.decision, len(out.completions))
         if name in infos:
             infos[name]["masked_action"] = masked
+        self._cycles += 1
         if found:
             self.agents = []
-        elif not out.decision.executed or self.max_cycles is not None:
+        elif self.max_cycles is not None and self._cycles >= self.max_cycles:
+            truncations = dict.fromkeys(agents, True)  # the last parallel step (max_cycles)
+            self.agents = []
+        elif not out.decision.executed or self.max_decisions is not None:
             # done in this step: the decider whose operation does not fit its budget, and
-            # (max_cycles) agents that fell due after their last decision; no other step
+            # (max_decisions) agents that fell due after their last decision; no other step
             # changes who is live
             live, index = s.live, self._index
             gone = [a for a in agents if not live[index[a]]]
@@ -450,6 +465,8 @@ class ObjectSearchV1AEC(AECEnv):
     Each ``step`` is one decision of the parallel env; the team reward earned until the
     next decision goes to every agent and accumulates in ``_cumulative_rewards`` until that
     agent acts again. Finished agents are stepped with None, as PettingZoo requires.
+    ``max_cycles`` is PettingZoo's AEC one: each agent's turns (the parallel env's
+    ``max_decisions``); the other arguments are the parallel env's.
     """
 
     metadata = ObjectSearchV1Env.metadata
@@ -460,9 +477,17 @@ class ObjectSearchV1AEC(AECEnv):
         render_mode: str | None = None,
         observation_layout: str = "dict",
         finished: str = "wait",
+        max_cycles: int | None = None,
         **kwargs,
     ) -> None:
         super().__init__()
+        if max_cycles is not None:
+            if "max_decisions" in kwargs:
+                raise ValueError(
+                    "give max_cycles or max_decisions, not both: the AEC env's max_cycles "
+                    "is each agent's turns, which is max_decisions"
+                )
+            kwargs["max_decisions"] = max_cycles
         self.par = wrap(
             ObjectSearchV1Env(scenario, render_mode, **kwargs), observation_layout, finished
         )

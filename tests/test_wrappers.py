@@ -199,15 +199,15 @@ def _seeded_module(mod, seed: int):
 
 
 def test_max_cycles_in_pettingzoos_convention():
-    """v0 (lockstep) passes PettingZoo's max_cycles_test. In v1 ``max_cycles`` is each
-    agent's number of decisions: the AEC half of that test holds (every agent has
-    max_cycles turns and its final one), while its parallel half counts parallel steps,
-    which in v1 are single decisions (m * max_cycles of them), so that half fails by design."""
+    """PettingZoo's max_cycles_test passes on v0 (lockstep) and on v1. A cycle is one
+    parallel step in the parallel API and one turn of every agent in the AEC API; in v1's
+    clock order these differ, so ``parallel_env(max_cycles=k)`` ends after k steps (k team
+    decisions) and ``env(max_cycles=k)`` after k decisions of each agent
+    (``max_decisions=k``)."""
     from pettingzoo.test import max_cycles_test
 
     max_cycles_test(_seeded_module(object_search_v0, 1))  # seed 0 detects in cycle 3
-    with pytest.raises(AssertionError):
-        max_cycles_test(_seeded_module(object_search_v1, 1))
+    max_cycles_test(_seeded_module(object_search_v1, 1))
     for finished in ("wait", "leave"):
         aec = object_search_v1.env("office", max_cycles=4, finished=finished)
         aec.reset(seed=0)
@@ -218,16 +218,31 @@ def test_max_cycles_in_pettingzoos_convention():
             mask = aec.observe(agent)["action_mask"]
             aec.step(None if done else int(np.flatnonzero(mask)[0]))
         assert set(turns.values()) == {5}, turns
-    par = object_search_v1.parallel_env("office", max_cycles=4, finished="leave")
-    obs, _ = par.reset(seed=0)
-    steps, m = 0, len(par.possible_agents)
-    while par.agents:
-        a = par.deciding[0]
-        obs, _, _, truncs, _ = par.step({a: int(np.flatnonzero(obs[a]["action_mask"])[0])})
-        steps += 1
-    assert steps == 4 * m and par.search.decisions == [4] * m
+    m = 4  # office's team
+    for limit, steps_expected in (("max_decisions", 4 * m), ("max_cycles", 4)):
+        for finished in ("wait", "leave"):
+            par = object_search_v1.parallel_env("office", finished=finished, **{limit: 4})
+            obs, _ = par.reset(seed=0)
+            steps, truncated = 0, set()
+            while par.agents:
+                a = par.deciding[0] if par.deciding else par.agents[0]
+                obs, _, terms, truncs, _ = par.step(
+                    {a: int(np.flatnonzero(obs[a]["action_mask"])[0])}
+                )
+                assert not any(terms.values())
+                truncated |= {x for x, t in truncs.items() if t}
+                steps += 1
+            assert len(par.possible_agents) == m
+            assert steps == steps_expected, (limit, finished, steps)
+            assert truncated == set(par.possible_agents)
+            decisions = par.unwrapped.search.decisions
+            assert decisions == ([4] * m if limit == "max_decisions" else [1] * m), decisions
+    with pytest.raises(ValueError, match="max_cycles or max_decisions, not both"):
+        object_search_v1.env("tiny", max_cycles=2, max_decisions=2)
     with pytest.raises(ValueError, match="max_cycles must be an integer >= 1 or None, got 0"):
         object_search_v1.parallel_env("tiny", max_cycles=0)
+    with pytest.raises(ValueError, match="max_decisions must be an integer >= 1 or None, got 0"):
+        object_search_v1.parallel_env("tiny", max_decisions=0)
     with pytest.raises(ValueError, match="max_cycles must be an integer >= 1 or None, got True"):
         object_search_v0.parallel_env("tiny", max_cycles=True)
 

@@ -64,7 +64,7 @@ def unsupported(search: EventSearch) -> str | None:
     if search.repeat_looks not in ("none", "independent"):
         return f"repeat_looks {search.repeat_looks!r}"
     if search.max_decisions is not None:
-        return "max_cycles (an agent's decisions are unlimited here)"
+        return "max_decisions (an agent's decisions are unlimited here)"
     if _shortest_operation(search) <= 0.0:
         return "an operation can take no time (the engine's queue needs a bound)"
     return None

@@ -153,7 +153,7 @@ class EventSearch(SearchBase):
         self._truth0 = Belief(model.truth, det.support_cells)  # checked once, copied per reset
         self.due: int | None = None
         # an agent's decisions per episode (None: unlimited); one that falls due after its
-        # last is done there, without deciding (the env's ``max_cycles``)
+        # last is done there, without deciding (the env's ``max_decisions``)
         self.max_decisions: int | None = None
         # until the first reset: a search that is over (nobody due, no events)
         self._channel_rng: np.random.Generator | None = None
