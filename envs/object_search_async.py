@@ -7,8 +7,8 @@ from typing import Any
 import numpy as np
 from pettingzoo import AECEnv
 
-from cosearch.envs.object_search import ObjectSearchEnv
 from cosearch._checks import as_count
+from cosearch.envs.object_search import ObjectSearchEnv
 from cosearch.envs.wrappers import wrap
 from cosearch.events import EventSearch, Outcome
 
