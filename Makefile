@@ -35,7 +35,7 @@ test-fast: setup
 # beside the heuristics.
 RUN_STEPS ?= 40000
 run: setup-run
-	$(PY) train.py --config configs/train/office_ppo.yaml --total_timesteps $(RUN_STEPS) \
+	$(PY) train.py --config office_ppo --total_timesteps $(RUN_STEPS) \
 		--run_name make_run
 	$(PY) evaluate.py --scenario office --episodes 20 --seed 0 --out results/office \
 		--policies random,sweep,greedy,independent,paper,central,ppo:runs/make_run/model.zip \

@@ -304,7 +304,7 @@ def suite_args(argv: list[str]) -> argparse.Namespace:
     p = argparse.ArgumentParser(
         prog="evaluate.py suite",
         description="every policy on every scenario of the out-of-distribution suite "
-        "(configs/suite.yaml), exact J on paired seeds, beside the upper bound",
+        "(src/cosearch/configs/suite.yaml), exact J on paired seeds, beside the upper bound",
     )
     p.add_argument("--list", action="store_true", help="list the suite's scenarios and exit")
     p.add_argument("--policies", default="rate,linear_tuned,greedy_tuned,paper_tuned,central")

@@ -1,6 +1,6 @@
 """Train PPO with shared parameters on object_search_v1, or learn the fusion weights.
 
-python train.py --config configs/train/office_ppo.yaml [--total_timesteps N ...]
+python train.py --config office_ppo [--total_timesteps N ...]
 python train.py fusion --scenario office_mixed --sets 40 --policy paper --out W.json
 python train.py tune --policy paper --trials 40 --episodes 40 --out results/tune_paper.json
 """

@@ -7,7 +7,7 @@ E_s off), each against uniform w_ij on the same episodes.
 
 Protocol (object_search_v1, policy ``paper_tuned`` and the paper's own weights ``paper``):
 1. Learning: the paper's rule w_ij <- delta w_ij + (1 - delta) l_ij / l_sum (delta from
-   configs/heuristics.yaml) after every successful episode of the learning seeds
+   src/cosearch/configs/heuristics.yaml) after every successful episode of the learning seeds
    50000 .. 50000 + L - 1 (never used for testing).
 2. Test: on seeds 0 .. N - 1, the same policy with the weights frozen (delta = 1) at the
    learned values and at the uniform 1 / (m - 1); per episode the exact J (failure path),
@@ -144,7 +144,9 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=200, help="paired test episodes")
     parser.add_argument("--scenarios", default="office_hetero,office")
     parser.add_argument(
-        "--params", default="paper_tuned,paper", help="sections of configs/heuristics.yaml"
+        "--params",
+        default="paper_tuned,paper",
+        help="sections of src/cosearch/configs/heuristics.yaml",
     )
     parser.add_argument("--out", default=None, help="directory for distance_weights.json")
     args = parser.parse_args()

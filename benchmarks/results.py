@@ -167,11 +167,9 @@ _office_loss = [
 ]
 
 
-_procgen_config = ["--config", "configs/train/office_procgen_ppo.yaml"]
+_procgen_config = ["--config", "office_procgen_ppo"]
 _seed_runs = [TrainRun(f"procgen_s{k}", [*_procgen_config, "--seed", str(k)]) for k in range(3)]
-_office_run = TrainRun(
-    "v1_100k", ["--config", "configs/train/office_ppo.yaml", "--total_timesteps", "100000"]
-)
+_office_run = TrainRun("v1_100k", ["--config", "office_ppo", "--total_timesteps", "100000"])
 _ppo_policies = [
     "greedy_tuned",
     "paper_tuned",

@@ -2,7 +2,7 @@
 
 Prints figures (not a timed test), both measured in the same run on ``office`` v1:
 the SB3 adapter's env-steps/s with random valid actions (sampling outside the clock), and
-the wall time of a short PPO run (``train.py`` defaults of configs/train/office_ppo.yaml).
+the wall time of a short PPO run (``train.py`` defaults of the shipped config office_ppo).
 Run: ``python benchmarks/workers.py [--steps N] [--train_steps N]``.
 """
 
@@ -43,7 +43,7 @@ def main() -> None:
     _kernels.use_numba()  # warm speed: the compiled kernels from the start
     model = SearchModel(load_scenario("office"))
 
-    def make():  # as configs/train/office_ppo.yaml builds it
+    def make():  # as the shipped config office_ppo builds it
         return object_search_v1.parallel_env(model, map_view="2d", action_features=True)
 
     DecisionVecEnv(make, args.copies, seed=0).reset()  # warm the shared look tables
@@ -59,7 +59,7 @@ def main() -> None:
         print(f"adapter, {workers} process(es): {rates[workers]:8.0f} env-steps/s")
     print(f"adapter speed-up 2 vs 1: {rates[2] / rates[1]:.2f}x")
 
-    base = TrainConfig.load("configs/train/office_ppo.yaml")
+    base = TrainConfig.load("office_ppo")
     walls = {}
     with tempfile.TemporaryDirectory() as tmp:
         for workers in (1, 2):

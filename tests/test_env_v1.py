@@ -509,7 +509,14 @@ def _certain_detection_scenario(tmp_path):
 
     import yaml
 
-    tiny = Path(__file__).resolve().parents[1] / "configs" / "scenarios" / "tiny.yaml"
+    tiny = (
+        Path(__file__).resolve().parents[1]
+        / "src"
+        / "cosearch"
+        / "configs"
+        / "scenarios"
+        / "tiny.yaml"
+    )
     data = yaml.safe_load(tiny.read_text())
     axes = {
         "theta": np.linspace(-0.6, 0.6, 7),

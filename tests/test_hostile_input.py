@@ -23,7 +23,7 @@ from cosearch.envs import object_search_v1
 from cosearch.scenario import LIMITS, Limits
 from cosearch.sensing import TableDetection
 
-CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "scenarios"
+CONFIGS = Path(__file__).resolve().parents[1] / "src" / "cosearch" / "configs" / "scenarios"
 # peak Python/numpy allocation allowed while refusing a hostile input
 REFUSAL_BYTES = 20 * 2**20
 

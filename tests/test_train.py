@@ -26,6 +26,7 @@ from cosearch.config import ConfigError
 from cosearch.envs import object_search_v0
 
 ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = ROOT / "src" / "cosearch" / "configs"
 sys.path.insert(0, str(ROOT))
 import train as train_cli  # noqa: E402
 
@@ -57,11 +58,11 @@ def test_config_validates_and_documents_every_field(tmp_path):
     path.write_text("scenario: tiny\ncnn_channels: [8]\n")
     cfg = train_cli.parse_train(["--config", str(path), "--total_timesteps", "64"])
     assert cfg.scenario == "tiny" and cfg.cnn_channels == (8,) and cfg.total_timesteps == 64
-    shipped = TrainConfig.load(ROOT / "configs" / "train" / "office_ppo.yaml")
+    shipped = TrainConfig.load(CONFIGS / "train" / "office_ppo.yaml")
     assert shipped.scenario == "office"
     # the recipe of docs/results.md's six 100k seeds (train.py --threads 2 --total_timesteps
     # 100000), so its figures describe this file
-    short = TrainConfig.load(ROOT / "configs" / "train" / "office_ppo_short.yaml")
+    short = TrainConfig.load(CONFIGS / "train" / "office_ppo_short.yaml")
     assert short == TrainConfig(threads=2, total_timesteps=100_000)
 
 
@@ -73,14 +74,14 @@ def test_the_defaults_are_written_once():
 
     from cosearch.agents.heuristics import GreedyParams, LinearParams, PaperParams
 
-    assert TrainConfig.load(ROOT / "configs" / "train" / "office_ppo.yaml") == TrainConfig()
+    assert TrainConfig.load(CONFIGS / "train" / "office_ppo.yaml") == TrainConfig()
     restated = []
-    for path in sorted((ROOT / "configs" / "train").glob("*.yaml")):
+    for path in sorted((CONFIGS / "train").glob("*.yaml")):
         data = yaml.safe_load(path.read_text()) or {}
         built = TrainConfig.from_mapping(data, str(path))
         restated += [f"{path.name}: {k}" for k in data if getattr(built, k) == getattr(
             TrainConfig(), k)]  # fmt: skip
-    heuristics = yaml.safe_load((ROOT / "configs" / "heuristics.yaml").read_text())
+    heuristics = yaml.safe_load((CONFIGS / "heuristics.yaml").read_text())
     for section, raw in heuristics.items():
         cls = {"greedy": GreedyParams, "linear": LinearParams}.get(
             section.split("_")[0], PaperParams
@@ -313,7 +314,7 @@ def test_policy_refuses_a_model_of_other_spaces(tmp_path):
 
 
 def test_fusion_weights_rank_reliable_above_unreliable(tmp_path):
-    data = yaml.safe_load((ROOT / "configs" / "scenarios" / "office.yaml").read_text())
+    data = yaml.safe_load((CONFIGS / "scenarios" / "office.yaml").read_text())
     data["agents"] = {
         "count": 2,
         "priors": [{"reliability": 1.0, "p_out": 0.1}, {"reliability": 0.0, "p_out": 0.1}],

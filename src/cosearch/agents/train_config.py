@@ -173,14 +173,37 @@ class TrainConfig:
 
     @classmethod
     def load(cls, path: str | Path, defaults: dict | None = None) -> TrainConfig:
-        """A YAML file of fields (``defaults`` fill the missing ones); every mistake is a
+        """A YAML file of fields, or the name of a shipped one (``office_ppo``: see
+        :func:`shipped_configs`); ``defaults`` fill the missing fields. Every mistake is a
         one-line ConfigError naming the file."""
-        path = Path(path)
+        path = _config_path(path)
         # an empty file: every default
         data = read_yaml(path, "training config", error=ConfigError) or {}
         if not isinstance(data, dict):
             raise ConfigError(f"training config {path} must hold a mapping")
         return cls.from_mapping((defaults or {}) | data, str(path))
+
+
+def shipped_configs() -> dict[str, Path]:
+    """The training configs the package ships (cosearch/configs/train/), by name."""
+    from importlib import resources
+
+    folder = Path(str(resources.files("cosearch.configs"))) / "train"
+    return {p.stem: p for p in sorted(folder.glob("*.yaml"))}
+
+
+def _config_path(path: str | Path) -> Path:
+    """``path`` itself, or the shipped config a bare name (no folder, no suffix) names."""
+    given = Path(path)
+    if given.exists() or given.suffix or given.parent != Path("."):
+        return given
+    shipped = shipped_configs()
+    if str(path) not in shipped:
+        raise ConfigError(
+            f"training config {str(path)!r} is neither a file nor a shipped config "
+            f"(shipped: {sorted(shipped)})"
+        )
+    return shipped[str(path)]
 
 
 def field_docs(cls=TrainConfig) -> dict[str, str]:
