@@ -106,11 +106,11 @@ def feature_split(vec: ObjectSearchVectorEnv, decisions: int) -> dict[str, float
     """Microseconds per decision of the action features' parts: the core's action values
     (P(f) of every look of every move, t(f), S_prob), the env's rows built from them, and
     the whole step."""
-    from cosearch.envs import object_search
+    from cosearch.envs import adapter
     from cosearch.search import SearchBase
 
     parts = [(SearchBase, "action_values", "action values")]
-    parts += [(object_search, "action_feature_rows", "feature rows"), (type(vec), "step", "step")]
+    parts += [(adapter, "action_feature_rows", "feature rows"), (type(vec), "step", "step")]
     return timed_parts(vec, decisions, parts)
 
 

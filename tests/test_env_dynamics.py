@@ -9,7 +9,7 @@ import pytest
 
 from cosearch import allocation_detection_probability
 from cosearch.envs import ENV_IDS, object_search_v0
-from cosearch.envs.object_search import ObjectSearchEnv
+from cosearch.envs.object_search_v0 import ObjectSearchEnv
 
 
 def random_rollout(env, seed, steps):

@@ -64,6 +64,12 @@ def test_config_validates_and_documents_every_field(tmp_path):
     # 100000), so its figures describe this file
     short = TrainConfig.load(CONFIGS / "train" / "office_ppo_short.yaml")
     assert short == TrainConfig(threads=2, total_timesteps=100_000)
+    # a shipped config by name (make run's --config office_ppo), and a name that is not one
+    assert TrainConfig.load("office_ppo_short") == short
+    cfg = train_cli.parse_train(["--config", "office_procgen_ppo"])
+    assert cfg == TrainConfig.load(CONFIGS / "train" / "office_procgen_ppo.yaml")
+    with pytest.raises(ConfigError, match="'office' is neither a file nor a shipped config"):
+        TrainConfig.load("office")
 
 
 def test_the_defaults_are_written_once():

@@ -112,6 +112,11 @@ class SearchBase:
 
     # -- episode ---------------------------------------------------------------------------
 
+    def reset(self, rng: np.random.Generator, target: int | None = None) -> None:
+        """Draw priors, starts and the hidden target (``target`` fixes it: n = outside);
+        each search's own dynamics start from there."""
+        raise NotImplementedError
+
     def _reset_episode(self, rng: np.random.Generator, target: int | None) -> None:
         """Draw priors, starts and the hidden target (``target`` fixes it: n = outside)."""
         ep, p0 = self.draw_episode(rng, target)

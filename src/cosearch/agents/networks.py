@@ -10,7 +10,7 @@ from stable_baselines3.common.policies import MultiInputActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
-from cosearch.envs.object_search import vector_slices
+from cosearch.envs.adapter import vector_slices
 
 from . import fused_scoring
 
@@ -70,7 +70,7 @@ class MapFeatures(BaseFeaturesExtractor):
         with torch.no_grad():
             n_cnn = self.cnn(torch.zeros(1, len(MAPS) + 2, *shape)).shape[1]
         n_vec = _shape(observation_space, "vector")[0]
-        # ``vector`` by name (cosearch.envs.object_search.vector_slices); teammates None:
+        # ``vector`` by name (cosearch.envs.adapter.vector_slices); teammates None:
         # v0's layout of an old run, teammates fill the rest
         fields = vector_slices(1 + (teammates or 0), due=False)
         self._own_xy = slice(fields["x"].start, fields["y"].stop)

@@ -10,9 +10,9 @@ from pathlib import Path
 from typing import Any
 
 from cosearch.config import ConfigError, build
-from cosearch.envs.object_search import ACTION_ENCODINGS, MAP_VIEWS
-from cosearch.envs.object_search import REWARDS as REWARDS_V0
-from cosearch.envs.object_search_async import REWARDS_V1
+from cosearch.envs.adapter import ACTION_ENCODINGS, MAP_VIEWS
+from cosearch.envs.object_search_v0 import REWARDS as REWARDS_V0
+from cosearch.envs.object_search_v1 import REWARDS_V1
 from cosearch.scenario import read_yaml
 
 ALGOS = ("ppo", "maskable_ppo")

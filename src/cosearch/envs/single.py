@@ -15,7 +15,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from cosearch.envs.object_search_async import ObjectSearchV1Env
+from cosearch.envs.object_search_v1 import ObjectSearchV1Env
 
 
 class DecisionEnv(gymnasium.Env):

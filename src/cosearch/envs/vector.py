@@ -13,8 +13,8 @@ from gymnasium.vector.utils import batch_space
 
 from cosearch import batched
 from cosearch._checks import BOOLS, INTEGERS, as_count
-from cosearch.envs.object_search import scenario_source
-from cosearch.envs.object_search_async import ObjectSearchV1Env
+from cosearch.envs.adapter import scenario_source
+from cosearch.envs.object_search_v1 import ObjectSearchV1Env
 
 # the ObjectSearchV1Env arguments a copy takes (rendering is per env, not batched)
 ENV_OPTIONS = ("action_encoding", "map_view", "reward", "fusion_weights", "action_features")
@@ -93,7 +93,7 @@ class ObjectSearchVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, b)
         self.closed = False
         self._buf = {
-            key: np.zeros((b, *space.shape), dtype=space.dtype)
+            key: np.zeros((b, *(space.shape or ())), dtype=space.dtype)
             for key, space in self.single_observation_space.spaces.items()
         }
         self._returns = np.zeros(b)
@@ -195,6 +195,7 @@ class ObjectSearchVectorEnv(VectorEnv):
         returns, lengths = res["episode_return"], res["episode_length"]
         for k, (env, action) in enumerate(zip(self.envs, acts.tolist(), strict=True)):
             s = env.search
+            assert s.due is not None  # a copy is reset as soon as its episode ends
             move, look = env.parse_action(self.agent_names[s.due], action)
             out = s.decide(move, look, env.np_random)
             r = env.decision_reward(out)
@@ -325,7 +326,9 @@ class ObjectSearchVectorEnv(VectorEnv):
                 self._buf["occupancy"] = self._buf["occupancy"].copy()
                 self._occupancy_owned = True
             self._buf["occupancy"][k] = env._occupancy
-        self._write(k, env.search.due if self._engine is None else int(self._engine.due[k]))
+        due = env.search.due if self._engine is None else int(self._engine.due[k])
+        assert due is not None  # after a reset an agent is due
+        self._write(k, due)
 
     def _write(self, k: int, agent: int) -> None:
         """Copy k's slot takes the observation of its agent due to decide (occupancy aside:

@@ -3,10 +3,11 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
+from gymnasium import spaces
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Binary, Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
@@ -44,14 +45,15 @@ class ObjectSearchBatchedEnv(EnvBase):
         super().__init__(device=device, batch_size=torch.Size([b]))
         space = self.vec.single_observation_space
         fields: dict[str, Any] = {}
-        for key, box in space.spaces.items():
+        for key, field in space.spaces.items():
+            box = cast(spaces.Box, field)  # every field of the observation is a Box
             if key == MASK_KEY:
                 fields[key] = Binary(n=box.shape[0], shape=(b, *box.shape), dtype=torch.bool)
             else:
                 low, high = float(np.min(box.low)), float(np.max(box.high))
                 fields[key] = Bounded(low, high, shape=(b, *box.shape), dtype=torch.float32)
         self.observation_spec = Composite(**fields, shape=(b,))
-        n_actions = int(self.vec.single_action_space.n)
+        n_actions = int(cast(spaces.Discrete, self.vec.single_action_space).n)
         self.action_spec = Categorical(n=n_actions, shape=(b,), dtype=torch.int64)
         self.reward_spec = Unbounded(shape=(b, 1), dtype=torch.float32)
         flag = Categorical(n=2, shape=(b, 1), dtype=torch.bool)
