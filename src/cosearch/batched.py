@@ -104,7 +104,7 @@ class BatchedEventSearch:
             raise ValueError(f"this search cannot run batched: {why}")
         model = search.model
         comm = search.communication
-        self.channel = not search._shared  # per-receiver knowledge
+        self.channel = not search.shared_knowledge  # per-receiver knowledge
         det = model.detection
         self.model, self.b = model, b
         m, n, n_vp, looks = model.m, model.n, len(model.region.viewpoints), det.n_looks
@@ -130,8 +130,8 @@ class BatchedEventSearch:
             row[2],
             ev[0],
             ev[1].astype(np.int64),
-            search._dests.astype(np.int64),
-            search._valid_looks.reshape(n_vp, -1),
+            search.destinations.astype(np.int64),
+            search.valid_looks.reshape(n_vp, -1),
             support.astype(np.int64),
             encoding["vp_xy"].astype(np.float32),
             encoding["pan_cs"].astype(np.float32),
@@ -214,16 +214,17 @@ class BatchedEventSearch:
         k = self._copy_index(k)
         self._address(rng, k)  # refused before anything changes: the kernels keep addresses
         ep, p0 = self._search.draw_episode(rng, target)
-        s, truth = self.s, self._search._truth0
+        s = self.s
+        truth_w, truth_total, truth_log = self._search.truth_at_reset.weights
         team = self.w[k, 1]  # Belief._trusted(p0, support): the same values, the same sum
         team[:s] = p0[self._support]
         team[s] = p0[-1]
-        self.w[k, 0] = truth._w
+        self.w[k, 0] = truth_w
         self.w[k, 2:] = team
         self.tot[k] = float(team.sum())
-        self.tot[k, 0] = truth._total
+        self.tot[k, 0] = truth_total
         self.logs[k] = 0.0
-        self.logs[k, 0] = truth._log_scale
+        self.logs[k, 0] = truth_log
         self.clocks[k] = 0.0
         self.last[k] = 0.0
         self.now[k] = 0.0

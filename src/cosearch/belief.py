@@ -110,6 +110,16 @@ class Belief:
         return self._n
 
     @property
+    def weights(self) -> tuple[np.ndarray, float, float]:
+        """The unnormalised state ``(w, total, log_scale)``: the weights over the support
+        positions then c_out (read-only view), their sum and the log of the scale; the
+        probabilities are w / total and the mass total * exp(log_scale). The batched
+        engine starts its copies from it."""
+        w = self._w.view()
+        w.flags.writeable = False
+        return w, self._total, self._log_scale
+
+    @property
     def mass(self) -> float:
         """Unnormalised mass left: p0 . prod_f (1 - b(., f)) summed over all cells and c_out."""
         return self._total * math.exp(self._log_scale)

@@ -494,6 +494,28 @@ class EventSearch(SearchBase):
         self._seq += 1
 
     @property
+    def shared_knowledge(self) -> bool:
+        """Every agent knows the same (the perfect channel): one knowledge row for all."""
+        return self._shared
+
+    @property
+    def destinations(self) -> np.ndarray:
+        """(V, moves) int: each move's destination viewpoint, V for an invalid move."""
+        return self._dests
+
+    @property
+    def valid_looks(self) -> np.ndarray:
+        """(V, moves, looks) int8: 1 for every look of each valid move (the action mask
+        before repeats are taken out)."""
+        return self._valid_looks
+
+    @property
+    def truth_at_reset(self) -> Belief:
+        """The truth's belief at every reset: ``model.truth`` over the support (checked
+        once; copy it to change it)."""
+        return self._truth0
+
+    @property
     def team_detection_probability(self) -> float:
         """Team P[F] of the operations that completed, formula (4)."""
         return _probability(1.0 - (self.team.mass if self.found_by is None else self._found_mass))

@@ -220,6 +220,36 @@ class SearchEnv(ParallelEnv, Generic[S]):
         self._set_region(arrays)
         self.layout = index
 
+    @property
+    def occupancy(self) -> np.ndarray:
+        """The current layout's static occupancy map in the map view (read-only)."""
+        return self._occupancy
+
+    @property
+    def pose_encoding(self) -> dict[str, np.ndarray]:
+        """The tables ``vector`` encodes a pose with: ``vp_xy`` (V, 2) x / X, y / Y of each
+        viewpoint, ``pan_cs`` (pans, 2) cos and sin, ``tilt`` / 90 deg and ``zoom`` level /
+        (Z - 1), float32 (the compiled engine writes the same)."""
+        return {
+            "vp_xy": self._vp_xy,
+            "pan_cs": self._pan_cs,
+            "tilt": self._tilt_norm,
+            "zoom": self._zoom_frac,
+        }
+
+    def write_observation(
+        self, agent: int, out: dict[str, np.ndarray], k: int, clean: bool = False
+    ) -> None:
+        """Agent ``agent``'s observation into row ``k`` of the batch arrays ``out`` (one
+        per observation key; occupancy aside, which changes only with the layout).
+        ``clean``: row k of ``out["belief"]`` last held a belief of this episode (3-D
+        view: only the support is written)."""
+        self._maps(agent, out["belief"][k], out["examined"][k], clean=clean)
+        out["vector"][k] = self._vector(agent)
+        out["action_mask"][k] = self._action_mask(agent)
+        if "action_features" in out:
+            out["action_features"][k] = self._action_features(agent)
+
     def _make_search(self, fusion_weights: Any) -> S:
         """The version's search over ``self.model``."""
         raise NotImplementedError
@@ -417,11 +447,10 @@ class SearchEnv(ParallelEnv, Generic[S]):
 
     # -- API -------------------------------------------------------------------------------
 
-    def _reset_search(
-        self, seed: int | None, options: dict | None, core: bool = True
-    ) -> int | None:
-        """Check reset's arguments, seed the env and reset the search (``core`` False: all
-        but the search's own reset, for an engine that draws the episode from
+    def reset_search(self, seed: int | None, options: dict | None, core: bool = True) -> int | None:
+        """Check reset's arguments, seed the env and reset the search, but write no
+        observation (a batch adapter writes its own: :meth:`write_observation`; ``core``
+        False: all but the search's own reset, for an engine that draws the episode from
         ``np_random`` itself). Returns the target option (None: drawn)."""
         if seed is not None:
             if isinstance(seed, BOOLS) or not isinstance(seed, INTEGERS):

@@ -175,7 +175,7 @@ class ObjectSearchEnv(SearchEnv[TeamSearch]):
         return TeamSearch(self.model, fusion_weights)
 
     def reset(self, seed: int | None = None, options: dict | None = None):
-        self._reset_search(seed, options)
+        self.reset_search(seed, options)
         observations = {a: self._observe(i) for i, a in enumerate(self.agents)}
         infos = {a: self._info(i, None) for i, a in enumerate(self.agents)}
         return observations, infos

@@ -273,7 +273,7 @@ class ObjectSearchV1Env(SearchEnv[EventSearch]):
     # -- API -------------------------------------------------------------------------------
 
     def reset(self, seed: int | None = None, options: dict | None = None):
-        self._reset_search(seed, options)
+        self.reset_search(seed, options)
         due = self.search.due
         assert due is not None  # after a reset an agent is due
         first = self._observe(due)
@@ -311,7 +311,7 @@ class ObjectSearchV1Env(SearchEnv[EventSearch]):
         found = s.found_by is not None
         agents = self.agents
         obs = self._obs
-        obs[i] = self._idle(obs[i])
+        obs[i] = self.idle_observation(obs[i])
         due = s.due
         if due is not None:
             obs[due] = self._observe(due)
@@ -371,7 +371,7 @@ class ObjectSearchV1Env(SearchEnv[EventSearch]):
             return 1.0 - out.found_time / self.search.budget
         return 0.0
 
-    def _idle(self, last: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    def idle_observation(self, last: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """The observation of an agent that does not decide now: its ``last`` one with
         ``due`` = 0 and a mask that allows action 0 only."""
         obs = last.copy()
@@ -384,7 +384,7 @@ class ObjectSearchV1Env(SearchEnv[EventSearch]):
     def _idle_at_reset(self, i: int, first: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """:meth:`_idle` of a fresh observation of agent i, given the due agent's: at reset
         every agent holds the common prior and has heard nothing, so the maps are copies."""
-        obs = self._idle(first)
+        obs = self.idle_observation(first)
         obs["belief"] = first["belief"].copy()
         obs["examined"] = first["examined"].copy()
         obs["vector"][:-1] = self._vector(i)[:-1]

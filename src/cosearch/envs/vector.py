@@ -265,13 +265,7 @@ class ObjectSearchVectorEnv(VectorEnv):
             if engine == "compiled":
                 raise ValueError(f"engine 'compiled' does not cover this configuration: {why}")
             return None
-        encoding = {
-            "vp_xy": first._vp_xy,
-            "pan_cs": first._pan_cs,
-            "tilt": first._tilt_norm,
-            "zoom": first._zoom_frac,
-        }
-        return batched.BatchedEventSearch(first.search, self.num_envs, encoding)
+        return batched.BatchedEventSearch(first.search, self.num_envs, first.pose_encoding)
 
     def _step_compiled(
         self, acts: np.ndarray, last: dict[str, np.ndarray], res: dict[str, np.ndarray], final: list
@@ -314,9 +308,9 @@ class ObjectSearchVectorEnv(VectorEnv):
         env = self.envs[k]
         layout = env.layout
         if self._engine is None:
-            env._reset_search(seed, options)
+            env.reset_search(seed, options)
         else:  # the engine draws the episode from the copy's generator, as its search would
-            target = env._reset_search(seed, options, core=False)  # seeds np_random first
+            target = env.reset_search(seed, options, core=False)  # seeds np_random first
             self._engine.reset(k, env.np_random, target)
         self._returns[k] = 0.0
         self._lengths[k] = 0
@@ -325,7 +319,7 @@ class ObjectSearchVectorEnv(VectorEnv):
             if not self._occupancy_owned:  # returned already: never written again
                 self._buf["occupancy"] = self._buf["occupancy"].copy()
                 self._occupancy_owned = True
-            self._buf["occupancy"][k] = env._occupancy
+            self._buf["occupancy"][k] = env.occupancy
         due = env.search.due if self._engine is None else int(self._engine.due[k])
         assert due is not None  # after a reset an agent is due
         self._write(k, due)
@@ -337,15 +331,10 @@ class ObjectSearchVectorEnv(VectorEnv):
         if self._engine is not None:
             self._engine.observe(np.array([k]), self._buf, self._clean)
             return
-        env, buf = self.envs[k], self._buf
-        env._maps(agent, buf["belief"][k], buf["examined"][k], clean=self._clean[k])
+        self.envs[k].write_observation(agent, self._buf, k, clean=bool(self._clean[k]))
         self._clean[k] = True
-        buf["vector"][k] = env._vector(agent)
-        buf["action_mask"][k] = env._action_mask(agent)
-        if "action_features" in buf:
-            buf["action_features"][k] = env._action_features(agent)
 
     def _final_observation(self, buf: dict[str, np.ndarray], k: int) -> dict[str, np.ndarray]:
         """The slot's last observation as the decider sees it after deciding (``due`` 0,
         only action 0 allowed, the read-only mask), as the single env returns it."""
-        return self.envs[k]._idle({key: b[k].copy() for key, b in buf.items()})
+        return self.envs[k].idle_observation({key: b[k].copy() for key, b in buf.items()})
