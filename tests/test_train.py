@@ -489,3 +489,52 @@ def test_a_run_directory_holds_one_training_at_a_time(tmp_path):
     assert train(config, log=lambda *_: None) == run
     assert (run / "model.zip").is_file()
     lock_run(run).close()  # released when the run ended
+
+
+def test_an_any_size_model_runs_on_other_regions_teams_and_cameras(tmp_path):
+    """``any_size``: a model trained on tiny (2 agents, 4 x 6 cells, 144 actions) runs on
+    office (4 agents, 30 x 40 cells, 1296 actions, other pans and zooms) and on teams of 1
+    and 8, choosing only allowed actions; on its own env its scores give SB3's actions. A
+    fixed-size model of the same config is refused there."""
+    from cosearch.envs import object_search_v1
+
+    config = small(
+        scenario="tiny", total_timesteps=1_024, n_steps=64, batch_size=128, map_view="2d",
+        action_features=True, any_size=True, run_dir=str(tmp_path), run_name="any",
+    )  # fmt: skip
+    path = train(config, log=lambda *_: None) / "model.zip"
+    kwargs = run_env_kwargs(path)
+    policy = PPOPolicy(object_search_v1.parallel_env("tiny", **kwargs), path)
+    env = policy.env
+    obs, _ = env.reset(seed=3)
+    for _ in range(6):  # its own env: the head's masked argmax is SB3's predict
+        a = env.deciding[0]
+        mine, _ = policy.predict({a: obs[a]})
+        batch = {k: obs[a][k][None] for k in policy.model.observation_space.spaces}
+        masks = obs[a]["action_mask"][None].astype(bool)
+        theirs, _ = policy.model.predict(batch, deterministic=True, action_masks=masks)
+        assert mine[a] == int(theirs[0])
+        obs, *_ = env.step(mine)
+    for scenario, overrides in (
+        ("office", {}),
+        ("office", {"agents": {"count": 8, "starts": "random"}}),
+        ("tiny", {"agents": {"count": 1, "starts": "random"}}),
+    ):
+        env = object_search_v1.parallel_env(scenario, finished="leave", **kwargs, **overrides)
+        policy = PPOPolicy(env, path)
+        obs, _ = env.reset(seed=0)
+        steps = 0
+        while env.agents and steps < 40:
+            actions, _ = policy.predict({a: obs[a] for a in env.deciding})
+            ((a, act),) = actions.items()
+            assert obs[a]["action_mask"][act], (scenario, overrides, steps)
+            obs, _, _, _, infos = env.step(actions)
+            assert not infos[a]["masked_action"]
+            steps += 1
+        assert steps == 40 or not env.agents  # ran to the end of its episode
+    fixed = small(**{**config.__dict__, "any_size": False, "run_name": "fixed"})
+    fixed_path = train(fixed, log=lambda *_: None) / "model.zip"
+    with pytest.raises(ValueError, match="expects observation 'action_features' of shape"):
+        PPOPolicy(object_search_v1.parallel_env("office", **kwargs), fixed_path)
+    with pytest.raises(ConfigError, match="any_size=True: expected false unless action_feat"):
+        TrainConfig(any_size=True, action_features=False)

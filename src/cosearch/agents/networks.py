@@ -10,7 +10,7 @@ from stable_baselines3.common.policies import MultiInputActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
-from cosearch.envs.adapter import vector_slices
+from cosearch.envs.adapter import VECTOR_FIELDS, vector_slices
 
 from . import fused_scoring
 
@@ -50,11 +50,16 @@ class MapFeatures(BaseFeaturesExtractor):
         channels: tuple[int, ...] = (16, 32),
         vector_hidden: int = 64,
         teammates: int | None = None,
+        any_size: bool = False,
     ) -> None:
         super().__init__(observation_space, features_dim)
         shape = _shape(observation_space, "belief")
         if len(shape) not in (2, 3):
             raise ValueError(f"maps must be 2-D or 3-D, got shape {shape}")
+        self.any_size = any_size
+        if any_size:
+            self._init_any_size(observation_space, shape, features_dim, channels, vector_hidden)
+            return
         conv = nn.Conv2d if len(shape) == 2 else nn.Conv3d
         pool = nn.AdaptiveAvgPool2d(4) if len(shape) == 2 else nn.AdaptiveAvgPool3d((2, 4, 4))
         layers: list[nn.Module] = []
@@ -80,20 +85,81 @@ class MapFeatures(BaseFeaturesExtractor):
         self.head = nn.Sequential(nn.Linear(n_cnn + vector_hidden, features_dim), nn.ReLU())
         self._map_dims = tuple(range(1, len(shape) + 1))
         self._memory_format = torch.channels_last if len(shape) == 2 else torch.channels_last_3d
-        self._ny, self._nx = shape[-2], shape[-1]
 
     def _positions(self, xy: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
         """A (batch, ny, nx) map with 1 at each normalised (x, y) in ``xy`` (batch, k, 2),
-        broadcast over z for 3d maps."""
+        at the size of the maps ``like``, broadcast over z for 3d maps."""
         batch = xy.shape[0]
-        ix = (xy[..., 0] * self._nx).long().clamp(0, self._nx - 1)
-        iy = (xy[..., 1] * self._ny).long().clamp(0, self._ny - 1)
-        flat = torch.zeros(batch, self._ny * self._nx, device=xy.device)
-        flat.scatter_(1, iy * self._nx + ix, 1.0)
-        plane = flat.view(batch, self._ny, self._nx)
+        ny, nx = like.shape[-2], like.shape[-1]
+        ix = (xy[..., 0] * nx).long().clamp(0, nx - 1)
+        iy = (xy[..., 1] * ny).long().clamp(0, ny - 1)
+        flat = torch.zeros(batch, ny * nx, device=xy.device)
+        flat.scatter_(1, iy * nx + ix, 1.0)
+        plane = flat.view(batch, ny, nx)
         return plane.unsqueeze(1).expand_as(like) if like.dim() == 4 else plane
 
+    def _init_any_size(
+        self,
+        observation_space: spaces.Dict,
+        shape: tuple[int, ...],
+        features_dim: int,
+        channels: tuple[int, ...],
+        vector_hidden: int,
+    ) -> None:
+        """``any_size``: nothing depends on the map's size, the team's size or the number
+        of actions. The convolutions end in global average and max pooling, ``vector`` is
+        read as the agent's own fields (and v1's ``due``) plus a set of teammate positions,
+        each embedded relative to the agent and pooled (mean and max; zeros alone), and the
+        position channels are drawn at the input's own size."""
+        conv = nn.Conv2d if len(shape) == 2 else nn.Conv3d
+        layers: list[nn.Module] = []
+        c_in = len(MAPS) + 2
+        for i, c in enumerate(channels):
+            layers += [
+                conv(c_in, c, kernel_size=3, stride=1 if i == 0 else 2, padding=1),
+                nn.ReLU(),
+            ]
+            c_in = c
+        self.cnn = nn.Sequential(*layers)
+        fields = vector_slices(1, due=False)
+        self._own = len(VECTOR_FIELDS)  # x, y, pose, budget_left, p_out
+        self._own_xy = slice(fields["x"].start, fields["y"].stop)
+        # v1's vector ends with ``due``: 8 + 2 (m - 1) + 1 entries, the only odd length
+        # (vector_slices)
+        self._due = _shape(observation_space, "vector")[0] % 2 == 1
+        own_in = self._own + int(self._due)
+        self.vector = nn.Sequential(nn.Linear(own_in, vector_hidden), nn.ReLU())
+        self.mate_embed = nn.Sequential(nn.Linear(4, vector_hidden), nn.ReLU())
+        self._team_width = 2 * vector_hidden
+        width = 2 * c_in + 3 * vector_hidden
+        self.head = nn.Sequential(nn.Linear(width, features_dim), nn.ReLU())
+        self._map_dims = tuple(range(1, len(shape) + 1))
+        self._memory_format = torch.channels_last if len(shape) == 2 else torch.channels_last_3d
+
+    def _forward_any_size(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        belief, vec = obs["belief"], obs["vector"]
+        batch = vec.shape[0]
+        end = vec.shape[1] - int(self._due)
+        own_xy = vec[:, self._own_xy]
+        mates_xy = vec[:, self._own : end].reshape(batch, -1, 2)
+        peak = belief.amax(dim=self._map_dims, keepdim=True).clamp_min(1e-12)
+        own = self._positions(own_xy[:, None], belief)
+        mates = self._positions(mates_xy, belief)
+        maps = torch.stack([belief / peak, obs["examined"], obs["occupancy"], own, mates], dim=1)
+        x = self.cnn(maps.contiguous(memory_format=self._memory_format)).flatten(2)
+        pooled = torch.cat([x.mean(dim=2), x.amax(dim=2)], dim=1)
+        own_vec = torch.cat([vec[:, : self._own], vec[:, end:]], dim=1)
+        if mates_xy.shape[1]:
+            rel = torch.cat([mates_xy - own_xy[:, None], mates_xy], dim=2)
+            e = self.mate_embed(rel)
+            team = torch.cat([e.mean(dim=1), e.amax(dim=1)], dim=1)
+        else:  # alone: no teammate to pool
+            team = vec.new_zeros(batch, self._team_width)
+        return self.head(torch.cat([pooled, self.vector(own_vec), team], dim=1))
+
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        if self.any_size:
+            return self._forward_any_size(obs)
         belief, vec = obs["belief"], obs["vector"]
         peak = belief.amax(dim=self._map_dims, keepdim=True).clamp_min(1e-12)
         own = self._positions(vec[:, None, self._own_xy], belief)

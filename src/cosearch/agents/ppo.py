@@ -375,6 +375,7 @@ def build_model(config: TrainConfig, env, teammates: int, tensorboard_log: str |
                 "features_dim": config.features_dim,
                 "channels": tuple(config.cnn_channels),
                 "teammates": teammates,
+                "any_size": config.any_size,
             },
             "normalize_images": False,
         },

@@ -136,10 +136,21 @@ class PPOPolicy(Policy):
                 f"model {path} was trained on object_search_{version}; the env is "
                 f"{env.metadata['name']} (evaluate.py --env {version})"
             )
-        self.model = load_model(path)
+        config = run_config(path)
+        self.model = load_model(path, config=config)
         self.masked = type(self.model).__name__ == "MaskablePPO"
+        # an any-size model runs on any region, team and camera of its env version
+        self.any_size = config is not None and config.any_size
         expected = env.observation_space(env.possible_agents[0])
         have = self.model.observation_space
+        if self.any_size:
+            missing = sorted(set(have.spaces) - set(expected.spaces))
+            if missing:
+                raise ValueError(
+                    f"model {path} reads observation fields {missing}, which the env does "
+                    f"not give (its options differ: action_features, action_encoding)"
+                )
+            return
         for key, space in have.spaces.items():
             if key not in expected.spaces or expected[key].shape != space.shape:
                 raise ValueError(
@@ -163,8 +174,31 @@ class PPOPolicy(Policy):
             else:
                 masks = None
             kwargs["action_masks"] = masks
-        actions, _ = self.model.predict(batch, deterministic=deterministic, **kwargs)
+        if self.any_size:
+            actions = self._scores_argmax(batch, kwargs.get("action_masks"), deterministic)
+        else:
+            actions, _ = self.model.predict(batch, deterministic=deterministic, **kwargs)
         out = {}
         for a, act in zip(agents, actions, strict=True):
             out[a] = int(act) if np.ndim(act) == 0 else np.asarray(act, dtype=np.int64)
         return out, state
+
+    def _scores_argmax(
+        self, batch: dict[str, np.ndarray], masks: np.ndarray | None, deterministic: bool
+    ) -> np.ndarray:
+        """An any-size model's actions on observations of any shape: the action-scoring
+        head's logits, masked, then the best or a sample. SB3's own ``predict`` checks each
+        field's shape against the training env's, so it is bypassed; on the training
+        env's shapes both give the same actions (tested)."""
+        import torch
+
+        policy = self.model.policy
+        with torch.no_grad():
+            obs = {k: torch.as_tensor(v) for k, v in batch.items()}
+            features = policy.extract_features(obs, policy.pi_features_extractor)
+            logits = policy.mlp_extractor.forward_actor(features)
+            if masks is not None:
+                logits = logits.masked_fill(~torch.as_tensor(masks), -torch.inf)
+            if deterministic:
+                return logits.argmax(dim=1).numpy()
+            return torch.distributions.Categorical(logits=logits).sample().numpy()

@@ -88,6 +88,10 @@ class TrainConfig:
     action_features: bool = True
     """score every action from its action_features row (env option) instead of one logit
     per action from the map features (needs action_encoding discrete)"""
+    any_size: bool = False
+    """one model for any region, team size and camera: the convolutions end in global
+    pooling and the teammates are a pooled set, so the model runs on other scenarios than
+    its own (needs action_features)"""
     checkpoint_every: int = 50_000
     """agent-steps between checkpoints"""
     run_dir: str = "runs"
@@ -133,6 +137,10 @@ class TrainConfig:
             "action_features": (
                 not c.action_features or c.action_encoding == "discrete",
                 "false unless action_encoding is discrete",
+            ),
+            "any_size": (
+                not c.any_size or c.action_features,
+                "false unless action_features is true (the action rows are the head)",
             ),
         }  # fmt: skip
         if c.n_steps * c.n_copies > MAX_ROLLOUT:
