@@ -320,7 +320,7 @@ def test_torchrl_batched_env_with_a_collector_never_takes_a_masked_action():
 
 
 @pytest.mark.parametrize("algo", ["ippo", "mappo"])
-def test_skrl_ippo_and_mappo_train_on_the_defaults(algo):
+def test_skrl_ippo_and_mappo_train_on_the_defaults(algo, tmp_path):
     """skrl's own PettingZoo wrapper, memories, trainer and IPPO / MAPPO on object_search_v1
     with zero env arguments (it reads ``observation_spaces`` from ``env.unwrapped`` and every
     agent's entry in every step: v1's default ``finished="wait"``). skrl has no action
@@ -401,7 +401,11 @@ def test_skrl_ippo_and_mappo_train_on_the_defaults(algo):
         for a in agents
     }
     memories = {a: RandomMemory(memory_size=32, device=env.device) for a in agents}
-    common = {"rollouts": 32, "learning_epochs": 2, "mini_batches": 2}
+    from skrl.agents.torch.base import ExperimentCfg
+
+    # skrl writes its experiment (TensorBoard, checkpoints) under ./runs by default
+    experiment = ExperimentCfg(directory=str(tmp_path), write_interval=0, checkpoint_interval=0)
+    common = {"rollouts": 32, "learning_epochs": 2, "mini_batches": 2, "experiment": experiment}
     # skrl 2.1.1's config expansion refuses its own empty-dict defaults (a {} is "keys that
     # do not match the agents"): they are given per agent
     kwargs = ("learning_rate_scheduler", "observation_preprocessor", "state_preprocessor",
