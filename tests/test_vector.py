@@ -410,3 +410,32 @@ def test_the_engines_error_codes_have_names():
     codes = {batched.NO_ERROR, batched.CERTAIN_DETECTION, batched.TOO_MANY_OPERATIONS,
              batched.TOO_MANY_EVENTS}  # fmt: skip
     assert len(codes) == 4 and set(batched._ERRORS) == codes - {batched.NO_ERROR}
+
+
+def test_the_kernels_read_the_engines_state_by_name():
+    """The kernels' state, tables, scalars, sums and outputs are NamedTuples read by field
+    name: no positional read (``state[16]``, ``params[4]``) is left, booleans are booleans,
+    and every per-copy array the engine holds is a field of its state."""
+    import inspect
+    import re
+
+    from cosearch import _batched_kernels, batched
+
+    source = inspect.getsource(_batched_kernels)
+    named = r"\b(?:state|tables|params|acc|outputs)\["
+    assert not re.findall(named, source), re.findall(named + r"[^\]]*\]", source)
+    vec = ObjectSearchVectorEnv(2, "tiny", engine="compiled", communication={"loss": 0.2})
+    vec.reset(seed=0)
+    eng = vec._engine
+    state = eng._state()
+    assert isinstance(state, batched.EngineState) and isinstance(eng._tables, batched.EngineTables)
+    assert all(getattr(eng, f) is getattr(state, f) for f in batched.EngineState._fields)
+    # (the generators' addresses, ``_states`` and ``_chan``, are the kernels' own arguments)
+    arrays = {
+        k
+        for k, v in vars(eng).items()
+        if isinstance(v, np.ndarray) and v.shape[:1] == (2,) and not k.startswith("_")
+    }
+    assert arrays <= set(batched.EngineState._fields), arrays - set(batched.EngineState._fields)
+    params = eng._params
+    assert params.channel is True and params.no_repeats is True and params.loss == 0.2

@@ -123,7 +123,8 @@ def pending(npend, pend, k, i, r):  # type: ignore[no-untyped-def]  # pragma: no
 @jit
 def push(k, state, t, kind, agent, seq, row, recv, sent):  # type: ignore[no-untyped-def]  # pragma: no cover
     # heapq.heappush of (t, kind, agent, seq, data); False where the queue is full
-    ev_n, ev_t, ev_key, ev_row, ev_recv, ev_sent = state[5:11]
+    ev_n, ev_t, ev_key = state.ev_n, state.ev_t, state.ev_key
+    ev_row, ev_recv, ev_sent = state.ev_row, state.ev_recv, state.ev_sent
     e = ev_n[k]
     if e == ev_t.shape[1]:
         return False
@@ -137,7 +138,7 @@ def push(k, state, t, kind, agent, seq, row, recv, sent):  # type: ignore[no-unt
 @jit
 def earliest(k, state):  # type: ignore[no-untyped-def]  # pragma: no cover
     # the event heapq pops: the least (t, kind, agent, seq), unique among pending events
-    ev_n, ev_t, ev_key = state[5], state[6], state[7]
+    ev_n, ev_t, ev_key = state.ev_n, state.ev_t, state.ev_key
     best = -1
     for e in range(ev_n[k]):
         if best < 0 or ev_t[k, e] < ev_t[k, best]:
@@ -154,16 +155,9 @@ def earliest(k, state):  # type: ignore[no-untyped-def]  # pragma: no cover
 @jit
 def deliver(k, sender, op, recv, r, sent, state, tables):  # type: ignore[no-untyped-def]  # pragma: no cover
     # EventSearch._deliver: EV counts once per operation, from its first message to arrive
-    counts, pend, npend, fresh, known, since, heard = (
-        state[16],
-        state[19],
-        state[20],
-        state[21],
-        state[23],
-        state[24],
-        state[25],
-    )
-    ev_ptr, ev_c = tables[14], tables[15]
+    counts, pend, npend, fresh = state.counts, state.pend, state.npend, state.fresh
+    known, since, heard = state.known, state.since, state.heard
+    ev_ptr, ev_c = tables.ev_ptr, tables.ev_cells
     looks = fresh.shape[3]
     vp, look = r // looks, r % looks
     new = recv & ~heard[k, op]
@@ -184,10 +178,10 @@ def deliver(k, sender, op, recv, r, sent, state, tables):  # type: ignore[no-unt
 @jit
 def send(k, sender, op, r, t, draw, chan, state, tables, params):  # type: ignore[no-untyped-def]  # pragma: no cover
     # EventSearch._send: to every teammate in range, each kept with probability 1 - loss
-    cam, error = state[3], state[29]
-    vp_xy64 = tables[23]
+    cam, error = state.cam, state.error
+    vp_xy64 = tables.vp_xy64
     m = cam.shape[1]
-    delay, loss, range2 = params[5], params[6], params[7]
+    delay, loss, range2 = params.delay, params.loss, params.range2
     recv = 0
     s = cam[k, sender, 0]
     for j in range(m):
@@ -212,14 +206,15 @@ def send(k, sender, op, r, t, draw, chan, state, tables, params):  # type: ignor
 
 @jit
 def observe_one(k, state, tables, params, outputs, clean):  # type: ignore[no-untyped-def]  # pragma: no cover
-    clocks, cam, due, w, tot = state[0], state[3], state[12], state[13], state[14]
-    counts, total, frac, pend, npend = state[16], state[17], state[18], state[19], state[20]
-    fresh, known = state[21], state[23]
-    ev_ptr, ev_c, dests, valid_looks, support = tables[14:19]
-    vp_xy, pan_cs, tilt_n, zoom_n = tables[19:23]
-    ob, oe, ov, om = outputs
+    clocks, cam, due, w, tot = state.clocks, state.cam, state.due, state.w, state.tot
+    counts, total, frac = state.counts, state.total, state.frac
+    pend, npend, fresh, known = state.pend, state.npend, state.fresh, state.known
+    ev_ptr, ev_c, dests = tables.ev_ptr, tables.ev_cells, tables.dests
+    valid_looks, support = tables.valid_looks, tables.support
+    vp_xy, pan_cs, tilt_n, zoom_n = tables.vp_xy, tables.pan_cs, tables.tilt, tables.zoom
+    ob, oe, ov, om = outputs.belief, outputs.examined, outputs.vector, outputs.action_mask
     i = due[k]
-    row = 0 if params[4] == 0.0 else i  # the knowledge row: shared, or the agent's own
+    row = i if params.channel else 0  # the knowledge row: the agent's own, or shared
     one = np.float32(1.0)
     # the belief map: Belief.cell_probabilities over the support
     wi = w[k, 2 + i]
@@ -227,7 +222,7 @@ def observe_one(k, state, tables, params, outputs, clean):  # type: ignore[no-un
     # the examined map: ExaminedEncoding.read, refreshed where E changed; E = plus - minus
     # (shared: every broadcast less the agent's own; else what it received, less zeros)
     fi = frac[k, i]
-    if params[4] == 0.0:
+    if not params.channel:
         plus, minus = total[k], counts[k, i]
     else:
         plus, minus = counts[k, i], total[k]
@@ -253,7 +248,7 @@ def observe_one(k, state, tables, params, outputs, clean):  # type: ignore[no-un
     vec[3] = pan_cs[pan, 1]
     vec[4] = tilt_n[tilt]
     vec[5] = zoom_n[zoom]
-    vec[6] = 1.0 - clocks[k, i] / params[0]
+    vec[6] = 1.0 - clocks[k, i] / params.budget
     vec[7] = wi[wi.size - 1] / tot[k, 2 + i]
     p = 8
     for j in range(cam.shape[1]):
@@ -266,7 +261,7 @@ def observe_one(k, state, tables, params, outputs, clean):  # type: ignore[no-un
     mask = om[k]
     looks = fresh.shape[3]
     allowed = 0
-    if params[2] > 0.0:
+    if params.no_repeats:
         for mv in range(dests.shape[1]):
             d = dests[v, mv]
             for f in range(looks):
@@ -281,24 +276,20 @@ def observe_one(k, state, tables, params, outputs, clean):  # type: ignore[no-un
 @jit
 def complete(k, j, op, r, end, draw, states, chan, state, tables, params, acc):  # type: ignore[no-untyped-def]  # pragma: no cover
     # EventSearch._complete of agent j's operation op (look row r) in copy k
-    live, ev_n, seq, w, tot, logs = state[4], state[5], state[11], state[13], state[14], state[15]
-    executed, target, found_by, found_time, error = (
-        state[22],
-        state[26],
-        state[27],
-        state[28],
-        state[29],
-    )
-    upd_ptr, upd_pos, upd_val, row_ptr, row_c, row_b = tables[8:14]
-    gain, gain_p, _ = acc
-    hit_row = state[30]
-    budget = params[0]
-    if not (params[2] > 0.0 and executed[k, r]):  # not a repeat (which carries nothing)
+    live, ev_n, seq = state.live, state.ev_n, state.seq
+    w, tot, logs = state.w, state.tot, state.logs
+    executed, target, found_by = state.executed, state.target, state.found_by
+    found_time, error, hit_row = state.found_time, state.error, state.hit_row
+    upd_ptr, upd_pos, upd_val = tables.upd_ptr, tables.upd_pos, tables.upd_val
+    row_ptr, row_c, row_b = tables.row_ptr, tables.row_cells, tables.row_b
+    gain, gain_p = acc.gain, acc.gain_p
+    budget = params.budget
+    if not (params.no_repeats and executed[k, r]):  # not a repeat (which carries nothing)
         executed[k, r] = True
         hit = False
         tg = target[k]
         a, z = row_ptr[r], row_ptr[r + 1]
-        if tg < params[3]:  # inside the region (n: outside)
+        if tg < params.n:  # inside the region (n: outside)
             lo, hi = a, z  # bisect_left over the row's sorted cells
             while lo < hi:
                 mid = (lo + hi) // 2
@@ -332,7 +323,7 @@ def complete(k, j, op, r, end, draw, states, chan, state, tables, params, acc): 
         late = 1.0 - end / budget
         gain[k] += p[0] * late
         gain_p[k] += p[1] * mass
-    if params[4] != 0.0:  # the failure message
+    if params.channel:  # the failure message
         send(k, j, op, r, end, draw, chan, state, tables, params)
     if not push(k, state, end, DECIDE, j, seq[k], 0, 0, 0.0):
         error[k] = TOO_MANY_EVENTS
@@ -341,16 +332,19 @@ def complete(k, j, op, r, end, draw, states, chan, state, tables, params, acc): 
 
 @jit
 def step(draw, states, chan, actions, state, tables, params, acc, outputs, clean):  # type: ignore[no-untyped-def]  # pragma: no cover
-    clocks, last, now, cam, live = state[0], state[1], state[2], state[3], state[4]
-    ev_t, ev_key, ev_row, ev_recv, ev_sent = state[6], state[7], state[8], state[9], state[10]
-    ev_n, seq, due, counts, total = state[5], state[11], state[12], state[16], state[17]
-    pend, npend, fresh, known, heard = state[19], state[20], state[21], state[23], state[25]
-    found_by, error = state[27], state[29]
-    nbr, parts, path, pan_t, tilt_t, zoom_t, rec_t, fixed = tables[0:8]
-    ev_ptr, ev_c = tables[14], tables[15]
-    executed_out = acc[2]
+    clocks, last, now, cam, live = state.clocks, state.last, state.now, state.cam, state.live
+    ev_t, ev_key, ev_row = state.ev_t, state.ev_key, state.ev_row
+    ev_recv, ev_sent, ev_n = state.ev_recv, state.ev_sent, state.ev_n
+    seq, due, counts, total = state.seq, state.due, state.counts, state.total
+    pend, npend, fresh, known = state.pend, state.npend, state.fresh, state.known
+    heard, found_by, error = state.heard, state.found_by, state.error
+    nbr, parts, path = tables.neighbours, tables.parts, tables.travel
+    pan_t, tilt_t, zoom_t = tables.pan_time, tables.tilt_time, tables.zoom_time
+    rec_t, fixed = tables.rec_time, tables.fixed_time
+    ev_ptr, ev_c = tables.ev_ptr, tables.ev_cells
+    executed_out = acc.executed
     looks = parts.shape[0]
-    budget, tol, channel = params[0], params[1], params[4] != 0.0
+    budget, tol, channel = params.budget, params.tol, params.channel
     m = clocks.shape[1]
     for k in range(actions.size):
         a = due[k]

@@ -29,7 +29,7 @@ from __future__ import annotations
 import ctypes
 import math
 import reprlib
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -53,6 +53,101 @@ _ERRORS = {
     "of the engine)",
     TOO_MANY_EVENTS: "more events pending than the budget allows (a bound of the engine)",
 }
+
+
+class EngineState(NamedTuple):
+    """The copies' search state, one row (axis 0) per copy; the kernels read it by name."""
+
+    clocks: np.ndarray  # (b, m) each agent's clock
+    last: np.ndarray  # (b, m) each agent's latest decision time
+    now: np.ndarray  # (b,) the copy's time
+    cam: np.ndarray  # (b, m, 4) viewpoint, pan, tilt, zoom
+    live: np.ndarray  # (b, m)
+    ev_n: np.ndarray  # (b,) events pending
+    ev_t: np.ndarray  # (b, E) their times
+    ev_key: np.ndarray  # (b, E, 3) kind, agent, seq: heapq's order at one instant
+    ev_row: np.ndarray  # (b, E) look row of a completion or delivery
+    ev_recv: np.ndarray  # (b, E) a delivery's receivers (bits)
+    ev_sent: np.ndarray  # (b, E) a delivery's send time
+    seq: np.ndarray  # (b,) the next operation's number
+    due: np.ndarray  # (b,) the agent due to decide, -1: the search is over
+    w: np.ndarray  # (b, 2 + m, s + 1) weights of the truth, the team and each agent
+    tot: np.ndarray  # (b, 2 + m) their sums
+    logs: np.ndarray  # (b, 2 + m) their log scales
+    counts: np.ndarray  # (b, m, n) EV counts: shared, row j what a_j broadcast; else what i heard
+    total: np.ndarray  # (b, n) every broadcast EV count (the perfect channel)
+    frac: np.ndarray  # (b, m, n) float32 E / (1 + E), as last written
+    pend: np.ndarray  # (b, m, P) look rows whose EV changed since the agent's last view
+    npend: np.ndarray  # (b, m) how many (-1: too many, rewrite all)
+    fresh: np.ndarray  # (b, rows, V + 1, looks) int8 1: not known to be selected
+    executed: np.ndarray  # (b, V * looks) bool: the team executed this look row
+    known: np.ndarray  # (b, rows, m) the teammates' viewpoints as each row knows them
+    since: np.ndarray  # (b, m, m) send time of the newest message heard per sender
+    heard: np.ndarray  # (b, ops) per operation, the receivers that heard of it (bits)
+    target: np.ndarray  # (b,) the target's cell, n: outside
+    found_by: np.ndarray  # (b,) -1 until found
+    found_time: np.ndarray  # (b,)
+    error: np.ndarray  # (b,) NO_ERROR or an error code
+    hit_row: np.ndarray  # (b,) the detecting look row (hit_terms)
+
+
+class EngineTables(NamedTuple):
+    """The model's tables every copy shares (read-only in the kernels)."""
+
+    neighbours: np.ndarray  # (V, moves) destination viewpoint, -1: invalid
+    parts: np.ndarray  # (looks, 4) pan, tilt, zoom, recognizer of each look
+    travel: np.ndarray  # (m, V, V) t(f)'s terms per agent: travel,
+    pan_time: np.ndarray  # slews,
+    tilt_time: np.ndarray
+    zoom_time: np.ndarray
+    rec_time: np.ndarray  # recognizer,
+    fixed_time: np.ndarray  # (m,) and picture + update
+    upd_ptr: np.ndarray  # the Bayes update's rows (LookTable.update_args), CSR
+    upd_pos: np.ndarray
+    upd_val: np.ndarray
+    row_ptr: np.ndarray  # b(c, f) rows for the hit test, CSR over sorted cells
+    row_cells: np.ndarray
+    row_b: np.ndarray
+    ev_ptr: np.ndarray  # effective volume cells per look row, CSR
+    ev_cells: np.ndarray
+    dests: np.ndarray  # (V, moves) destination, V for an invalid move (the zero row)
+    valid_looks: np.ndarray  # (V, moves * looks) int8 the mask without repeats
+    support: np.ndarray  # the belief's support cells
+    vp_xy: np.ndarray  # float32 pose encodings of ``vector``
+    pan_cs: np.ndarray
+    tilt: np.ndarray
+    zoom: np.ndarray
+    vp_xy64: np.ndarray  # (V, 2) float64 viewpoint positions, the channel's range test
+
+
+class EngineParams(NamedTuple):
+    """The episode's scalars."""
+
+    budget: float  # K
+    tol: float  # BUDGET_TOL
+    no_repeats: bool  # repeat_looks "none": a repeat carries nothing
+    n: int  # cells (a target index n is outside)
+    channel: bool  # per-receiver knowledge (not the perfect channel)
+    delay: float  # the channel's
+    loss: float
+    range2: float  # squared range, -1: unlimited
+
+
+class Accumulators(NamedTuple):
+    """What a step sums per copy over its completions."""
+
+    gain: np.ndarray  # q (1 - t / K)
+    gain_p: np.ndarray  # the removed team mass
+    executed: np.ndarray  # bool: the decision was executed
+
+
+class Outputs(NamedTuple):
+    """The observation arrays a step writes, one row per copy."""
+
+    belief: np.ndarray
+    examined: np.ndarray
+    vector: np.ndarray
+    action_mask: np.ndarray
 
 
 def unsupported(search: EventSearch) -> str | None:
@@ -117,11 +212,18 @@ class BatchedEventSearch:
         support = np.arange(n) if support is None else support
         self.s = s = support.size
         times = [c.time_tables() for c in model.costs]  # per agent: travel ... fixed
-        self._tables = (
+        timed = [np.stack([t[j] for t in times]) for j in range(5)]
+        timed.append(np.array([t[5] for t in times]))
+        travel, pan_t, tilt_t, zoom_t, rec_t, fixed_t = timed
+        self._tables = EngineTables(
             np.asarray(model.region.neighbours, np.int64),
             np.array([det.look_components(f) for f in range(looks)], np.int64),
-            *(np.stack([t[j] for t in times]) for j in range(5)),  # travel, pan ... rec
-            np.array([t[5] for t in times]),  # picture + update
+            travel,
+            pan_t,
+            tilt_t,
+            zoom_t,
+            rec_t,
+            fixed_t,  # picture + update
             upd[0],
             upd[1].astype(np.int64),
             upd[2],
@@ -140,17 +242,15 @@ class BatchedEventSearch:
             model.region.viewpoint_xy().astype(np.float64),  # the channel's range test
         )
         reach2 = -1.0 if comm.range is None else comm.range**2
-        self._params = np.array(
-            [
-                search.budget,
-                BUDGET_TOL,
-                float(search.repeat_looks == "none"),
-                float(n),
-                float(self.channel),
-                comm.delay,
-                comm.loss,
-                reach2,
-            ]
+        self._params = EngineParams(
+            budget=float(search.budget),
+            tol=float(BUDGET_TOL),
+            no_repeats=search.repeat_looks == "none",
+            n=int(n),
+            channel=bool(self.channel),
+            delay=float(comm.delay),
+            loss=float(comm.loss),
+            range2=float(reach2),
         )
         # bounds of an episode: operations (each takes at least t_min) and events pending
         # (one per agent, and the messages of the last ``delay`` seconds' operations: no
@@ -252,7 +352,7 @@ class BatchedEventSearch:
         self.error[k] = NO_ERROR
         self.hit_row[k] = -1
         self.bind_rng(k, rng)
-        if self._params[6] > 0.0:  # losses draw from their own stream, as EventSearch's
+        if self._params.loss > 0.0:  # losses draw from their own stream, as EventSearch's
             self._chan_rngs[k] = chan = rng.spawn(1)[0]
             self._chan[k] = self._address(chan, k)
 
@@ -320,7 +420,7 @@ class BatchedEventSearch:
         actions = np.asarray(actions)
         if actions.shape != (b,) or not np.issubdtype(actions.dtype, np.integer):
             raise ValueError(f"actions must be {b} integers (one per copy), got {actions!r}")
-        n_actions = self._tables[0].shape[1] * self.n_looks
+        n_actions = self._tables.neighbours.shape[1] * self.n_looks
         if actions.min() < 0 or actions.max() >= n_actions:
             raise ValueError(f"actions must lie in [0, {n_actions}), got {actions!r}")
         over = np.flatnonzero(self.due < 0)
@@ -337,7 +437,7 @@ class BatchedEventSearch:
             self._state(),
             self._tables,
             self._params,
-            (gain, gain_p, executed),
+            Accumulators(gain, gain_p, executed),
             outputs,
             clean,
         )
@@ -385,43 +485,10 @@ class BatchedEventSearch:
         """Copy k's team mass left (the common prior's p0 prod (1 - b), as Belief.mass)."""
         return float(self.tot[k, 1] * math.exp(self.logs[k, 1]))
 
-    def _state(self) -> tuple[np.ndarray, ...]:
-        # the kernels read these by position (cosearch._batched_kernels)
-        return (
-            self.clocks,  # 0
-            self.last,
-            self.now,
-            self.cam,
-            self.live,
-            self.ev_n,  # 5
-            self.ev_t,
-            self.ev_key,
-            self.ev_row,
-            self.ev_recv,
-            self.ev_sent,  # 10
-            self.seq,
-            self.due,
-            self.w,
-            self.tot,
-            self.logs,  # 15
-            self.counts,
-            self.total,
-            self.frac,
-            self.pend,
-            self.npend,  # 20
-            self.fresh,
-            self.executed,
-            self.known,
-            self.since,
-            self.heard,  # 25
-            self.target,
-            self.found_by,
-            self.found_time,
-            self.error,
-            self.hit_row,  # 30
-        )
+    def _state(self) -> EngineState:
+        return EngineState(*(getattr(self, name) for name in EngineState._fields))
 
-    def _outputs(self, out: dict[str, np.ndarray]) -> tuple[np.ndarray, ...]:
+    def _outputs(self, out: dict[str, np.ndarray]) -> Outputs:
         """``out``'s four arrays as the kernels write them, each checked whole: the kernels
         index rows without bounds checks, so a short or mistyped array would be written
         out of bounds."""
@@ -432,7 +499,7 @@ class BatchedEventSearch:
             "belief": (n, np.float32),
             "examined": (n, np.float32),
             "vector": (9 + 2 * (self.m - 1), np.float32),
-            "action_mask": (self._tables[0].shape[1] * self.n_looks, np.int8),
+            "action_mask": (self._tables.neighbours.shape[1] * self.n_looks, np.int8),
         }
         arrays = []
         for key, (size, dtype) in rows.items():
@@ -453,7 +520,7 @@ class BatchedEventSearch:
                     f"array of {b} rows of {size} values, got {got}"
                 )
             arrays.append(a.reshape(b, -1) if key in ("belief", "examined") else a)
-        return tuple(arrays)
+        return Outputs(*arrays)
 
     def _clean(self, clean: np.ndarray) -> np.ndarray:
         """The kernels read and write ``clean[k]`` for every copy they observe."""
