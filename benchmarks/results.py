@@ -213,6 +213,26 @@ _team_runs = [
     for m, model in _team_models.items()
 ]
 
+# one any-size model (trained once, on the 4-agent train layouts) on every team size and
+# beside each size's own fixed model, then on a larger region of another shape
+_any_train = TrainRun("anysize_s0", [*_procgen_config, "--seed", "0", "--any_size", "true"])
+
+_any_runs = [
+    Run(
+        f"any_m{m}",
+        ["--scenario", "office_procgen", "--override"]
+        + [f"{{layouts: {{split: test}}, agents: {{count: {m}, starts: random}}}}"]
+        + ["--policies", f"rate,{_team_models[m]},{_any_train.model}"]
+        + ["--episodes", "100", "--seed", "0", "--baseline", f"{_team_models[m]},rate"],
+    )
+    for m in (1, 2, 4, 8)
+]
+_any_warehouse = Run(
+    "any_warehouse",
+    ["--scenario", "warehouse", "--policies", f"greedy_tuned,rate,{_any_train.model}"]
+    + ["--episodes", "50", "--seed", "0", "--baseline", "rate"],
+)
+
 
 _distance_weights = ScriptRun(
     "distance_weights", "distance_weights.py", ["--learn", "500", "--episodes", "1000"]
@@ -455,6 +475,33 @@ TABLES = [
         + [("ppo", "ppo − rate (paired)", "rate")],
     ),
     Table(
+        "ppo_any_size",
+        _any_runs,
+        lead=["m"],
+        trains=[_any_train],
+        grid_rows=[(r.name, r.name.removeprefix("any_m")) for r in _any_runs],
+        grid_columns=[
+            (_any_train.model, "any-size ppo (1 model)", None),
+            ("ppo", "ppo trained for this m", None),
+            ("rate", "rate", None),
+            (_any_train.model, "any-size − rate (paired)", "rate"),
+            (_any_train.model, "any-size − ppo for this m (paired)", "ppo"),
+        ],
+    ),
+    Table(
+        "ppo_any_size_warehouse",
+        [_any_warehouse],
+        [
+            _ci("j", "J (exact)"),
+            Column("success", "success", ci=False),
+            Column("− rate", "j", "rate"),
+        ],
+        [("any_warehouse", p, []) for p in (_any_train.model, "rate", "greedy_tuned")],
+        lead=["policy (warehouse, 50 paired episodes)"],
+        labels={_any_train.model: "any-size ppo (trained on office_procgen)"},
+        trains=[_any_train],
+    ),
+    Table(
         "office_v1_loss",
         _office_loss,
         [
@@ -555,8 +602,10 @@ def render(table: Table) -> str:
                 policy = next(p for p in summary if p == key or p.startswith(f"{key}:"))
                 if baseline is None:
                     cells.append(_cell(summary[policy][table.metric], 3, True))
-                else:
-                    stats = data["paired_differences"][baseline][policy][table.metric]
+                else:  # a baseline by the same key rule ("ppo": the run's first model)
+                    pairs = data["paired_differences"]
+                    base = next(p for p in pairs if p == baseline or p.startswith(f"{baseline}:"))
+                    stats = pairs[base][policy][table.metric]
                     cells.append(_cell(stats, 3, True, signed=True))
             lines.append("| " + " | ".join([label, *cells]) + " |")
         return "\n".join(lines)
