@@ -12,6 +12,8 @@ LAYERS = ("envs", "agents", "integrations")  # above the core, in this order
 # the two searches (search.py, events.py) call on their own beliefs and maps after checking
 # the arguments once. Nothing outside the core reads a private member of another module.
 CORE_FRIENDS = {"_trusted", "_update", "_update_three", "_others_at", "_receive", "_stale"}
+# public despite the underscore: the NamedTuple API
+NAMEDTUPLE_API = {"_fields", "_asdict", "_replace", "_make", "_field_defaults"}
 
 
 def _layer(path: Path) -> str:
@@ -50,7 +52,7 @@ def private_reads(path: Path, root: Path = ROOT) -> list[str]:
     for node in ast.walk(tree):
         if not isinstance(node, ast.Attribute) or not node.attr.startswith("_"):
             continue
-        if node.attr.startswith("__") or node.attr in own:
+        if node.attr.startswith("__") or node.attr in own or node.attr in NAMEDTUPLE_API:
             continue
         if isinstance(node.value, ast.Name) and node.value.id in ("self", "cls"):
             continue
