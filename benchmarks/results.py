@@ -108,6 +108,8 @@ class Table:
     labels: dict[str, str] = field(default_factory=dict)
     trains: list[TrainRun] = field(default_factory=list)
     seeds: list[str] = field(default_factory=list)  # policies that are one method's seeds
+    # several methods' seeds: (label, policies), a mean row after each group's last seed
+    seed_groups: list[tuple[str, list[str]]] = field(default_factory=list)
     # a script's table: its rows rendered from its JSON by ``script_rows``
     script: ScriptRun | None = None
     script_rows: Callable[[Any], tuple[list[str], list[list[str]]]] | None = None
@@ -227,6 +229,33 @@ _any_runs = [
     )
     for m in (1, 2, 4, 8)
 ]
+# ablations of the shipped recipe, 3 training seeds each (``all`` is _seed_runs): what the
+# network adds over each single input feature's argmax
+_ablations = {
+    "no_rate": ["--inputs", "no_rate"],
+    "features_only": ["--inputs", "features_only"],
+    "maps_only": ["--action_features", "false"],
+}
+_ablation_trains = {
+    name: [
+        TrainRun(f"abl_{name}_s{k}", [*_procgen_config, "--seed", str(k), *flags]) for k in range(3)
+    ]
+    for name, flags in _ablations.items()
+}
+_ablation_groups = {"all": _seed_runs, **_ablation_trains}
+_single_rules = [
+    "argmax_p_own",
+    "argmax_p_new",
+    "argmax_sensible",
+    "argmax_closer",
+    "argmin_time",
+]
+_ablation_models = [t.model for group in _ablation_groups.values() for t in group]
+_ablation_run = Run(
+    "ppo_ablations",
+    [*TEST_LAYOUTS, "--policies", ",".join(["rate", *_single_rules, *_ablation_models])]
+    + ["--episodes", "100", "--seed", "0", "--baseline", "rate"],
+)
 _any_warehouse = Run(
     "any_warehouse",
     ["--scenario", "warehouse", "--policies", f"greedy_tuned,rate,{_any_train.model}"]
@@ -489,6 +518,22 @@ TABLES = [
         ],
     ),
     Table(
+        "ppo_ablations",
+        [_ablation_run],
+        [_ci("j", "J (exact)"), Column("− rate (the best simple rule)", "j", "rate")],
+        [("ppo_ablations", p, []) for p in ["rate", *_single_rules, *_ablation_models]],
+        lead=["policy (test layouts, 100 paired episodes)"],
+        labels={
+            t.model: f"ppo {name} seed {k}"
+            for name, group in _ablation_groups.items()
+            for k, t in enumerate(group)
+        },
+        trains=[t for group in _ablation_trains.values() for t in group],
+        seed_groups=[
+            (f"ppo {name}", [t.model for t in group]) for name, group in _ablation_groups.items()
+        ],
+    ),
+    Table(
         "ppo_any_size_warehouse",
         [_any_warehouse],
         [
@@ -638,11 +683,14 @@ def render(table: Table) -> str:
                 cells.append(_cell(stats, c.digits, c.ci, signed=True))
         lines.append("| " + " | ".join([*lead, table.labels.get(policy, policy), *cells]) + " |")
         if table.seeds and policy == table.seeds[-1]:
-            lines.append(_across_seeds(table, run_name))
+            lines.append(_across_seeds(table, run_name, table.seeds, "ppo"))
+        for label, group in table.seed_groups:
+            if policy == group[-1]:
+                lines.append(_across_seeds(table, run_name, group, label))
     return "\n".join(lines)
 
 
-def _across_seeds(table: Table, run_name: str) -> str:
+def _across_seeds(table: Table, run_name: str, seeds: list[str], label: str) -> str:
     """The row of the mean over the training seeds, with a 95 % t-interval over the seeds
     (the seeds are the unit of replication) for J and each paired difference."""
     sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -654,10 +702,10 @@ def _across_seeds(table: Table, run_name: str) -> str:
         if not c.ci:
             cells.append("")
             continue
-        stats = t_interval(seed_means(by, table.seeds, c.baseline))
+        stats = t_interval(seed_means(by, seeds, c.baseline))
         cells.append(f"**{_cell(list(stats), c.digits, True, signed=c.baseline is not None)}**")
-    label = f"**ppo, mean of {len(table.seeds)} seeds** (95 % t over seeds)"
-    return "| " + " | ".join([label, *cells]) + " |"
+    head = f"**{label}, mean of {len(seeds)} seeds** (95 % t over seeds)"
+    return "| " + " | ".join([head, *cells]) + " |"
 
 
 BLOCK = re.compile(r"(<!-- results (\S+) -->\n)(.*?)(<!-- /results -->)", re.S)

@@ -22,7 +22,14 @@ from cosearch.scenario import read_yaml
 from cosearch.terms import update_distance_weights
 
 from .base import AgentView, ModelTools, Observation, Policy
-from .rules import FeatureRulePolicy, LinearParams, PlannerParams, RolloutPlanner
+from .rules import (
+    SINGLE_FEATURES,
+    FeatureRulePolicy,
+    LinearParams,
+    PlannerParams,
+    RolloutPlanner,
+    single_feature_weights,
+)
 
 P = TypeVar("P")
 
@@ -489,6 +496,13 @@ POLICIES: dict[str, Callable[[Any], Policy]] = {
     "linear_tuned": lambda env: FeatureRulePolicy(
         env, params=load_params("linear_tuned", LinearParams)
     ),
+    # the argmax of one feature alone (argmin of time): what each input gives by itself
+    **{
+        ("argmin_time" if f == "time" else f"argmax_{f}"): (
+            lambda env, f=f: FeatureRulePolicy(env, weights=single_feature_weights(f))
+        )
+        for f in SINGLE_FEATURES
+    },
     # rollout over the failure path with ``rate`` as the base (a centralised reference)
     "planner": RolloutPlanner,
     "planner_truth": lambda env: RolloutPlanner(env, PlannerParams(score="truth")),
@@ -501,8 +515,12 @@ POLICIES: dict[str, Callable[[Any], Policy]] = {
 
 # env options a policy needs (evaluate.py makes its env with them)
 ENV_OPTIONS: dict[str, dict[str, Any]] = {
-    "rate": FeatureRulePolicy.env_options,
-    "linear_tuned": FeatureRulePolicy.env_options,
+    name: FeatureRulePolicy.env_options
+    for name in (
+        "rate",
+        "linear_tuned",
+        *("argmin_time" if f == "time" else f"argmax_{f}" for f in SINGLE_FEATURES),
+    )
 }
 
 

@@ -10,7 +10,7 @@ from stable_baselines3.common.policies import MultiInputActorCriticPolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
-from cosearch.envs.adapter import VECTOR_FIELDS, vector_slices
+from cosearch.envs.adapter import ACTION_FEATURES, VECTOR_FIELDS, vector_slices
 
 from . import fused_scoring
 
@@ -22,6 +22,12 @@ except ImportError:  # pragma: no cover
     HAVE_SB3_CONTRIB = False
 
 MAPS = ("belief", "examined", "occupancy")
+# TrainConfig.inputs: the action feature columns each ablation leaves out
+ABLATIONS: dict[str, tuple[str, ...]] = {
+    "all": (),
+    "no_rate": ("rate", "p_new", "log_p_new"),
+    "features_only": (),
+}
 
 
 def _shape(space: spaces.Dict, key: str) -> tuple[int, ...]:
@@ -182,19 +188,43 @@ class ScoringFeatures(NamedTuple):
 
 class ActionScoringFeatures(MapFeatures):
     """:class:`MapFeatures` and the ``action_features`` rows, passed through untouched for
-    :class:`ActionScoringHead` to score (a :class:`ScoringFeatures`)."""
+    :class:`ActionScoringHead` to score (a :class:`ScoringFeatures`). ``inputs`` is
+    TrainConfig's ablation: the rows without the columns of ``ABLATIONS["no_rate"]``, or
+    the rows alone (``"features_only"``, a zero context)."""
 
-    def __init__(self, observation_space: spaces.Dict, features_dim: int = 128, **kwargs) -> None:
+    _keep: torch.Tensor  # a buffer: 1 for each column the network reads
+
+    def __init__(
+        self,
+        observation_space: spaces.Dict,
+        features_dim: int = 128,
+        inputs: str = "all",
+        **kwargs,
+    ) -> None:
         if "action_features" not in observation_space.spaces:
             raise ValueError("ActionScoringFeatures needs the env option action_features=True")
+        if inputs not in ABLATIONS:
+            raise ValueError(f"inputs must be one of {list(ABLATIONS)}, got {inputs!r}")
         rows = _shape(observation_space, "action_features")
         super().__init__(observation_space, features_dim, **kwargs)
         self.context_dim = features_dim
         self.action_shape = rows
         self._features_dim = features_dim + rows[0] * rows[1]
+        self.inputs = inputs
+        keep = torch.ones(rows[1])
+        if inputs == "no_rate":
+            keep[[ACTION_FEATURES.index(f) for f in ABLATIONS["no_rate"]]] = 0.0
+        self.register_buffer("_keep", keep, persistent=False)
 
     def forward(self, obs: dict[str, torch.Tensor]) -> ScoringFeatures:  # type: ignore[override]
-        return ScoringFeatures(super().forward(obs), obs["action_features"])
+        rows = obs["action_features"]
+        if self.inputs == "no_rate":
+            rows = rows * self._keep  # the ablated columns read 0
+        if self.inputs == "features_only":  # no maps, no vector: the context is 0
+            context = rows.new_zeros(rows.shape[0], self.context_dim)
+        else:
+            context = super().forward(obs)
+        return ScoringFeatures(context, rows)
 
 
 class ActionScoringHead(nn.Module):

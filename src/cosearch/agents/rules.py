@@ -69,6 +69,21 @@ def rule_weights(params: LinearParams | None = None) -> np.ndarray:
     return w
 
 
+# the single-feature rules: the argmax of one column (argmin of ``time``), to measure what
+# a learner adds over each of its inputs alone
+SINGLE_FEATURES = ("p_own", "p_new", "sensible", "closer", "time")
+
+
+def single_feature_weights(name: str) -> np.ndarray:
+    """One-hot weights of the rule that picks the best action by feature ``name`` alone
+    (``time``: the quickest)."""
+    if name not in SINGLE_FEATURES:
+        raise ValueError(f"single-feature rules are {list(SINGLE_FEATURES)}, got {name!r}")
+    w = np.zeros(len(ACTION_FEATURES))
+    w[ACTION_FEATURES.index(name)] = -1.0 if name == "time" else 1.0
+    return w
+
+
 def _allowed_fitting(rows: np.ndarray, allowed: np.ndarray) -> np.ndarray:
     return (rows[:, FITS] > 0) & (allowed > 0)
 
@@ -112,10 +127,19 @@ class FeatureRulePolicy(Policy):
     # what the env must give (evaluate.py creates the env with these)
     env_options: dict[str, Any] = {"action_features": True}
 
-    def __init__(self, env, params: LinearParams | None = None) -> None:
+    def __init__(
+        self, env, params: LinearParams | None = None, weights: np.ndarray | None = None
+    ) -> None:
         super().__init__(env)
         _discrete(env)
-        self.weights = rule_weights(params)
+        if params is not None and weights is not None:
+            raise ValueError("give params (a linear rule) or weights, not both")
+        self.weights = rule_weights(params) if weights is None else np.asarray(weights, float)
+        if self.weights.shape != (len(ACTION_FEATURES),):
+            raise ValueError(
+                f"weights must be {len(ACTION_FEATURES)} numbers (one per action feature), "
+                f"got shape {self.weights.shape}"
+            )
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         actions = {}

@@ -21,6 +21,7 @@ REWARDS = {"v1": REWARDS_V1, "v0": REWARDS_V0}  # the env versions' own reward m
 MAX_COPIES = 1024
 MAX_ROLLOUT = 1 << 20  # samples in one rollout buffer
 MAX_WIDTH = 4096  # features_dim and convolution channels
+INPUTS = ("all", "no_rate", "features_only")  # TrainConfig.inputs
 MAX_TIMESTEPS = 10**11
 
 
@@ -88,6 +89,11 @@ class TrainConfig:
     action_features: bool = True
     """score every action from its action_features row (env option) instead of one logit
     per action from the map features (needs action_encoding discrete)"""
+    inputs: str = "all"
+    """what the action-scoring network reads (an ablation; needs action_features): all,
+    no_rate (the rows without rate, p_new and log_p_new: the unexamined mass and the ratio
+    must come from P(f), t(f), fits and the maps) or features_only (the rows, no maps or
+    vector). The map-only network is action_features false."""
     any_size: bool = False
     """one model for any region, team size and camera: the convolutions end in global
     pooling and the teammates are a pooled set, so the model runs on other scenarios than
@@ -137,6 +143,10 @@ class TrainConfig:
             "action_features": (
                 not c.action_features or c.action_encoding == "discrete",
                 "false unless action_encoding is discrete",
+            ),
+            "inputs": (
+                c.inputs in INPUTS and (c.inputs == "all" or c.action_features),
+                f"one of {list(INPUTS)}, and all unless action_features is true",
             ),
             "any_size": (
                 not c.any_size or c.action_features,
