@@ -22,9 +22,10 @@ from cosearch.agents.rules import (
     RolloutPlanner,
     rule_action,
     rule_weights,
+    single_feature_weights,
 )
 from cosearch.envs import object_search_v1
-from cosearch.envs.features import N_ACTION_FEATURES
+from cosearch.envs.features import ACTION_FEATURES, N_ACTION_FEATURES
 from cosearch.events import _COMPLETE, _DELIVER, EventSearch
 from cosearch.layouts import search_models
 from cosearch.limits import j_upper_bound, knapsack_j, optimal_team_j
@@ -70,6 +71,34 @@ def test_rate_is_the_argmax_of_the_rate_feature(office):
             checked += 1
         obs, *_ = env.step(actions)
     assert checked >= 20
+
+
+@pytest.mark.parametrize("name", ["argmax_p_own", "argmax_p_new", "argmin_time"])
+def test_a_single_feature_rule_is_the_argmax_of_its_column(office, name):
+    """argmax_<f> takes, at every decision, an allowed fitting action of largest f
+    (argmin_time: of least t(f))."""
+    column = ACTION_FEATURES.index(name.split("_", 1)[1])
+    sign = -1.0 if name == "argmin_time" else 1.0
+    env = _env(office, name)
+    policy = make_policy(name, env)
+    checked = 0
+    for seed in range(7, 12):  # episodes until 20 decisions are checked
+        obs, _ = env.reset(seed=seed)
+        while env.agents and checked < 20:
+            actions, _ = policy.predict({a: obs[a] for a in env.deciding})
+            for a, act in actions.items():
+                rows, mask = obs[a]["action_features"], obs[a]["action_mask"]
+                ok = (mask > 0) & (rows[:, FITS] > 0)
+                assert ok[act] and sign * rows[act, column] == (sign * rows[ok, column]).max()
+                checked += 1
+            obs, *_ = env.step(actions)
+    assert checked == 20
+    with pytest.raises(ValueError, match="single-feature rules are"):
+        single_feature_weights("rate")
+    with pytest.raises(ValueError, match="weights must be 8 numbers"):
+        FeatureRulePolicy(env, weights=np.ones(3))
+    with pytest.raises(ValueError, match="params .* or weights, not both"):
+        FeatureRulePolicy(env, LinearParams(), weights=rule_weights())
 
 
 def test_linear_rule_with_zero_weights_is_rate(office):

@@ -538,3 +538,47 @@ def test_an_any_size_model_runs_on_other_regions_teams_and_cameras(tmp_path):
         PPOPolicy(object_search_v1.parallel_env("office", **kwargs), fixed_path)
     with pytest.raises(ConfigError, match="any_size=True: expected false unless action_feat"):
         TrainConfig(any_size=True, action_features=False)
+
+
+def test_the_ablations_read_only_their_inputs():
+    """``inputs="no_rate"``: the logits do not move when rate, p_new and log_p_new change
+    (and do when another column does); ``"features_only"``: they do not move when the
+    maps and the vector change. A bad value is an error naming it."""
+    import torch
+
+    from cosearch.agents.networks import ABLATIONS, ActionScoringFeatures, ActionScoringHead
+    from cosearch.envs import native_env
+    from cosearch.envs.features import ACTION_FEATURES
+
+    env = native_env("v1")("tiny", map_view="2d", action_features=True)
+    obs, _ = env.reset(seed=0)
+    one = {k: torch.as_tensor(np.array(v))[None] for k, v in obs[env.deciding[0]].items()}
+    space = env.observation_space("searcher_0")
+
+    def logits(inputs, obs):
+        torch.manual_seed(0)
+        fe = ActionScoringFeatures(space, 32, inputs=inputs, channels=(4,), teammates=1)
+        head = ActionScoringHead(fe.context_dim, fe.action_shape)
+        return head.forward_actor(fe(obs))
+
+    dropped = [ACTION_FEATURES.index(f) for f in ABLATIONS["no_rate"]]
+    changed = {**one, "action_features": one["action_features"].clone()}
+    changed["action_features"][..., dropped] = torch.rand_like(
+        changed["action_features"][..., dropped]
+    )
+    assert torch.equal(logits("no_rate", one), logits("no_rate", changed))
+    assert not torch.equal(logits("all", one), logits("all", changed))
+    other = {**one, "action_features": one["action_features"].clone()}
+    other["action_features"][..., ACTION_FEATURES.index("time")] += 0.5
+    assert not torch.equal(logits("no_rate", one), logits("no_rate", other))
+    maps = {
+        **one,
+        "belief": torch.rand_like(one["belief"]),
+        "vector": torch.rand_like(one["vector"]),
+    }
+    assert torch.equal(logits("features_only", one), logits("features_only", maps))
+    assert not torch.equal(logits("all", one), logits("all", maps))
+    with pytest.raises(ConfigError, match="inputs='no_rate': expected one of"):
+        TrainConfig(inputs="no_rate", action_features=False)
+    with pytest.raises(ConfigError, match="inputs='maps': expected one of"):
+        TrainConfig(inputs="maps")
