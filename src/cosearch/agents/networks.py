@@ -38,6 +38,18 @@ def _shape(space: spaces.Dict, key: str) -> tuple[int, ...]:
     return tuple(shape)
 
 
+def _conv_layers(dims: int, channels: tuple[int, ...]) -> tuple[list[nn.Module], int]:
+    """The convolutions over the stacked maps and position channels (Conv2d or Conv3d,
+    3 wide, stride 1 then 2, each with a ReLU) and their output channels."""
+    conv = nn.Conv2d if dims == 2 else nn.Conv3d
+    layers: list[nn.Module] = []
+    c_in = len(MAPS) + 2
+    for i, c in enumerate(channels):
+        layers += [conv(c_in, c, kernel_size=3, stride=1 if i == 0 else 2, padding=1), nn.ReLU()]
+        c_in = c
+    return layers, c_in
+
+
 class MapFeatures(BaseFeaturesExtractor):
     """A small CNN over the stacked maps, joined with an MLP over ``vector``.
 
@@ -66,16 +78,8 @@ class MapFeatures(BaseFeaturesExtractor):
         if any_size:
             self._init_any_size(observation_space, shape, features_dim, channels, vector_hidden)
             return
-        conv = nn.Conv2d if len(shape) == 2 else nn.Conv3d
         pool = nn.AdaptiveAvgPool2d(4) if len(shape) == 2 else nn.AdaptiveAvgPool3d((2, 4, 4))
-        layers: list[nn.Module] = []
-        c_in = len(MAPS) + 2
-        for i, c in enumerate(channels):
-            layers += [
-                conv(c_in, c, kernel_size=3, stride=1 if i == 0 else 2, padding=1),
-                nn.ReLU(),
-            ]
-            c_in = c
+        layers, _ = _conv_layers(len(shape), channels)
         layers += [pool, nn.Flatten()]
         self.cnn = nn.Sequential(*layers)
         with torch.no_grad():
@@ -117,15 +121,7 @@ class MapFeatures(BaseFeaturesExtractor):
         read as the agent's own fields (and v1's ``due``) plus a set of teammate positions,
         each embedded relative to the agent and pooled (mean and max; zeros alone), and the
         position channels are drawn at the input's own size."""
-        conv = nn.Conv2d if len(shape) == 2 else nn.Conv3d
-        layers: list[nn.Module] = []
-        c_in = len(MAPS) + 2
-        for i, c in enumerate(channels):
-            layers += [
-                conv(c_in, c, kernel_size=3, stride=1 if i == 0 else 2, padding=1),
-                nn.ReLU(),
-            ]
-            c_in = c
+        layers, c_in = _conv_layers(len(shape), channels)
         self.cnn = nn.Sequential(*layers)
         fields = vector_slices(1, due=False)
         self._own = len(VECTOR_FIELDS)  # x, y, pose, budget_left, p_out
