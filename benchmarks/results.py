@@ -254,7 +254,7 @@ _ablation_models = [t.model for group in _ablation_groups.values() for t in grou
 _ablation_run = Run(
     "ppo_ablations",
     [*TEST_LAYOUTS, "--policies", ",".join(["rate", *_single_rules, *_ablation_models])]
-    + ["--episodes", "100", "--seed", "0", "--baseline", "rate"],
+    + ["--episodes", "100", "--seed", "0", "--baseline", "rate,argmax_p_new,argmax_p_own"],
 )
 _any_warehouse = Run(
     "any_warehouse",
@@ -520,7 +520,12 @@ TABLES = [
     Table(
         "ppo_ablations",
         [_ablation_run],
-        [_ci("j", "J (exact)"), Column("− rate (the best simple rule)", "j", "rate")],
+        [
+            _ci("j", "J (exact)"),
+            Column("− rate (the best simple rule)", "j", "rate"),
+            Column("− argmax_p_new", "j", "argmax_p_new"),
+            Column("− argmax_p_own", "j", "argmax_p_own"),
+        ],
         [("ppo_ablations", p, []) for p in ["rate", *_single_rules, *_ablation_models]],
         lead=["policy (test layouts, 100 paired episodes)"],
         labels={
