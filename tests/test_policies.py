@@ -34,7 +34,7 @@ def play(env, policy, seed, target=None):
 def test_every_policy_plays_valid_episodes(name, encoding):
     """Every policy acts only within the masks: never an invalid move (the env would take
     one without complaint, staying put), always an action of the space, to the end."""
-    rule = name in ("rate", "linear_tuned") or name.startswith("planner")
+    rule = name in ENV_OPTIONS or name.startswith("planner")  # the feature rules, the planner
     if rule and encoding != "discrete":
         pytest.skip("the feature rules and the planner take Discrete actions (tested)")
     if name.startswith("planner"):
