@@ -329,17 +329,36 @@ def _signed(v: list[float]) -> str:
     return _cell(v, 3, True, signed=True)
 
 
+# what each method of the headline table cost to design: configurations tried x episodes
+# (or decisions) each, as src/cosearch/configs/heuristics.yaml and the PPO tables record it
+DESIGN_BUDGETS = {
+    "random": "none",
+    "sweep": "none",
+    "greedy_tuned": "20 optuna trials × 60 episodes",
+    "paper_tuned": "60 optuna trials × 60 episodes",
+    "rate": "none (no parameter)",
+    "linear_tuned": "60 optuna trials × 60 episodes",
+    "central": "none",
+    "planner": "none (compute: 4 rollouts per decision)",
+    PPO: "1 configuration (office's, untuned here) × 3 seeds × 100,000 decisions; the best "
+    "seed by J on the train layouts (100 episodes)",
+}
+
+
 def _suite_rows(data: dict) -> tuple[list[str], list[list[str]]]:
-    """Suite mean of each policy's J, its paired difference to rate, and the bound."""
+    """Suite mean of each policy's J, its paired difference to rate, its design budget, and
+    the bound."""
     suite, scen = data["summary"]["suite"], data["summary"]["scenarios"]
     head = ["policy", "suite-mean J", "− rate (suite, 95 % CI)", "scenarios above rate"]
+    head.append("design budget")
     rows = []
     for p in data["meta"]["policies"].split(","):
         above = sum(r["minus_baseline"][p][1] > 0 for r in scen.values())
         below = sum(r["minus_baseline"][p][2] < 0 for r in scen.values())
         d = "—" if p == "rate" else _signed(suite[p]["minus_baseline"])
-        rows.append([p, f"{suite[p]['j']:.3f}", d, f"{above} (below: {below})"])
-    rows.append(["**upper bound** (not achievable)", f"{suite['bound']['j']:.3f}", "", ""])
+        rows.append([p, f"{suite[p]['j']:.3f}", d, f"{above} (below: {below})", DESIGN_BUDGETS[p]])
+    bound = ["**upper bound** (not achievable)", f"{suite['bound']['j']:.3f}", "", ""]
+    rows.append([*bound, "none (a relaxation)"])
     return head, rows
 
 
