@@ -72,10 +72,16 @@ class ScriptRun:
     script: str
     argv: list[str]
     where: str = "benchmarks/"
+    stem: str = ""  # the JSON's name if not ``name`` (evaluate.py suite writes suite.json)
 
     @property
     def path(self) -> str:
         return f"{self.where}{self.script}"
+
+    @property
+    def data(self) -> str:
+        """The JSON file the script writes into its ``--out`` directory."""
+        return f"{self.stem or self.name}.json"
 
     def command(self) -> str:
         return f"python {self.path} {_quoted(self.argv)} --out docs/results/{self.name}"
@@ -256,6 +262,13 @@ _ablation_run = Run(
     [*TEST_LAYOUTS, "--policies", ",".join(["rate", *_single_rules, *_ablation_models])]
     + ["--episodes", "100", "--seed", "0", "--baseline", "rate,argmax_p_new,argmax_p_own"],
 )
+_any_m16 = Run(
+    "any_m16",
+    ["--scenario", "office_procgen", "--override"]
+    + ["{layouts: {split: test}, agents: {count: 16, starts: random}}"]
+    + ["--policies", f"greedy_tuned,rate,{_any_train.model}"]
+    + ["--episodes", "50", "--seed", "0", "--baseline", "rate"],
+)
 _any_warehouse = Run(
     "any_warehouse",
     ["--scenario", "warehouse", "--policies", f"greedy_tuned,rate,{_any_train.model}"]
@@ -324,6 +337,15 @@ _suite = ScriptRun(
     where="",
 )
 
+_suite_any = ScriptRun(
+    "suite_any",
+    "evaluate.py",
+    ["suite", "--policies", f"rate,{PPO},{_any_train.model}", "--episodes", "20", "--seed", "0"]
+    + ["--baseline", "rate", "--no-bound"],
+    where="",
+    stem="suite",
+)
+
 
 def _signed(v: list[float]) -> str:
     return _cell(v, 3, True, signed=True)
@@ -359,6 +381,27 @@ def _suite_rows(data: dict) -> tuple[list[str], list[list[str]]]:
         rows.append([p, f"{suite[p]['j']:.3f}", d, f"{above} (below: {below})", DESIGN_BUDGETS[p]])
     bound = ["**upper bound** (not achievable)", f"{suite['bound']['j']:.3f}", "", ""]
     rows.append([*bound, "none (a relaxation)"])
+    return head, rows
+
+
+def _suite_any_rows(data: dict) -> tuple[list[str], list[list[str]]]:
+    """Per scenario, J of each policy and its paired difference to rate, then the mean."""
+    scen, suite = data["summary"]["scenarios"], data["summary"]["suite"]
+    policies = [p for p in data["meta"]["policies"].split(",") if p != "rate"]
+    labels = {PPO: "ppo:pretrained", _any_train.model: "any-size ppo"}
+    head = ["scenario", "rate"]
+    for p in policies:
+        head += [labels.get(p, p), f"{labels.get(p, p)} − rate"]
+    rows = []
+    for name, r in scen.items():
+        cells = [f"{r['j']['rate'][0]:.3f}"]
+        for p in policies:
+            cells += [f"{r['j'][p][0]:.3f}", _signed(r["minus_baseline"][p])]
+        rows.append([name, *cells])
+    mean = [f"{suite['rate']['j']:.3f}"]
+    for p in policies:
+        mean += [f"{suite[p]['j']:.3f}", _signed(suite[p]["minus_baseline"])]
+    rows.append(["**suite mean**", *mean])
     return head, rows
 
 
@@ -557,16 +600,21 @@ TABLES = [
             (f"ppo {name}", [t.model for t in group]) for name, group in _ablation_groups.items()
         ],
     ),
+    Table("ppo_any_size_suite", [], script=_suite_any, script_rows=_suite_any_rows),
     Table(
         "ppo_any_size_warehouse",
-        [_any_warehouse],
+        [_any_warehouse, _any_m16],
         [
             _ci("j", "J (exact)"),
             Column("success", "success", ci=False),
             Column("− rate", "j", "rate"),
         ],
-        [("any_warehouse", p, []) for p in (_any_train.model, "rate", "greedy_tuned")],
-        lead=["policy (warehouse, 50 paired episodes)"],
+        [
+            (run, p, [where])
+            for run, where in (("any_warehouse", "warehouse"), ("any_m16", "test layouts, m = 16"))
+            for p in (_any_train.model, "rate", "greedy_tuned")
+        ],
+        lead=["scenario (50 paired episodes)", "policy"],
         labels={_any_train.model: "any-size ppo (trained on office_procgen)"},
         trains=[_any_train],
     ),
@@ -653,7 +701,7 @@ def render(table: Table) -> str:
         lines.append(f"`{table.script.command()}` ({meta['seconds'] / 60:.1f} min)")
     lines.append("")
     if table.script is not None and table.script_rows is not None:
-        data = json.loads((DATA / table.script.name / f"{table.script.name}.json").read_text())
+        data = json.loads((DATA / table.script.name / table.script.data).read_text())
         head, rows = table.script_rows(data)
         lines.append("| " + " | ".join(head) + " |")
         lines.append("|" + " --- |" * len(head))

@@ -51,7 +51,7 @@ def test_a_scripts_data_came_from_the_stated_command(script):
     path = results.DATA / script.name
     meta = json.loads((path / "command.json").read_text())
     assert meta["command"] == script.command() and meta["seconds"] > 0
-    assert json.loads((path / f"{script.name}.json").read_text())  # the data it wrote
+    assert json.loads((path / script.data).read_text())  # the data it wrote
 
 
 def _record():
