@@ -254,6 +254,10 @@ class SearchEnv(ParallelEnv, Generic[S]):
         """The version's search over ``self.model``."""
         raise NotImplementedError
 
+    def _vector(self, i: int) -> np.ndarray:
+        """Agent i's ``vector`` observation, in the version's layout (:func:`vector_slices`)."""
+        raise NotImplementedError
+
     has_due = False  # object_search_v1 ends ``vector`` with the ``due`` flag
 
     @property
