@@ -269,6 +269,14 @@ _any_m16 = Run(
     + ["--policies", f"greedy_tuned,rate,{_any_train.model}"]
     + ["--episodes", "50", "--seed", "0", "--baseline", "rate"],
 )
+_ablation_suite = ScriptRun(
+    "suite_ablations",
+    "evaluate.py",
+    ["suite", "--policies", ",".join(["rate", *_ablation_models]), "--episodes", "20"]
+    + ["--seed", "0", "--baseline", "rate", "--no-bound"],
+    where="",
+    stem="suite",
+)
 _any_warehouse = Run(
     "any_warehouse",
     ["--scenario", "warehouse", "--policies", f"greedy_tuned,rate,{_any_train.model}"]
@@ -402,6 +410,27 @@ def _suite_any_rows(data: dict) -> tuple[list[str], list[list[str]]]:
     for p in policies:
         mean += [f"{suite[p]['j']:.3f}", _signed(suite[p]["minus_baseline"])]
     rows.append(["**suite mean**", *mean])
+    return head, rows
+
+
+def _ablation_suite_rows(data: dict) -> tuple[list[str], list[list[str]]]:
+    """Per ablation: the suite-mean J of each training seed, their mean and the mean of
+    (ppo − rate) with a 95 % t-interval over the seeds, and the scenarios above and below
+    rate (of the 13 x 3 seed-scenario pairs)."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from across_seeds import t_interval
+
+    suite, scen = data["summary"]["suite"], data["summary"]["scenarios"]
+    head = ["recipe", "suite-mean J per seed", "mean − rate (95 % t over seeds)"]
+    head.append("seed-scenarios above / below rate")
+    rows = [["rate", f"{suite['rate']['j']:.3f}", "—", ""]]
+    for name, group in _ablation_groups.items():
+        models = [t.model for t in group]
+        js = ", ".join(f"{suite[p]['j']:.3f}" for p in models)
+        diff = t_interval([suite[p]["minus_baseline"][0] for p in models])
+        above = sum(r["minus_baseline"][p][1] > 0 for r in scen.values() for p in models)
+        below = sum(r["minus_baseline"][p][2] < 0 for r in scen.values() for p in models)
+        rows.append([f"ppo {name}", js, _signed(list(diff)), f"{above} / {below}"])
     return head, rows
 
 
@@ -601,6 +630,7 @@ TABLES = [
         ],
     ),
     Table("ppo_any_size_suite", [], script=_suite_any, script_rows=_suite_any_rows),
+    Table("ppo_ablations_suite", [], script=_ablation_suite, script_rows=_ablation_suite_rows),
     Table(
         "ppo_any_size_warehouse",
         [_any_warehouse, _any_m16],
