@@ -75,6 +75,8 @@ class MapFeatures(BaseFeaturesExtractor):
         if len(shape) not in (2, 3):
             raise ValueError(f"maps must be 2-D or 3-D, got shape {shape}")
         self.any_size = any_size
+        self._map_dims = tuple(range(1, len(shape) + 1))
+        self._memory_format = torch.channels_last if len(shape) == 2 else torch.channels_last_3d
         if any_size:
             self._init_any_size(observation_space, shape, features_dim, channels, vector_hidden)
             return
@@ -93,8 +95,6 @@ class MapFeatures(BaseFeaturesExtractor):
         self._mates = mates if teammates is not None else slice(mates.start, None)
         self.vector = nn.Sequential(nn.Linear(n_vec, vector_hidden), nn.ReLU())
         self.head = nn.Sequential(nn.Linear(n_cnn + vector_hidden, features_dim), nn.ReLU())
-        self._map_dims = tuple(range(1, len(shape) + 1))
-        self._memory_format = torch.channels_last if len(shape) == 2 else torch.channels_last_3d
 
     def _positions(self, xy: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
         """A (batch, ny, nx) map with 1 at each normalised (x, y) in ``xy`` (batch, k, 2),
@@ -135,8 +135,6 @@ class MapFeatures(BaseFeaturesExtractor):
         self._team_width = 2 * vector_hidden
         width = 2 * c_in + 3 * vector_hidden
         self.head = nn.Sequential(nn.Linear(width, features_dim), nn.ReLU())
-        self._map_dims = tuple(range(1, len(shape) + 1))
-        self._memory_format = torch.channels_last if len(shape) == 2 else torch.channels_last_3d
 
     def _forward_any_size(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         belief, vec = obs["belief"], obs["vector"]

@@ -130,13 +130,13 @@ class PPOPolicy(Policy):
         import torch
 
         torch.set_num_threads(1)
-        version = run_env_version(path)
+        config = run_config(path)  # read once: the env version, the model, any_size
+        version = None if config is None else config.env_version
         if version is not None and env.metadata["name"] != f"object_search_{version}":
             raise ValueError(
                 f"model {path} was trained on object_search_{version}; the env is "
                 f"{env.metadata['name']} (evaluate.py --env {version})"
             )
-        config = run_config(path)
         self.model = load_model(path, config=config)
         self.masked = type(self.model).__name__ == "MaskablePPO"
         # an any-size model runs on any region, team and camera of its env version

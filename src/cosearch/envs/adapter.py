@@ -488,7 +488,7 @@ class SearchEnv(ParallelEnv, Generic[S]):
         if core:
             self.search.reset(self.np_random, target=target)
         self._started = True
-        self._cycles = 0  # steps of this episode (v0's max_cycles)
+        self._cycles = 0  # steps of this episode (max_cycles)
         self.agents = list(self.possible_agents)
         return target
 

@@ -382,8 +382,9 @@ class ObjectSearchV1Env(SearchEnv[EventSearch]):
         return obs
 
     def _idle_at_reset(self, i: int, first: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """:meth:`_idle` of a fresh observation of agent i, given the due agent's: at reset
-        every agent holds the common prior and has heard nothing, so the maps are copies."""
+        """:meth:`idle_observation` of a fresh observation of agent i, given the due
+        agent's: at reset every agent holds the common prior and has heard nothing, so the
+        maps are copies."""
         obs = self.idle_observation(first)
         obs["belief"] = first["belief"].copy()
         obs["examined"] = first["examined"].copy()
