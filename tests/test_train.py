@@ -546,7 +546,8 @@ def test_the_ablations_read_only_their_inputs():
     maps and the vector change. A bad value is an error naming it."""
     import torch
 
-    from cosearch.agents.networks import ABLATIONS, ActionScoringFeatures, ActionScoringHead
+    from cosearch.agents.networks import ActionScoringFeatures, ActionScoringHead
+    from cosearch.agents.train_config import ABLATED_COLUMNS
     from cosearch.envs import native_env
     from cosearch.envs.features import ACTION_FEATURES
 
@@ -561,7 +562,7 @@ def test_the_ablations_read_only_their_inputs():
         head = ActionScoringHead(fe.context_dim, fe.action_shape)
         return head.forward_actor(fe(obs))
 
-    dropped = [ACTION_FEATURES.index(f) for f in ABLATIONS["no_rate"]]
+    dropped = [ACTION_FEATURES.index(f) for f in ABLATED_COLUMNS["no_rate"]]
     changed = {**one, "action_features": one["action_features"].clone()}
     changed["action_features"][..., dropped] = torch.rand_like(
         changed["action_features"][..., dropped]

@@ -46,6 +46,7 @@ __all__ = [
     "ScenarioError",
     "TargetSpec",
     "WallSpec",
+    "configs_dir",
     "load_scenario",
     "merge_mappings",
     "read_yaml",
@@ -787,9 +788,15 @@ def _read_yaml(path: Path, limits: Limits = LIMITS) -> dict[str, Any]:
     return data
 
 
+def configs_dir() -> Path:
+    """The folder of the configs shipped in the package (cosearch/configs/: scenarios/,
+    train/, pretrained/, suite.yaml, heuristics.yaml)."""
+    return Path(str(resources.files("cosearch.configs")))
+
+
 def _configs_dir() -> Path:
-    """The shipped scenarios (configs/scenarios/; the other configs live beside it)."""
-    return Path(str(resources.files("cosearch.configs"))) / "scenarios"
+    """The shipped scenarios (configs/scenarios/)."""
+    return configs_dir() / "scenarios"
 
 
 def scenario_names() -> list[str]:

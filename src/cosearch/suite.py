@@ -4,11 +4,10 @@ scenario with overrides, loaded and validated like any scenario."""
 from __future__ import annotations
 
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
-from cosearch.scenario import Scenario, ScenarioError, load_scenario, read_yaml
+from cosearch.scenario import Scenario, ScenarioError, configs_dir, load_scenario, read_yaml
 
 __all__ = ["SuiteEntry", "load_suite", "suite_path"]
 
@@ -32,7 +31,7 @@ class SuiteEntry:
 
 def suite_path() -> Path:
     """The shipped suite file."""
-    return Path(str(resources.files("cosearch.configs"))) / "suite.yaml"
+    return configs_dir() / "suite.yaml"
 
 
 def load_suite(path: str | Path | None = None) -> dict[str, SuiteEntry]:

@@ -18,12 +18,12 @@ from cosearch import BELIEF_TOL
 from cosearch.belief import bayes_update
 from cosearch.config import ConfigError, between, build, check_fields
 from cosearch.model import SearchModel
-from cosearch.scenario import read_yaml
+from cosearch.scenario import configs_dir, read_yaml
 from cosearch.terms import update_distance_weights
 
 from .base import AgentView, ModelTools, Observation, Policy
 from .rules import (
-    SINGLE_FEATURES,
+    SINGLE_FEATURE_RULES,
     FeatureRulePolicy,
     LinearParams,
     PlannerParams,
@@ -79,9 +79,7 @@ def load_params(section: str, cls: type[P], path: str | Path | None = None) -> P
 
 
 def _default_config() -> Path:
-    from importlib import resources
-
-    return Path(str(resources.files("cosearch.configs") / "heuristics.yaml"))
+    return configs_dir() / "heuristics.yaml"
 
 
 def found_in(info: dict) -> bool:
@@ -498,10 +496,8 @@ POLICIES: dict[str, Callable[[Any], Policy]] = {
     ),
     # the argmax of one feature alone (argmin of time): what each input gives by itself
     **{
-        ("argmin_time" if f == "time" else f"argmax_{f}"): (
-            lambda env, f=f: FeatureRulePolicy(env, weights=single_feature_weights(f))
-        )
-        for f in SINGLE_FEATURES
+        name: (lambda env, f=f: FeatureRulePolicy(env, weights=single_feature_weights(f)))
+        for name, f in SINGLE_FEATURE_RULES.items()
     },
     # rollout over the failure path with ``rate`` as the base (a centralised reference)
     "planner": RolloutPlanner,
@@ -515,12 +511,7 @@ POLICIES: dict[str, Callable[[Any], Policy]] = {
 
 # env options a policy needs (evaluate.py makes its env with them)
 ENV_OPTIONS: dict[str, dict[str, Any]] = {
-    name: FeatureRulePolicy.env_options
-    for name in (
-        "rate",
-        "linear_tuned",
-        *("argmin_time" if f == "time" else f"argmax_{f}" for f in SINGLE_FEATURES),
-    )
+    name: FeatureRulePolicy.env_options for name in ("rate", "linear_tuned", *SINGLE_FEATURE_RULES)
 }
 
 

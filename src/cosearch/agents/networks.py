@@ -13,6 +13,7 @@ from torch import nn
 from cosearch.envs.adapter import ACTION_FEATURES, VECTOR_FIELDS, vector_slices
 
 from . import fused_scoring
+from .train_config import ABLATED_COLUMNS
 
 try:  # sb3-contrib is part of the train extra; plain PPO does not need it
     from sb3_contrib.common.maskable.policies import MaskableMultiInputActorCriticPolicy
@@ -22,12 +23,6 @@ except ImportError:  # pragma: no cover
     HAVE_SB3_CONTRIB = False
 
 MAPS = ("belief", "examined", "occupancy")
-# TrainConfig.inputs: the action feature columns each ablation leaves out
-ABLATIONS: dict[str, tuple[str, ...]] = {
-    "all": (),
-    "no_rate": ("rate", "p_new", "log_p_new"),
-    "features_only": (),
-}
 
 
 def _shape(space: spaces.Dict, key: str) -> tuple[int, ...]:
@@ -183,7 +178,7 @@ class ScoringFeatures(NamedTuple):
 class ActionScoringFeatures(MapFeatures):
     """:class:`MapFeatures` and the ``action_features`` rows, passed through untouched for
     :class:`ActionScoringHead` to score (a :class:`ScoringFeatures`). ``inputs`` is
-    TrainConfig's ablation: the rows without the columns of ``ABLATIONS["no_rate"]``, or
+    TrainConfig's ablation: the rows without the columns of ``ABLATED_COLUMNS[inputs]``, or
     the rows alone (``"features_only"``, a zero context)."""
 
     _keep: torch.Tensor  # a buffer: 1 for each column the network reads
@@ -197,8 +192,8 @@ class ActionScoringFeatures(MapFeatures):
     ) -> None:
         if "action_features" not in observation_space.spaces:
             raise ValueError("ActionScoringFeatures needs the env option action_features=True")
-        if inputs not in ABLATIONS:
-            raise ValueError(f"inputs must be one of {list(ABLATIONS)}, got {inputs!r}")
+        if inputs not in ABLATED_COLUMNS:
+            raise ValueError(f"inputs must be one of {list(ABLATED_COLUMNS)}, got {inputs!r}")
         rows = _shape(observation_space, "action_features")
         super().__init__(observation_space, features_dim, **kwargs)
         self.context_dim = features_dim
@@ -206,13 +201,12 @@ class ActionScoringFeatures(MapFeatures):
         self._features_dim = features_dim + rows[0] * rows[1]
         self.inputs = inputs
         keep = torch.ones(rows[1])
-        if inputs == "no_rate":
-            keep[[ACTION_FEATURES.index(f) for f in ABLATIONS["no_rate"]]] = 0.0
+        keep[[ACTION_FEATURES.index(f) for f in ABLATED_COLUMNS[inputs]]] = 0.0
         self.register_buffer("_keep", keep, persistent=False)
 
     def forward(self, obs: dict[str, torch.Tensor]) -> ScoringFeatures:  # type: ignore[override]
         rows = obs["action_features"]
-        if self.inputs == "no_rate":
+        if ABLATED_COLUMNS[self.inputs]:
             rows = rows * self._keep  # the ablated columns read 0
         if self.inputs == "features_only":  # no maps, no vector: the context is 0
             context = rows.new_zeros(rows.shape[0], self.context_dim)

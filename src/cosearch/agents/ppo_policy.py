@@ -4,11 +4,12 @@ models shipped with the package, and the inference wrapper evaluate.py uses."""
 from __future__ import annotations
 
 import zipfile
-from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from cosearch.scenario import configs_dir
 
 from .base import Policy
 from .train_config import TrainConfig, env_kwargs
@@ -78,7 +79,7 @@ PRETRAINED = "pretrained/"
 
 def pretrained_names() -> list[str]:
     """The models shipped with the package (``ppo:pretrained/<name>``)."""
-    root = Path(str(resources.files("cosearch.configs"))) / "pretrained"
+    root = configs_dir() / "pretrained"
     return sorted(p.parent.name for p in root.glob("*/model.zip"))
 
 
@@ -91,7 +92,7 @@ def resolve_model(path: str | Path) -> Path:
     name = text[len(PRETRAINED) :].removesuffix("/model.zip")
     if name not in pretrained_names():
         raise ValueError(f"no pretrained model {name!r}; shipped: {pretrained_names()}")
-    return Path(str(resources.files("cosearch.configs"))) / "pretrained" / name / "model.zip"
+    return configs_dir() / "pretrained" / name / "model.zip"
 
 
 def run_config(path: str | Path) -> TrainConfig | None:

@@ -72,6 +72,8 @@ def rule_weights(params: LinearParams | None = None) -> np.ndarray:
 # the single-feature rules: the argmax of one column (argmin of ``time``), to measure what
 # a learner adds over each of its inputs alone
 SINGLE_FEATURES = ("p_own", "p_new", "sensible", "closer", "time")
+# their policy names (evaluate.py --policies)
+SINGLE_FEATURE_RULES = {("argmin_" if f == "time" else "argmax_") + f: f for f in SINGLE_FEATURES}
 
 
 def single_feature_weights(name: str) -> np.ndarray:

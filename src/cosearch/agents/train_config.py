@@ -13,7 +13,7 @@ from cosearch.config import ConfigError, build
 from cosearch.envs.adapter import ACTION_ENCODINGS, MAP_VIEWS
 from cosearch.envs.object_search_v0 import REWARDS as REWARDS_V0
 from cosearch.envs.object_search_v1 import REWARDS_V1
-from cosearch.scenario import read_yaml
+from cosearch.scenario import configs_dir, read_yaml
 
 ALGOS = ("ppo", "maskable_ppo")
 REWARDS = {"v1": REWARDS_V1, "v0": REWARDS_V0}  # the env versions' own reward modes
@@ -21,7 +21,13 @@ REWARDS = {"v1": REWARDS_V1, "v0": REWARDS_V0}  # the env versions' own reward m
 MAX_COPIES = 1024
 MAX_ROLLOUT = 1 << 20  # samples in one rollout buffer
 MAX_WIDTH = 4096  # features_dim and convolution channels
-INPUTS = ("all", "no_rate", "features_only")  # TrainConfig.inputs
+# TrainConfig.inputs: the action feature columns each ablation hides from the network
+ABLATED_COLUMNS: dict[str, tuple[str, ...]] = {
+    "all": (),
+    "no_rate": ("rate", "p_new", "log_p_new"),
+    "features_only": (),  # every column, and no maps or vector
+}
+INPUTS = tuple(ABLATED_COLUMNS)
 MAX_TIMESTEPS = 10**11
 
 
@@ -204,9 +210,7 @@ class TrainConfig:
 
 def shipped_configs() -> dict[str, Path]:
     """The training configs the package ships (cosearch/configs/train/), by name."""
-    from importlib import resources
-
-    folder = Path(str(resources.files("cosearch.configs"))) / "train"
+    folder = configs_dir() / "train"
     return {p.stem: p for p in sorted(folder.glob("*.yaml"))}
 
 
