@@ -375,6 +375,13 @@ DESIGN_BUDGETS = {
 }
 
 
+def _above_below(scenarios: dict, policies: list[str]) -> tuple[int, int]:
+    """How many (scenario, policy) pairs lie above and below the baseline: the paired
+    interval's lower bound > 0, its upper bound < 0."""
+    pairs = [r["minus_baseline"][p] for r in scenarios.values() for p in policies]
+    return sum(d[1] > 0 for d in pairs), sum(d[2] < 0 for d in pairs)
+
+
 def _suite_rows(data: dict) -> tuple[list[str], list[list[str]]]:
     """Suite mean of each policy's J, its paired difference to rate, its design budget, and
     the bound."""
@@ -383,8 +390,7 @@ def _suite_rows(data: dict) -> tuple[list[str], list[list[str]]]:
     head.append("design budget")
     rows = []
     for p in data["meta"]["policies"].split(","):
-        above = sum(r["minus_baseline"][p][1] > 0 for r in scen.values())
-        below = sum(r["minus_baseline"][p][2] < 0 for r in scen.values())
+        above, below = _above_below(scen, [p])
         d = "—" if p == "rate" else _signed(suite[p]["minus_baseline"])
         rows.append([p, f"{suite[p]['j']:.3f}", d, f"{above} (below: {below})", DESIGN_BUDGETS[p]])
     bound = ["**upper bound** (not achievable)", f"{suite['bound']['j']:.3f}", "", ""]
@@ -428,8 +434,7 @@ def _ablation_suite_rows(data: dict) -> tuple[list[str], list[list[str]]]:
         models = [t.model for t in group]
         js = ", ".join(f"{suite[p]['j']:.3f}" for p in models)
         diff = t_interval([suite[p]["minus_baseline"][0] for p in models])
-        above = sum(r["minus_baseline"][p][1] > 0 for r in scen.values() for p in models)
-        below = sum(r["minus_baseline"][p][2] < 0 for r in scen.values() for p in models)
+        above, below = _above_below(scen, models)
         rows.append([f"ppo {name}", js, _signed(list(diff)), f"{above} / {below}"])
     return head, rows
 
