@@ -21,7 +21,7 @@ from multiprocessing import get_context
 import numpy as np
 
 from cosearch._checks import as_index
-from cosearch.model import SearchModel
+from cosearch.model import SearchModel, team_free
 from cosearch.region import random_office_layout
 from cosearch.scenario import SPLITS, Scenario, ScenarioError
 
@@ -61,6 +61,21 @@ class LayoutSet:
             raise ValueError(f"scenario {scenario.name!r} has no layouts")
         self.scenario = scenario
         self._models: list[SearchModel | None] = [None] * scenario.layouts.count
+        self._parent: LayoutSet | None = None
+
+    def variant(self, scenario: Scenario) -> LayoutSet:
+        """The layout set of ``scenario``, which may differ from this set's only where
+        :meth:`SearchModel.variant` allows: its layouts share this set's regions and look
+        tables (built on first use, here or in the variant)."""
+        if team_free(scenario) != team_free(self.scenario):
+            raise ValueError(
+                f"scenario {scenario.name!r} differs from {self.scenario.name!r} in more than "
+                "agents, robot.speed, budget, communication and repeat_looks: build its own "
+                "LayoutSet"
+            )
+        out = LayoutSet(scenario)
+        out._parent = self._parent or self
+        return out
 
     def __len__(self) -> int:
         return len(self._models)
@@ -73,6 +88,12 @@ class LayoutSet:
     def model(self, index: int) -> SearchModel:
         """The model of layout ``index`` (built now if it was not)."""
         model = self._models[as_index(index, len(self._models), "layout index")]
+        if model is None and self._parent is not None:
+            base = self._parent.model(index)
+            own = dataclasses.replace(
+                self.scenario, name=base.scenario.name, region=base.scenario.region, layouts=None
+            )
+            model = self._models[index] = base.variant(own)
         if model is None:
             try:
                 model = SearchModel(layout_scenario(self.scenario, index))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,10 +18,17 @@ from cosearch.distributions import (
     true_distribution,
 )
 from cosearch.region import Region, build_region
-from cosearch.scenario import RecognizerSpec, Scenario, ScenarioError
+from cosearch.scenario import (
+    AgentsSpec,
+    CommunicationSpec,
+    PriorSpec,
+    RecognizerSpec,
+    Scenario,
+    ScenarioError,
+)
 from cosearch.sensing import AnalyticDetection, StandardDetection, TableDetection
 
-__all__ = ["Episode", "SearchModel"]
+__all__ = ["Episode", "SearchModel", "team_free"]
 
 
 @dataclass(frozen=True)
@@ -41,7 +50,6 @@ class SearchModel:
                 f"scenario {scenario.name!r} is a layout family: build it with "
                 "cosearch.layouts.LayoutSet (or search_models), one model per layout"
             )
-        self.scenario = scenario
         self.region: Region = build_region(scenario.region, scenario.robot)
         cam = scenario.camera
         recognizers = tuple(self._recognizer(scenario, r) for r in scenario.recognizers)
@@ -65,14 +73,6 @@ class SearchModel:
             cache_bytes=cache_bytes,
             support=self.support,
         )
-        # t(f) at robot.speed; ``costs[i]`` is agent i's (a heterogeneous team's speeds)
-        self.cost = CostModel(self.detection, cam, scenario.robot.speed)
-        by_speed = {scenario.robot.speed: self.cost}
-        speeds = scenario.agents.speeds or (scenario.robot.speed,) * scenario.agents.count
-        for s in speeds:
-            if s not in by_speed:
-                by_speed[s] = CostModel(self.detection, cam, s)
-        self.costs = tuple(by_speed[s] for s in speeds)
         self.truth = true_distribution(self.region, self.surface_weights, scenario.target.p_out)
         # Priors and truth live on the surface cells (plus c_out): sample on that support.
         self._support = np.append(np.flatnonzero(self.surface), self.n)
@@ -82,10 +82,39 @@ class SearchModel:
         t = self._truth_support[:-1]
         self._truth_cells = t / max(t.sum(), 1e-300)  # make_prior's normalised truth
         self._truth_cdf = np.cumsum(self._truth_support)
+        self._set_team(scenario)
+
+    def _set_team(self, scenario: Scenario) -> None:
+        """What depends on the team, its speeds and the budget (see :meth:`variant`)."""
+        self.scenario = scenario
+        cam = scenario.camera
+        # t(f) at robot.speed; ``costs[i]`` is agent i's (a heterogeneous team's speeds)
+        self.cost = CostModel(self.detection, cam, scenario.robot.speed)
+        by_speed = {scenario.robot.speed: self.cost}
+        speeds = scenario.agents.speeds or (scenario.robot.speed,) * scenario.agents.count
+        for s in speeds:
+            if s not in by_speed:
+                by_speed[s] = CostModel(self.detection, cam, s)
+        self.costs = tuple(by_speed[s] for s in speeds)
         starts = scenario.agents.starts
         self.fixed_starts = None
         if starts is not None:
             self.fixed_starts = np.array([self._start(i, xy) for i, xy in enumerate(starts)])
+
+    def variant(self, scenario: Scenario) -> SearchModel:
+        """The model of ``scenario``, which may differ from this model's only in what
+        :func:`team_free` clears (the team, the robots' speed, the budget, the channel, the
+        repeat rule, the name): it shares this model's region, look tables and
+        distributions, so a family of such variants costs one model's memory."""
+        if team_free(scenario) != team_free(self.scenario):
+            raise ValueError(
+                f"scenario {scenario.name!r} differs from {self.scenario.name!r} in more than "
+                "agents, robot.speed, budget, communication and repeat_looks: build its own "
+                "SearchModel"
+            )
+        out = copy.copy(self)
+        out._set_team(scenario)
+        return out
 
     @staticmethod
     def _recognizer(scenario: Scenario, spec: RecognizerSpec) -> Recognizer:
@@ -141,3 +170,17 @@ class SearchModel:
         k = int(self._truth_cdf.searchsorted(rng.random() * self._truth_cdf[-1], side="right"))
         target = int(self._support[min(k, self._support.size - 1)])
         return Episode(priors, starts, target)
+
+
+def team_free(scenario: Scenario) -> Scenario:
+    """``scenario`` with the parts :meth:`SearchModel.variant` may change set to fixed
+    values: two scenarios equal under it share every table."""
+    return dataclasses.replace(
+        scenario,
+        name="",
+        agents=AgentsSpec(1, (PriorSpec(1.0, 0.0),), None),
+        budget=1.0,
+        robot=dataclasses.replace(scenario.robot, speed=1.0),
+        communication=CommunicationSpec(),
+        repeat_looks=None,
+    )

@@ -91,15 +91,21 @@ class MapFeatures(BaseFeaturesExtractor):
         self.vector = nn.Sequential(nn.Linear(n_vec, vector_hidden), nn.ReLU())
         self.head = nn.Sequential(nn.Linear(n_cnn + vector_hidden, features_dim), nn.ReLU())
 
-    def _positions(self, xy: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+    def _positions(
+        self, xy: torch.Tensor, like: torch.Tensor, present: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """A (batch, ny, nx) map with 1 at each normalised (x, y) in ``xy`` (batch, k, 2),
-        at the size of the maps ``like``, broadcast over z for 3d maps."""
+        at the size of the maps ``like``, broadcast over z for 3d maps; ``present``
+        (batch, k), if given, leaves out the positions it marks False."""
         batch = xy.shape[0]
         ny, nx = like.shape[-2], like.shape[-1]
         ix = (xy[..., 0] * nx).long().clamp(0, nx - 1)
         iy = (xy[..., 1] * ny).long().clamp(0, ny - 1)
         flat = torch.zeros(batch, ny * nx, device=xy.device)
-        flat.scatter_(1, iy * nx + ix, 1.0)
+        if present is None:
+            flat.scatter_(1, iy * nx + ix, 1.0)
+        else:  # amax, so an absent slot on a teammate's cell does not clear it
+            flat.scatter_reduce_(1, iy * nx + ix, present.to(flat.dtype), reduce="amax")
         plane = flat.view(batch, ny, nx)
         return plane.unsqueeze(1).expand_as(like) if like.dim() == 4 else plane
 
@@ -138,13 +144,22 @@ class MapFeatures(BaseFeaturesExtractor):
         own_xy = vec[:, self._own_xy]
         mates_xy = vec[:, self._own : end].reshape(batch, -1, 2)
         peak = belief.amax(dim=self._map_dims, keepdim=True).clamp_min(1e-12)
+        # a padded team (cosearch.envs.mixture) marks its empty teammate slots at x = -1
+        present = mates_xy[..., 0] >= 0.0
+        padded = not bool(present.all())
         own = self._positions(own_xy[:, None], belief)
-        mates = self._positions(mates_xy, belief)
+        mates = self._positions(mates_xy, belief, present if padded else None)
         maps = torch.stack([belief / peak, obs["examined"], obs["occupancy"], own, mates], dim=1)
         x = self.cnn(maps.contiguous(memory_format=self._memory_format)).flatten(2)
         pooled = torch.cat([x.mean(dim=2), x.amax(dim=2)], dim=1)
         own_vec = torch.cat([vec[:, : self._own], vec[:, end:]], dim=1)
-        if mates_xy.shape[1]:
+        if mates_xy.shape[1] and padded:
+            rel = torch.cat([mates_xy - own_xy[:, None], mates_xy], dim=2)
+            w = present.unsqueeze(2).to(vec.dtype)
+            e = self.mate_embed(rel) * w  # >= 0 (ReLU): a 0 never wins the max
+            mean = e.sum(dim=1) / w.sum(dim=1).clamp_min(1.0)
+            team = torch.cat([mean, e.amax(dim=1)], dim=1)  # zeros when nobody is present
+        elif mates_xy.shape[1]:
             rel = torch.cat([mates_xy - own_xy[:, None], mates_xy], dim=2)
             e = self.mate_embed(rel)
             team = torch.cat([e.mean(dim=1), e.amax(dim=1)], dim=1)

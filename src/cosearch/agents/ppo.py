@@ -166,9 +166,7 @@ def train(config: TrainConfig, log=print) -> Path:
 
     import torch
 
-    from cosearch.envs import native_env
     from cosearch.envs.vector import ObjectSearchVectorEnv
-    from cosearch.layouts import search_models
 
     from .sb3_env import (
         BatchedDecisionVecEnv,
@@ -184,21 +182,19 @@ def train(config: TrainConfig, log=print) -> Path:
     # on the numpy path, a training run would spend its first ~10k decisions there
     _kernels.use_numba()
     torch.manual_seed(config.seed)
-    model_data = search_models(config.load_scenario())
-    kwargs = env_kwargs(config)
-    make = native_env(config.env_version)
+    model_data, make_env = _env_copies(config)
     Vec = DecisionVecEnv if config.env_version == "v1" else SharedParameterVecEnv
     venv: ProcessVecEnv | DecisionVecEnv | SharedParameterVecEnv | BatchedDecisionVecEnv
     if config.workers > 1:
-        venv = ProcessVecEnv(
-            Vec, lambda: make(model_data, **kwargs), config.n_copies, config.workers, config.seed
-        )
-    elif config.env_version == "v1":  # the batched engine: the same rollouts, fewer dicts
+        venv = ProcessVecEnv(Vec, make_env, config.n_copies, config.workers, config.seed)
+    elif config.env_version == "v1" and not config.randomize:
+        # the batched engine: the same rollouts, fewer dicts
+        kwargs = env_kwargs(config)
         venv = BatchedDecisionVecEnv(
             lambda b: ObjectSearchVectorEnv(b, model_data, **kwargs), config.n_copies, config.seed
         )
     else:
-        venv = Vec(lambda: make(model_data, **kwargs), config.n_copies, config.seed)
+        venv = Vec(make_env, config.n_copies, config.seed)
     if config.resume:
         model = load_model(config.resume, env=venv, config=config)
         model.tensorboard_log = str(run / "tb")
@@ -246,12 +242,13 @@ def _train(config: TrainConfig, run: Path, model, venv, model_data, log) -> Path
     import torch
     from stable_baselines3.common.callbacks import BaseCallback
 
+    from cosearch.envs.mixture import VariantSet
     from cosearch.layouts import LayoutSet
 
     config_text = yaml.safe_dump({k: _plain(v) for k, v in asdict(config).items()}, sort_keys=False)
     write_atomic(run / "config.yaml", config_text.encode())
-    if isinstance(model_data, LayoutSet):  # ahead, in parallel, not lazily in rollouts
-        log(f"look tables of {len(model_data)} layouts ready in {model_data.build_tables():.0f} s")
+    if isinstance(model_data, LayoutSet | VariantSet):  # ahead, in parallel, not in rollouts
+        log(f"look tables ready in {model_data.build_tables():.0f} s")
     stop: list[int] = []
     every = max(1, config.checkpoint_every // venv.num_envs)
     split = TimeSplit()
@@ -281,7 +278,8 @@ def _train(config: TrainConfig, run: Path, model, venv, model_data, log) -> Path
                 if done and "episode" in info:
                     found = info.get("found_time")  # v0: None, v1: -1 until found
                     missed = found is None or found < 0
-                    self.times.append(model_data.scenario.budget if missed else found)
+                    budget = info.get("budget", model_data.scenario.budget)  # randomize's K
+                    self.times.append(budget if missed else found)
             if len(self.times) >= 20:
                 self.logger.record("rollout/time_to_detection", float(np.mean(self.times)))
                 self.times = []
@@ -384,15 +382,27 @@ def build_model(config: TrainConfig, env, teammates: int, tensorboard_log: str |
     )
 
 
+def _env_copies(config: TrainConfig, scenario=None):
+    """What a run's env copies are built on (its model, layout set, or with ``randomize``
+    its :class:`VariantSet`) and a function that builds one copy (``scenario``: the config's,
+    already loaded)."""
+    from cosearch.envs import native_env
+    from cosearch.envs.mixture import ScenarioMixture, VariantSet
+    from cosearch.layouts import search_models
+
+    kwargs = env_kwargs(config)
+    if config.randomize:
+        variants = VariantSet(config.scenario, config.randomize_spec(), config.scenario_overrides())
+        return variants, lambda: ScenarioMixture(variants, **kwargs)
+    data = search_models(scenario or config.load_scenario())
+    make = native_env(config.env_version)
+    return data, lambda: make(data, **kwargs)
+
+
 def _config_vec_env(config: TrainConfig, scenario=None):
     """One env copy of a run's config behind its SB3 adapter: the model's spaces
     (``scenario``: the config's, already loaded)."""
-    from cosearch.envs import native_env
-    from cosearch.layouts import search_models
-
     from .sb3_env import DecisionVecEnv, SharedParameterVecEnv
 
-    data = search_models(scenario or config.load_scenario())
-    make = native_env(config.env_version)
     Vec = DecisionVecEnv if config.env_version == "v1" else SharedParameterVecEnv
-    return Vec(lambda: make(data, **env_kwargs(config)), 1, config.seed)
+    return Vec(_env_copies(config, scenario)[1], 1, config.seed)

@@ -47,6 +47,11 @@ class TrainConfig:
     override: str = ""
     """YAML mapping of scenario keys merged over the scenario, as evaluate.py's --override
     (e.g. "{agents: {count: 2, starts: random}}"); empty: none"""
+    randomize: str = ""
+    """YAML mapping of scenario keys whose leaves are lists of values: every episode draws
+    one value of each, independently (cosearch.envs.mixture.ScenarioMixture), e.g.
+    "{agents: {count: [2, 4, 8]}, budget: [40, 60]}"; empty: one scenario. Needs env_version
+    v1 and any_size; the spaces are the largest team's"""
     env_version: str = "v1"
     """v1 (the paper's asynchronous team, one slot per env copy) or v0 (lockstep legacy,
     one slot per agent)"""
@@ -158,6 +163,11 @@ class TrainConfig:
                 not c.any_size or c.action_features,
                 "false unless action_features is true (the action rows are the head)",
             ),
+            "randomize": (
+                not c.randomize or (c.any_size and c.env_version == "v1" and not c.fusion),
+                "empty unless any_size is true and env_version v1, without fusion (its "
+                "weights fix the team size)",
+            ),
         }  # fmt: skip
         if c.n_steps * c.n_copies > MAX_ROLLOUT:
             checks["n_steps"] = (False, f"such that n_steps x n_copies <= {MAX_ROLLOUT}")
@@ -172,6 +182,17 @@ class TrainConfig:
                 f"{checks[bad[0]][1]}"
             )
         self.scenario_overrides()  # a malformed override is an error here, not mid-run
+        self.randomize_spec()
+
+    def randomize_spec(self) -> dict[str, Any]:
+        """``randomize`` as a mapping whose leaves are lists (a ConfigError otherwise)."""
+        from cosearch.envs.mixture import randomize_axes
+        from cosearch.scenario import parse_overrides
+
+        spec = parse_overrides(self.randomize, "randomize")
+        if spec:
+            randomize_axes(spec)
+        return spec
 
     def scenario_overrides(self) -> dict[str, Any]:
         """``override`` as a mapping (a ScenarioError, a ConfigError, unless it is one)."""
