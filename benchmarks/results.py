@@ -122,7 +122,8 @@ class Table:
     # a grid: one row per run (its label), one column per (policy, header, baseline) of
     # ``metric``, or with a baseline the paired difference policy - baseline
     grid_rows: list[tuple[str, str]] = field(default_factory=list)
-    grid_columns: list[tuple[str, str, str | None]] = field(default_factory=list)
+    # (a tuple of policies: training seeds, their mean with a t-interval over the seeds)
+    grid_columns: list[tuple[str | tuple[str, ...], str, str | None]] = field(default_factory=list)
 
 
 def _policies(argv: list[str]) -> list[str]:
@@ -277,6 +278,39 @@ _ablation_suite = ScriptRun(
     where="",
     stem="suite",
 )
+# one any-size model per seed trained on a distribution (team sizes 2-8, budgets, speeds,
+# recognizers: configs/train/office_procgen_randomized_ppo.yaml), then run on teams,
+# regions and scenarios outside it
+_randomized_trains = [
+    TrainRun(f"randomized_s{k}", ["--config", "office_procgen_randomized_ppo", "--seed", str(k)])
+    for k in range(3)
+]
+_randomized_models = [t.model for t in _randomized_trains]
+_randomized_policies = ",".join(["rate", _any_train.model, *_randomized_models])
+_randomized_runs = [
+    Run(
+        f"rand_m{m}",
+        ["--scenario", "office_procgen", "--override"]
+        + [f"{{layouts: {{split: test}}, agents: {{count: {m}, starts: random}}}}"]
+        + ["--policies", _randomized_policies, "--episodes", str(episodes), "--seed", "0"]
+        + ["--baseline", "rate"],
+    )
+    for m, episodes in ((2, 100), (4, 100), (8, 100), (16, 50))
+] + [
+    Run(
+        "rand_warehouse",
+        ["--scenario", "warehouse", "--policies", _randomized_policies, "--episodes", "50"]
+        + ["--seed", "0", "--baseline", "rate"],
+    )
+]
+_randomized_suite = ScriptRun(
+    "suite_randomized",
+    "evaluate.py",
+    ["suite", "--policies", _randomized_policies, "--episodes", "20", "--seed", "0"]
+    + ["--baseline", "rate", "--no-bound"],
+    where="",
+    stem="suite",
+)
 _any_warehouse = Run(
     "any_warehouse",
     ["--scenario", "warehouse", "--policies", f"greedy_tuned,rate,{_any_train.model}"]
@@ -419,24 +453,38 @@ def _suite_any_rows(data: dict) -> tuple[list[str], list[list[str]]]:
     return head, rows
 
 
-def _ablation_suite_rows(data: dict) -> tuple[list[str], list[list[str]]]:
-    """Per ablation: the suite-mean J of each training seed, their mean and the mean of
-    (ppo − rate) with a 95 % t-interval over the seeds, and the scenarios above and below
-    rate (of the 13 x 3 seed-scenario pairs)."""
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    from across_seeds import t_interval
+def _suite_group_rows(
+    groups: dict[str, list[TrainRun]],
+) -> Callable[[dict], tuple[list[str], list[list[str]]]]:
+    """The rows of a suite run over groups of training seeds: per group, the suite-mean J
+    of each seed, the mean of (ppo − rate) with a 95 % t-interval over the seeds, and the
+    seed-scenario pairs above and below rate."""
 
-    suite, scen = data["summary"]["suite"], data["summary"]["scenarios"]
-    head = ["recipe", "suite-mean J per seed", "mean − rate (95 % t over seeds)"]
-    head.append("seed-scenarios above / below rate")
-    rows = [["rate", f"{suite['rate']['j']:.3f}", "—", ""]]
-    for name, group in _ablation_groups.items():
-        models = [t.model for t in group]
-        js = ", ".join(f"{suite[p]['j']:.3f}" for p in models)
-        diff = t_interval([suite[p]["minus_baseline"][0] for p in models])
-        above, below = _above_below(scen, models)
-        rows.append([f"ppo {name}", js, _signed(list(diff)), f"{above} / {below}"])
-    return head, rows
+    def rows_of(data: dict) -> tuple[list[str], list[list[str]]]:
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+        from across_seeds import t_interval
+
+        suite, scen = data["summary"]["suite"], data["summary"]["scenarios"]
+        head = ["recipe", "suite-mean J per seed", "mean − rate (95 % t over seeds)"]
+        head.append("seed-scenarios above / below rate")
+        rows = [["rate", f"{suite['rate']['j']:.3f}", "—", ""]]
+        for name, group in groups.items():
+            models = [t.model for t in group]
+            js = ", ".join(f"{suite[p]['j']:.3f}" for p in models)
+            diff = t_interval([suite[p]["minus_baseline"][0] for p in models])
+            above, below = _above_below(scen, models)
+            rows.append([name, js, _signed(list(diff)), f"{above} / {below}"])
+        return head, rows
+
+    return rows_of
+
+
+_ablation_suite_rows = _suite_group_rows(
+    {f"ppo {name}": group for name, group in _ablation_groups.items()}
+)
+_randomized_suite_rows = _suite_group_rows(
+    {"any-size (4 agents, 1 seed)": [_any_train], "randomized": _randomized_trains}
+)
 
 
 def _suite_scenario_rows(data: dict) -> tuple[list[str], list[list[str]]]:
@@ -635,6 +683,32 @@ TABLES = [
         ],
     ),
     Table("ppo_any_size_suite", [], script=_suite_any, script_rows=_suite_any_rows),
+    Table(
+        "ppo_randomized",
+        _randomized_runs,
+        lead=["scenario"],
+        trains=_randomized_trains,
+        grid_rows=[
+            ("rand_m2", "test layouts, m = 2"),
+            ("rand_m4", "test layouts, m = 4"),
+            ("rand_m8", "test layouts, m = 8"),
+            ("rand_m16", "test layouts, m = 16 (50 episodes)"),
+            ("rand_warehouse", "warehouse (50 episodes)"),
+        ],
+        grid_columns=[
+            ("rate", "rate", None),
+            (_any_train.model, "any-size, 4 agents only (1 seed)", None),
+            (tuple(_randomized_models), "randomized (3 seeds, 95 % t)", None),
+            (_any_train.model, "any-size − rate (paired)", "rate"),
+            (tuple(_randomized_models), "randomized − rate (95 % t over seeds)", "rate"),
+        ],
+    ),
+    Table(
+        "ppo_randomized_suite",
+        [],
+        script=_randomized_suite,
+        script_rows=_randomized_suite_rows,
+    ),
     Table("ppo_ablations_suite", [], script=_ablation_suite, script_rows=_ablation_suite_rows),
     Table(
         "ppo_any_size_warehouse",
@@ -751,6 +825,9 @@ def render(table: Table) -> str:
             summary = data["summary"]
             cells = []
             for key, _, baseline in table.grid_columns:
+                if isinstance(key, tuple):  # training seeds: the mean, t over the seeds
+                    cells.append(_seed_cell(run_name, list(key), baseline, table.metric))
+                    continue
                 policy = next(p for p in summary if p == key or p.startswith(f"{key}:"))
                 if baseline is None:
                     cells.append(_cell(summary[policy][table.metric], 3, True))
@@ -795,6 +872,16 @@ def render(table: Table) -> str:
             if policy == group[-1]:
                 lines.append(_across_seeds(table, run_name, group, label))
     return "\n".join(lines)
+
+
+def _seed_cell(run_name: str, seeds: list[str], baseline: str | None, metric: str) -> str:
+    """The mean over training seeds of a metric (or of the paired difference to
+    ``baseline``) with a 95 % t-interval over the seeds."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from across_seeds import read_episodes, seed_means, t_interval
+
+    by = read_episodes(DATA / run_name / "results.csv", metric)
+    return _cell(list(t_interval(seed_means(by, seeds, baseline))), 3, True, baseline is not None)
 
 
 def _across_seeds(table: Table, run_name: str, seeds: list[str], label: str) -> str:

@@ -23,6 +23,7 @@ except ImportError:  # pragma: no cover
     HAVE_SB3_CONTRIB = False
 
 MAPS = ("belief", "examined", "occupancy")
+RATE_FLOOR = 1e-6  # log(rate) of an action with no new mass (rate 0), finite
 
 
 def _shape(space: spaces.Dict, key: str) -> tuple[int, ...]:
@@ -203,6 +204,7 @@ class ActionScoringFeatures(MapFeatures):
         observation_space: spaces.Dict,
         features_dim: int = 128,
         inputs: str = "all",
+        rate_prior: float = 0.0,
         **kwargs,
     ) -> None:
         if "action_features" not in observation_space.spaces:
@@ -215,6 +217,7 @@ class ActionScoringFeatures(MapFeatures):
         self.action_shape = rows
         self._features_dim = features_dim + rows[0] * rows[1]
         self.inputs = inputs
+        self.rate_prior = rate_prior  # read by the head (TrainConfig.rate_prior)
         keep = torch.ones(rows[1])
         keep[[ACTION_FEATURES.index(f) for f in ABLATED_COLUMNS[inputs]]] = 0.0
         self.register_buffer("_keep", keep, persistent=False)
@@ -237,10 +240,19 @@ class ActionScoringHead(nn.Module):
     max and mean of the rows. ``latent_pi`` is the logits (the policy's action_net is the
     identity)."""
 
-    def __init__(self, context_dim: int, action_shape: tuple[int, int], hidden: int = 16):
+    def __init__(
+        self,
+        context_dim: int,
+        action_shape: tuple[int, int],
+        hidden: int = 16,
+        rate_prior: float = 0.0,
+    ):
         super().__init__()
         # updates score through agents.fused_scoring where it applies (False: torch's ops)
         self.fused = True
+        # TrainConfig.rate_prior: the logits start as rate_prior x log(rate), the rule
+        self.rate_prior = float(rate_prior)
+        self._rate = ACTION_FEATURES.index("rate")
         self.context_dim = context_dim
         self.action_shape = tuple(action_shape)
         n_actions, n_features = self.action_shape
@@ -262,8 +274,12 @@ class ActionScoringHead(nn.Module):
         if self.fused and torch.is_grad_enabled() and fused_scoring.applies(rows, linear.weight, u):
             # an update: the compiled pass (the same logits to float32 rounding, in a third
             # of the time); rollouts and evaluations keep torch's ops, so they are unchanged
-            return fused_scoring.fused_scores(rows, linear.weight, linear.bias, u)
-        return torch.einsum("bah,bh->ba", self.embed(rows), u)
+            scores = fused_scoring.fused_scores(rows, linear.weight, linear.bias, u)
+        else:
+            scores = torch.einsum("bah,bh->ba", self.embed(rows), u)
+        if self.rate_prior:  # a residual on the rule: argmax rate where the net adds 0
+            scores = scores + self.rate_prior * rows[..., self._rate].clamp_min(RATE_FLOOR).log()
+        return scores
 
     def _critic(self, context: torch.Tensor, rows: torch.Tensor) -> torch.Tensor:
         # max(dim).values, not amax: the same values, ~4x faster over the action axis
@@ -292,7 +308,9 @@ class _ActionScoring:
 
     def _build_mlp_extractor(self) -> None:
         fe = self.features_extractor
-        self.mlp_extractor = ActionScoringHead(fe.context_dim, fe.action_shape)
+        self.mlp_extractor = ActionScoringHead(
+            fe.context_dim, fe.action_shape, rate_prior=fe.rate_prior
+        )
 
     def _build(self, lr_schedule) -> None:
         super()._build(lr_schedule)  # type: ignore[misc]  # the SB3 base's, after the mixin

@@ -374,7 +374,7 @@ def build_model(config: TrainConfig, env, teammates: int, tensorboard_log: str |
                 "channels": tuple(config.cnn_channels),
                 "teammates": teammates,
                 "any_size": config.any_size,
-                **({"inputs": config.inputs} if scoring else {}),
+                **({"inputs": config.inputs, "rate_prior": config.rate_prior} if scoring else {}),
             },
             "normalize_images": False,
         },

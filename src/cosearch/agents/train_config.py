@@ -105,6 +105,11 @@ class TrainConfig:
     no_rate (the rows without rate, p_new and log_p_new: the unexamined mass and the ratio
     must come from P(f), t(f), fits and the maps) or features_only (the rows, no maps or
     vector). The map-only network is action_features false."""
+    rate_prior: float = 0.0
+    """a residual on the best simple rule: the action logits are rate_prior x log(rate)
+    (the rate column, floored at 1e-6) plus the network's scores, whose last layer starts
+    near 0, so training starts from a softened argmax of rate (0: no prior; needs
+    action_features and inputs that show rate)"""
     any_size: bool = False
     """one model for any region, team size and camera: the convolutions end in global
     pooling and the teammates are a pooled set, so the model runs on other scenarios than
@@ -162,6 +167,11 @@ class TrainConfig:
             "any_size": (
                 not c.any_size or c.action_features,
                 "false unless action_features is true (the action rows are the head)",
+            ),
+            "rate_prior": (
+                c.rate_prior >= 0 and (not c.rate_prior or c.action_features)
+                and "rate" not in ABLATED_COLUMNS.get(c.inputs, ()),
+                ">= 0, and 0 unless action_features is true and inputs show rate",
             ),
             "randomize": (
                 not c.randomize or (c.any_size and c.env_version == "v1" and not c.fusion),
