@@ -583,3 +583,72 @@ def test_the_ablations_read_only_their_inputs():
         TrainConfig(inputs="no_rate", action_features=False)
     with pytest.raises(ConfigError, match="inputs='maps': expected one of"):
         TrainConfig(inputs="maps")
+
+
+def test_a_rate_prior_starts_the_policy_at_the_rule(tmp_path):
+    """``rate_prior``: an untrained model's deterministic action has the best rate of the
+    allowed actions (to 1 %) in every decision of an episode, which an untrained model
+    without the prior does not; the prior needs the rate column."""
+    from cosearch.agents.ppo import _config_vec_env, build_model
+    from cosearch.envs import native_env
+    from cosearch.envs.features import ACTION_FEATURES
+
+    rate = ACTION_FEATURES.index("rate")
+    hits = {}
+    for prior in (0.0, 10.0):
+        config = small(scenario="tiny", action_features=True, rate_prior=prior, seed=1)
+        model = build_model(config, _config_vec_env(config), 1)
+        env = native_env("v1")("tiny", action_features=True, map_view="2d")
+        obs, _ = env.reset(seed=0)
+        best = []
+        while env.agents:
+            (a,) = env.deciding
+            o = obs[a]
+            batch = {k: o[k][None] for k in model.observation_space.spaces}
+            act, _ = model.predict(batch, deterministic=True, action_masks=o["action_mask"][None])
+            rates = o["action_features"][:, rate] * o["action_mask"]
+            best.append(rates[int(act[0])] >= 0.99 * rates.max())
+            obs, *_ = env.step({a: int(act[0])})
+        hits[prior] = np.mean(best)
+    assert hits[10.0] == 1.0 and hits[0.0] < 0.9, hits  # without: 0.54 (tiny has many ties)
+    with pytest.raises(ConfigError, match="rate_prior=10.0: expected >= 0, and 0 unless"):
+        TrainConfig(rate_prior=10.0, inputs="no_rate")
+    with pytest.raises(ConfigError, match="rate_prior=-1.0"):
+        TrainConfig(rate_prior=-1.0)
+
+
+def test_one_model_trained_on_a_distribution_runs_on_every_team(tmp_path):
+    """``randomize``: a run over tiny's teams of 1 to 3 and two budgets trains one any-size
+    model, which loads from its run and plays tiny with 1 and 3 agents and office with 4,
+    choosing allowed actions only; a randomize without any_size, or with fusion weights,
+    is an error naming the field."""
+    from cosearch.envs import object_search_v1
+
+    config = TrainConfig(
+        scenario="tiny", override="{agents: {starts: random}}", any_size=True,
+        randomize="{agents: {count: [1, 2, 3]}, budget: [10, 20]}", total_timesteps=512,
+        n_steps=64, batch_size=64, run_dir=str(tmp_path), run_name="mix",
+    )  # fmt: skip
+    path = train(config, log=lambda *_: None) / "model.zip"
+    kwargs = run_env_kwargs(path)
+    for scenario, overrides in (
+        ("tiny", {"agents": {"count": 1, "starts": "random"}}),
+        ("tiny", {"agents": {"count": 3, "starts": "random"}}),
+        ("office", {}),
+    ):
+        env = object_search_v1.parallel_env(scenario, finished="leave", **kwargs, **overrides)
+        policy = PPOPolicy(env, path)
+        obs, _ = env.reset(seed=0)
+        for _ in range(20):
+            if not env.agents:
+                break
+            actions, _ = policy.predict({a: obs[a] for a in env.deciding})
+            ((a, act),) = actions.items()
+            assert obs[a]["action_mask"][act], (scenario, overrides)
+            obs, *_ = env.step(actions)
+    with pytest.raises(ConfigError, match="randomize=.*expected empty unless any_size"):
+        TrainConfig(randomize="{budget: [10, 20]}")
+    with pytest.raises(ConfigError, match="randomize=.*without fusion"):
+        TrainConfig(randomize="{budget: [10, 20]}", any_size=True, fusion="w.json")
+    with pytest.raises(ConfigError, match="randomize.budget must be a non-empty list"):
+        TrainConfig(randomize="{budget: 10}", any_size=True)
