@@ -311,6 +311,27 @@ _randomized_suite = ScriptRun(
     where="",
     stem="suite",
 )
+# PPO as a residual on rate (rate_prior 10: the logits start as 10 log(rate)), 5 seeds of
+# the shipped recipe otherwise, beside the recipe's own 3 seeds
+_residual_trains = [
+    TrainRun(f"residual_s{k}", [*_procgen_config, "--seed", str(k), "--rate_prior", "10"])
+    for k in range(5)
+]
+_residual_groups = {"ppo": _seed_runs, "ppo residual on rate": _residual_trains}
+_residual_models = [t.model for group in _residual_groups.values() for t in group]
+_residual_run = Run(
+    "procgen_residual",
+    [*TEST_LAYOUTS, "--policies", ",".join(["rate", *_residual_models])]
+    + ["--episodes", "100", "--seed", "0", "--baseline", "rate"],
+)
+_residual_suite = ScriptRun(
+    "suite_residual",
+    "evaluate.py",
+    ["suite", "--policies", ",".join(["rate", *(t.model for t in _residual_trains)])]
+    + ["--episodes", "20", "--seed", "0", "--baseline", "rate", "--no-bound"],
+    where="",
+    stem="suite",
+)
 _any_warehouse = Run(
     "any_warehouse",
     ["--scenario", "warehouse", "--policies", f"greedy_tuned,rate,{_any_train.model}"]
@@ -482,6 +503,7 @@ def _suite_group_rows(
 _ablation_suite_rows = _suite_group_rows(
     {f"ppo {name}": group for name, group in _ablation_groups.items()}
 )
+_residual_suite_rows = _suite_group_rows({"ppo residual on rate": _residual_trains})
 _randomized_suite_rows = _suite_group_rows(
     {"any-size (4 agents, 1 seed)": [_any_train], "randomized": _randomized_trains}
 )
@@ -703,6 +725,21 @@ TABLES = [
             (tuple(_randomized_models), "randomized − rate (95 % t over seeds)", "rate"),
         ],
     ),
+    Table(
+        "ppo_residual",
+        [_residual_run],
+        [_ci("j", "J (exact)"), Column("− rate (the best simple rule)", "j", "rate")],
+        [("procgen_residual", p, []) for p in ["rate", *_residual_models]],
+        lead=["policy (test layouts, 100 paired episodes)"],
+        labels={
+            t.model: f"{name} seed {k}"
+            for name, group in _residual_groups.items()
+            for k, t in enumerate(group)
+        },
+        trains=_residual_trains,
+        seed_groups=[(name, [t.model for t in group]) for name, group in _residual_groups.items()],
+    ),
+    Table("ppo_residual_suite", [], script=_residual_suite, script_rows=_residual_suite_rows),
     Table(
         "ppo_randomized_suite",
         [],

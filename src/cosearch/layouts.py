@@ -21,7 +21,7 @@ from multiprocessing import get_context
 import numpy as np
 
 from cosearch._checks import as_index
-from cosearch.model import SearchModel, team_free
+from cosearch.model import SearchModel, require_same_tables
 from cosearch.region import random_office_layout
 from cosearch.scenario import SPLITS, Scenario, ScenarioError
 
@@ -67,12 +67,7 @@ class LayoutSet:
         """The layout set of ``scenario``, which may differ from this set's only where
         :meth:`SearchModel.variant` allows: its layouts share this set's regions and look
         tables (built on first use, here or in the variant)."""
-        if team_free(scenario) != team_free(self.scenario):
-            raise ValueError(
-                f"scenario {scenario.name!r} differs from {self.scenario.name!r} in more than "
-                "agents, robot.speed, budget, communication and repeat_looks: build its own "
-                "LayoutSet"
-            )
+        require_same_tables(scenario, self.scenario, "LayoutSet")
         out = LayoutSet(scenario)
         out._parent = self._parent or self
         return out

@@ -28,7 +28,7 @@ from cosearch.scenario import (
 )
 from cosearch.sensing import AnalyticDetection, StandardDetection, TableDetection
 
-__all__ = ["Episode", "SearchModel", "team_free"]
+__all__ = ["Episode", "SearchModel", "require_same_tables", "team_free"]
 
 
 @dataclass(frozen=True)
@@ -106,12 +106,7 @@ class SearchModel:
         :func:`team_free` clears (the team, the robots' speed, the budget, the channel, the
         repeat rule, the name): it shares this model's region, look tables and
         distributions, so a family of such variants costs one model's memory."""
-        if team_free(scenario) != team_free(self.scenario):
-            raise ValueError(
-                f"scenario {scenario.name!r} differs from {self.scenario.name!r} in more than "
-                "agents, robot.speed, budget, communication and repeat_looks: build its own "
-                "SearchModel"
-            )
+        require_same_tables(scenario, self.scenario, "SearchModel")
         out = copy.copy(self)
         out._set_team(scenario)
         return out
@@ -184,3 +179,13 @@ def team_free(scenario: Scenario) -> Scenario:
         communication=CommunicationSpec(),
         repeat_looks=None,
     )
+
+
+def require_same_tables(scenario: Scenario, base: Scenario, what: str) -> None:
+    """A ValueError unless ``scenario`` and ``base`` are equal under :func:`team_free`
+    (``what``: the kind of object to build instead, named in the message)."""
+    if team_free(scenario) != team_free(base):
+        raise ValueError(
+            f"scenario {scenario.name!r} differs from {base.name!r} in more than agents, "
+            f"robot.speed, budget, communication and repeat_looks: build its own {what}"
+        )
