@@ -478,8 +478,8 @@ def _suite_group_rows(
     groups: dict[str, list[TrainRun]],
 ) -> Callable[[dict], tuple[list[str], list[list[str]]]]:
     """The rows of a suite run over groups of training seeds: per group, the suite-mean J
-    of each seed, the mean of (ppo − rate) with a 95 % t-interval over the seeds, and the
-    seed-scenario pairs above and below rate."""
+    of each seed, the mean of (ppo − rate) with a 95 % t-interval over the seeds (one
+    seed: its paired CI), and the seed-scenario pairs above and below rate."""
 
     def rows_of(data: dict) -> tuple[list[str], list[list[str]]]:
         sys.path.insert(0, str(ROOT / "benchmarks"))
@@ -492,7 +492,10 @@ def _suite_group_rows(
         for name, group in groups.items():
             models = [t.model for t in group]
             js = ", ".join(f"{suite[p]['j']:.3f}" for p in models)
-            diff = t_interval([suite[p]["minus_baseline"][0] for p in models])
+            if len(models) == 1:  # one seed: its paired CI over the scenarios
+                diff = suite[models[0]]["minus_baseline"]
+            else:
+                diff = t_interval([suite[p]["minus_baseline"][0] for p in models])
             above, below = _above_below(scen, models)
             rows.append([name, js, _signed(list(diff)), f"{above} / {below}"])
         return head, rows
@@ -505,7 +508,7 @@ _ablation_suite_rows = _suite_group_rows(
 )
 _residual_suite_rows = _suite_group_rows({"ppo residual on rate": _residual_trains})
 _randomized_suite_rows = _suite_group_rows(
-    {"any-size (4 agents, 1 seed)": [_any_train], "randomized": _randomized_trains}
+    {"any-size, 4 agents only (1 seed: paired CI)": [_any_train], "randomized": _randomized_trains}
 )
 
 
