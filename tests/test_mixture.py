@@ -115,19 +115,28 @@ def test_the_mixture_draws_every_variant_and_pads_the_team():
 def test_the_mixture_is_deterministic_under_a_seed_and_passes_pettingzoos_tests():
     from pettingzoo.test import parallel_api_test, parallel_seed_test
 
-    def make():
-        return ScenarioMixture("tiny", SPEC, RANDOM_STARTS, map_view="2d", action_features=True)
+    def make(max_envs=8):
+        return ScenarioMixture(
+            "tiny", SPEC, RANDOM_STARTS, max_envs=max_envs, map_view="2d", action_features=True
+        )
 
     runs = []
-    for _ in range(2):
-        env = make()
+    for max_envs in (None, 1, 8):  # every env kept, a new one each episode, some kept
+        env = make(max_envs)
         env.reset(seed=11)
         trace = []
-        for _ in range(5):
+        for _ in range(12):
             obs, _ = env.reset()
-            trace.append((env.variant, obs[env.deciding[0]]["vector"].tobytes()))
+            (a,) = env.deciding
+            obs, *_ = env.step({a: int(np.flatnonzero(obs[a]["action_mask"])[-1])})
+            o = next(iter(obs.values()))
+            trace.append((env.variant, o["vector"].tobytes(), o["belief"].tobytes()))
         runs.append(trace)
-    assert runs[0] == runs[1]
+        assert len(env._envs) <= (max_envs or len(env.variants))
+    assert runs[0] == runs[1] == runs[2]
+    assert len({v for v, *_ in runs[0]}) > 1
+    with pytest.raises(ValueError, match="max_envs must be an integer >= 1 or None, got 0"):
+        make(0)
     parallel_api_test(make(), num_cycles=200)
     parallel_seed_test(make)
 

@@ -20,6 +20,7 @@ row-major index over the leaves, in their order in ``randomize``) and ``["budget
 from __future__ import annotations
 
 import itertools
+from collections import OrderedDict
 from collections.abc import Mapping
 from typing import Any
 
@@ -27,6 +28,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from cosearch._checks import as_count
 from cosearch.config import ConfigError
 from cosearch.envs.adapter import VECTOR_FIELDS
 from cosearch.envs.object_search_v1 import ObjectSearchV1Env
@@ -150,7 +152,9 @@ class ScenarioMixture(ParallelEnv):
     (module docstring). ``variants`` is a :class:`VariantSet`, or a scenario name or path
     with ``randomize`` (and scenario ``overrides``) to build one; ``**env_kwargs`` go to
     every variant's :class:`ObjectSearchV1Env` (``map_view``, ``action_features``,
-    ``reward``, ...)."""
+    ``reward``, ...). ``max_envs`` variants' envs are kept between episodes (None: all,
+    ~2.5 MB each on office_procgen); another is built when drawn (~17 ms), with the same
+    episode either way."""
 
     metadata = ObjectSearchV1Env.metadata
 
@@ -159,8 +163,12 @@ class ScenarioMixture(ParallelEnv):
         variants: VariantSet | str = "office",
         randomize: Mapping[str, Any] | None = None,
         overrides: Mapping[str, Any] | None = None,
+        max_envs: int | None = 8,
         **env_kwargs: Any,
     ) -> None:
+        if max_envs is not None:
+            max_envs = as_count(max_envs, "max_envs", "an integer >= 1 or None")
+        self.max_envs = max_envs
         if isinstance(variants, VariantSet):
             if randomize is not None or overrides is not None:
                 raise ValueError("give randomize and overrides to the VariantSet, not here")
@@ -171,7 +179,10 @@ class ScenarioMixture(ParallelEnv):
             raise ValueError("ScenarioMixture does not render; render one variant's env")
         self._kwargs = env_kwargs
         self.render_mode = None
-        self._envs: dict[int, ObjectSearchV1Env] = {}
+        # the variants' envs, least recently used first (an episode's draw is the same with
+        # or without a cached env: every reset reseeds it)
+        self._envs: OrderedDict[int, ObjectSearchV1Env] = OrderedDict()
+        self._checked: set[int] = set()
         self._rng = np.random.default_rng()
         m = self.variants.max_agents
         self.possible_agents = [f"searcher_{i}" for i in range(m)]
@@ -192,11 +203,16 @@ class ScenarioMixture(ParallelEnv):
 
     def _env(self, index: int) -> ObjectSearchV1Env:
         env = self._envs.get(index)
-        if env is None:
-            env = ObjectSearchV1Env(self.variants.source(index), **self._kwargs)
-            if self._envs:  # every variant must fill the first one's spaces
-                self._check_spaces(index, env)
-            self._envs[index] = env
+        if env is not None:
+            self._envs.move_to_end(index)
+            return env
+        env = ObjectSearchV1Env(self.variants.source(index), **self._kwargs)
+        if self._checked and index not in self._checked:  # the first variant's spaces
+            self._check_spaces(index, env)
+        self._checked.add(index)
+        self._envs[index] = env
+        if self.max_envs is not None and len(self._envs) > self.max_envs:
+            self._envs.popitem(last=False)[1].close()
         return env
 
     def _check_spaces(self, index: int, env: ObjectSearchV1Env) -> None:
