@@ -242,10 +242,6 @@ class ScenarioMixture(ParallelEnv):
         """The agent due to decide (object_search_v1's ``deciding``)."""
         return self.env.deciding
 
-    @property
-    def num_variants(self) -> int:
-        return len(self.variants)
-
     def _pad(self, obs: dict[str, dict[str, np.ndarray]]) -> dict[str, dict[str, np.ndarray]]:
         out = {}
         for agent, o in obs.items():
