@@ -57,3 +57,32 @@ def test_a_missing_reference_env_is_an_error_not_a_skip(monkeypatch):
     monkeypatch.setitem(sys.modules, "mpe2", None)  # import mpe2 -> ImportError
     with pytest.raises(SystemExit, match="the reference env needs mpe2: pip install mpe2"):
         module.simple_spread()
+
+
+def test_imitation_fits_its_teacher_and_saves_a_loadable_run(tmp_path):
+    """benchmarks/imitation.py on office with ``rate`` as the teacher and no rate prior: the
+    student's agreement with the teacher on held-out decisions rises by at least 0.2 from
+    its untrained start, and the run loads as ``ppo:<run>/model.zip`` and plays office."""
+    import re
+
+    printed = _run(
+        "imitation.py", "--config", "office_ppo_short", "--override", "{}", "--teacher",
+        "rate", "--decisions", "600", "--held_out", "200", "--epochs", "4", "--workers", "1",
+        "--rate_prior", "0", "--run_dir", str(tmp_path), "--run_name", "bc",
+    )  # fmt: skip
+    found = re.search(r"([\d.]+) before fitting, ([\d.]+) after", printed)
+    assert found, printed
+    before, after = float(found.group(1)), float(found.group(2))
+    assert after >= before + 0.2, printed
+    from cosearch.agents.ppo import PPOPolicy, run_env_kwargs
+    from cosearch.envs import object_search_v1
+
+    path = tmp_path / "bc" / "model.zip"
+    env = object_search_v1.parallel_env("office", **run_env_kwargs(path))
+    policy = PPOPolicy(env, path)
+    obs, _ = env.reset(seed=0)
+    for _ in range(5):
+        actions, _ = policy.predict({a: obs[a] for a in env.deciding})
+        ((a, act),) = actions.items()
+        assert obs[a]["action_mask"][act]
+        obs, *_ = env.step(actions)
