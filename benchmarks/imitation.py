@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import io
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -131,6 +132,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--override", default="", help="scenario overrides (YAML)")
     p.add_argument("--run_dir", default="runs")
     p.add_argument("--run_name", required=True)
+    p.add_argument(
+        "--data", default="", help=".npz of collected decisions: read if it exists, else written"
+    )
     args = p.parse_args(argv)
     base = TrainConfig.load(args.config)
     config = dataclasses.replace(
@@ -144,12 +148,20 @@ def main(argv: list[str] | None = None) -> int:
     )
     fields = dataclasses.asdict(config)
     t0 = time.perf_counter()
-    workers = max(1, args.workers)
-    share = -(-(args.decisions + args.held_out) // workers)
-    with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
-        parts = list(pool.map(collect, [fields] * workers, [args.teacher] * workers,
-                              [share] * workers, range(workers)))  # fmt: skip
-    data = {k: np.concatenate([part[k] for part in parts]) for k in parts[0]}
+    if args.data and Path(args.data).is_file():
+        with np.load(args.data) as f:
+            data = {k: f[k] for k in f.files}
+    else:
+        workers = max(1, args.workers)
+        share = -(-(args.decisions + args.held_out) // workers)
+        with ProcessPoolExecutor(workers, mp_context=get_context("spawn")) as pool:
+            parts = list(pool.map(collect, [fields] * workers, [args.teacher] * workers,
+                                  [share] * workers, range(workers)))  # fmt: skip
+        data = {k: np.concatenate([part[k] for part in parts]) for k in parts[0]}
+        if args.data:  # atomically: a run started beside this one never reads half a file
+            buffer = io.BytesIO()
+            np.savez(buffer, **data)
+            write_atomic(Path(args.data), buffer.getvalue())
     n = len(data["action"])
     held = {k: v[n - args.held_out :] for k, v in data.items()}
     train = {k: v[: n - args.held_out] for k, v in data.items()}

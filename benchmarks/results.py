@@ -50,17 +50,19 @@ class Run:
 
 @dataclass(frozen=True)
 class TrainRun:
-    """One train.py command; its model is ``runs/<name>/model.zip``."""
+    """One train.py command (or another trainer's, ``script``); its model is
+    ``runs/<name>/model.zip``."""
 
     name: str
     argv: list[str]
+    script: str = "train.py"
 
     @property
     def model(self) -> str:
         return f"ppo:runs/{self.name}/model.zip"
 
     def command(self) -> str:
-        return "python train.py " + _quoted([*self.argv, "--run_name", self.name])
+        return f"python {self.script} " + _quoted([*self.argv, "--run_name", self.name])
 
 
 @dataclass(frozen=True)
@@ -332,6 +334,30 @@ _residual_suite = ScriptRun(
     where="",
     stem="suite",
 )
+# behaviour cloning of the centralised planner (width 4) by the residual network: one
+# dataset of 20,000 + 1,000 planner decisions on the train layouts, fitted from 5 seeds
+_imitation_trains = [
+    TrainRun(
+        f"bc_planner_s{k}",
+        ["--decisions", "20000", "--held_out", "1000", "--data", "runs/bc_planner_20k.npz"]
+        + ["--seed", str(k)],
+        script="benchmarks/imitation.py",
+    )
+    for k in range(5)
+]
+_imitation_run = Run(
+    "procgen_imitation",
+    [*TEST_LAYOUTS, "--policies", ",".join(["rate", *(t.model for t in _imitation_trains)])]
+    + ["--episodes", "100", "--seed", "0", "--baseline", "rate"],
+)
+_imitation_suite = ScriptRun(
+    "suite_imitation",
+    "evaluate.py",
+    ["suite", "--policies", ",".join(["rate", *(t.model for t in _imitation_trains)])]
+    + ["--episodes", "20", "--seed", "0", "--baseline", "rate", "--no-bound"],
+    where="",
+    stem="suite",
+)
 _any_warehouse = Run(
     "any_warehouse",
     ["--scenario", "warehouse", "--policies", f"greedy_tuned,rate,{_any_train.model}"]
@@ -507,6 +533,7 @@ _ablation_suite_rows = _suite_group_rows(
     {f"ppo {name}": group for name, group in _ablation_groups.items()}
 )
 _residual_suite_rows = _suite_group_rows({"ppo residual on rate": _residual_trains})
+_imitation_suite_rows = _suite_group_rows({"imitation of the planner": _imitation_trains})
 _randomized_suite_rows = _suite_group_rows(
     {"any-size, 4 agents only (1 seed: paired CI)": [_any_train], "randomized": _randomized_trains}
 )
@@ -744,6 +771,19 @@ TABLES = [
     ),
     Table("ppo_residual_suite", [], script=_residual_suite, script_rows=_residual_suite_rows),
     Table(
+        "ppo_imitation",
+        [_imitation_run],
+        [_ci("j", "J (exact)"), Column("− rate (the best simple rule)", "j", "rate")],
+        [("procgen_imitation", p, []) for p in ["rate", *(t.model for t in _imitation_trains)]],
+        lead=["policy (test layouts, 100 paired episodes)"],
+        labels={
+            t.model: f"imitation of the planner, seed {k}" for k, t in enumerate(_imitation_trains)
+        },
+        trains=_imitation_trains,
+        seed_groups=[("imitation of the planner", [t.model for t in _imitation_trains])],
+    ),
+    Table("ppo_imitation_suite", [], script=_imitation_suite, script_rows=_imitation_suite_rows),
+    Table(
         "ppo_randomized_suite",
         [],
         script=_randomized_suite,
@@ -958,7 +998,7 @@ def rendered_page(text: str) -> str:
 
 
 def train_all(trains: list[TrainRun], data: Path) -> None:
-    """Run the train.py commands two at a time (this machine has two cores)."""
+    """Run the training commands two at a time (this machine has two cores)."""
     import subprocess
 
     data.mkdir(parents=True, exist_ok=True)
@@ -968,7 +1008,7 @@ def train_all(trains: list[TrainRun], data: Path) -> None:
             (
                 t,
                 subprocess.Popen(
-                    [sys.executable, "train.py", *t.argv, "--run_name", t.name],
+                    [sys.executable, t.script, *t.argv, "--run_name", t.name],
                     cwd=ROOT,
                     stdout=subprocess.DEVNULL,
                 ),
@@ -977,7 +1017,7 @@ def train_all(trains: list[TrainRun], data: Path) -> None:
         ]
         for train, proc in procs:
             if proc.wait() != 0:
-                raise SystemExit(f"{train.name}: train.py exited with {proc.returncode}")
+                raise SystemExit(f"{train.name}: {train.script} exited with {proc.returncode}")
             meta = {"command": train.command(), "seconds": round(time.perf_counter() - started, 1)}
             (data / f"train_{train.name}.json").write_text(json.dumps(meta, indent=1) + "\n")
             print(f"{train.name}: trained in {meta['seconds']:.0f} s")
