@@ -123,6 +123,8 @@ def test_the_wheel_ships_the_layouts_and_the_pretrained_model(wheel):
         "cosearch/configs/train/office_procgen_ppo.yaml",
         "cosearch/configs/pretrained/office_procgen_ppo/model.zip",
         "cosearch/configs/pretrained/office_procgen_ppo/config.yaml",
+        "cosearch/configs/pretrained/office_procgen_imitation/model.zip",
+        "cosearch/configs/pretrained/office_procgen_imitation/config.yaml",
         "cosearch/layouts.py",
     ):
         assert member in names, member

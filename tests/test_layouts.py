@@ -136,12 +136,13 @@ def test_tables_built_ahead_are_read_from_the_cache(tmp_path, monkeypatch):
         assert model.detection.sensed_matrix.shape[0] == len(model.region.viewpoints)
 
 
-def test_the_pretrained_model_loads_and_beats_random_on_test_layouts():
+@pytest.mark.parametrize("name", ["office_procgen_ppo", "office_procgen_imitation"])
+def test_the_pretrained_model_loads_and_beats_random_on_test_layouts(name):
     pytest.importorskip("torch")
     from cosearch.agents.ppo import PPOPolicy, pretrained_names, resolve_model, run_env_kwargs
 
-    assert "office_procgen_ppo" in pretrained_names()
-    path = resolve_model("pretrained/office_procgen_ppo")
+    assert name in pretrained_names()
+    path = resolve_model(f"pretrained/{name}")
     assert path.is_file() and path.stat().st_size <= 2 * 2**20
     test = LayoutSet(load_scenario("office_procgen", layouts={"split": "test", "count": 3}))
     make = lambda **kw: object_search_v1.parallel_env(test, **kw)  # noqa: E731
