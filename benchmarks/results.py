@@ -132,6 +132,19 @@ def _policies(argv: list[str]) -> list[str]:
     return argv[argv.index("--policies") + 1].split(",")
 
 
+def _suite_run(name: str, policies: list[str]) -> ScriptRun:
+    """evaluate.py suite of ``policies`` against rate, 20 paired episodes per scenario
+    (seeds 0-19), without the bound."""
+    return ScriptRun(
+        name,
+        "evaluate.py",
+        ["suite", "--policies", ",".join(policies), "--episodes", "20", "--seed", "0"]
+        + ["--baseline", "rate", "--no-bound"],
+        where="",
+        stem="suite",
+    )
+
+
 HEURISTICS = "random,sweep,greedy,independent,paper,central"
 TUNED = "greedy,greedy_tuned,paper,paper_tuned,independent,greedy_rate,rate,linear_tuned,central"
 _test = Run(
@@ -272,14 +285,7 @@ _any_m16 = Run(
     + ["--policies", f"greedy_tuned,rate,{_any_train.model}"]
     + ["--episodes", "50", "--seed", "0", "--baseline", "rate"],
 )
-_ablation_suite = ScriptRun(
-    "suite_ablations",
-    "evaluate.py",
-    ["suite", "--policies", ",".join(["rate", *_ablation_models]), "--episodes", "20"]
-    + ["--seed", "0", "--baseline", "rate", "--no-bound"],
-    where="",
-    stem="suite",
-)
+_ablation_suite = _suite_run("suite_ablations", ["rate", *_ablation_models])
 # one any-size model per seed trained on a distribution (team sizes 2-8, budgets, speeds,
 # recognizers: configs/train/office_procgen_randomized_ppo.yaml), then run on teams,
 # regions and scenarios outside it
@@ -305,14 +311,7 @@ _randomized_runs = [
         + ["--seed", "0", "--baseline", "rate"],
     )
 ]
-_randomized_suite = ScriptRun(
-    "suite_randomized",
-    "evaluate.py",
-    ["suite", "--policies", _randomized_policies, "--episodes", "20", "--seed", "0"]
-    + ["--baseline", "rate", "--no-bound"],
-    where="",
-    stem="suite",
-)
+_randomized_suite = _suite_run("suite_randomized", _randomized_policies.split(","))
 # PPO as a residual on rate (rate_prior 10: the logits start as 10 log(rate)), 5 seeds of
 # the shipped recipe otherwise, beside the recipe's own 3 seeds
 _residual_trains = [
@@ -326,14 +325,7 @@ _residual_run = Run(
     [*TEST_LAYOUTS, "--policies", ",".join(["rate", *_residual_models])]
     + ["--episodes", "100", "--seed", "0", "--baseline", "rate"],
 )
-_residual_suite = ScriptRun(
-    "suite_residual",
-    "evaluate.py",
-    ["suite", "--policies", ",".join(["rate", *(t.model for t in _residual_trains)])]
-    + ["--episodes", "20", "--seed", "0", "--baseline", "rate", "--no-bound"],
-    where="",
-    stem="suite",
-)
+_residual_suite = _suite_run("suite_residual", ["rate", *(t.model for t in _residual_trains)])
 # behaviour cloning of the centralised planner (width 4) by the residual network: one
 # dataset of 20,000 + 1,000 planner decisions on the train layouts, fitted from 5 seeds
 _imitation_trains = [
@@ -350,14 +342,7 @@ _imitation_run = Run(
     [*TEST_LAYOUTS, "--policies", ",".join(["rate", *(t.model for t in _imitation_trains)])]
     + ["--episodes", "100", "--seed", "0", "--baseline", "rate"],
 )
-_imitation_suite = ScriptRun(
-    "suite_imitation",
-    "evaluate.py",
-    ["suite", "--policies", ",".join(["rate", *(t.model for t in _imitation_trains)])]
-    + ["--episodes", "20", "--seed", "0", "--baseline", "rate", "--no-bound"],
-    where="",
-    stem="suite",
-)
+_imitation_suite = _suite_run("suite_imitation", ["rate", *(t.model for t in _imitation_trains)])
 _any_warehouse = Run(
     "any_warehouse",
     ["--scenario", "warehouse", "--policies", f"greedy_tuned,rate,{_any_train.model}"]
@@ -426,14 +411,7 @@ _suite = ScriptRun(
     where="",
 )
 
-_suite_any = ScriptRun(
-    "suite_any",
-    "evaluate.py",
-    ["suite", "--policies", f"rate,{PPO},{_any_train.model}", "--episodes", "20", "--seed", "0"]
-    + ["--baseline", "rate", "--no-bound"],
-    where="",
-    stem="suite",
-)
+_suite_any = _suite_run("suite_any", ["rate", PPO, _any_train.model])
 
 
 def _signed(v: list[float]) -> str:
