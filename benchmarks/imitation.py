@@ -65,6 +65,8 @@ def fit(model, data: dict, epochs: int, batch: int, lr: float, seed: int, log=pr
     epoch's mean loss."""
     import torch
 
+    from cosearch.agents.networks import scoring_logits
+
     policy = model.policy
     optimizer = torch.optim.Adam(policy.parameters(), lr=lr)
     n = len(data["action"])
@@ -79,8 +81,7 @@ def fit(model, data: dict, epochs: int, batch: int, lr: float, seed: int, log=pr
             obs = {k: torch.as_tensor(data[k][idx]) for k in obs_keys}
             mask = torch.as_tensor(data["action_mask"][idx].astype(bool))
             target = torch.as_tensor(data["action"][idx])
-            features = policy.extract_features(obs, policy.pi_features_extractor)
-            logits = policy.mlp_extractor.forward_actor(features).masked_fill(~mask, -1e9)
+            logits = scoring_logits(policy, obs, mask, fill=-1e9)
             loss = torch.nn.functional.cross_entropy(logits, target)
             optimizer.zero_grad()
             loss.backward()
@@ -95,6 +96,8 @@ def agreement(model, data: dict) -> float:
     """The share of decisions where the model's masked argmax is the teacher's action."""
     import torch
 
+    from cosearch.agents.networks import scoring_logits
+
     policy = model.policy
     keys = list(model.observation_space.spaces)
     hits = 0
@@ -103,8 +106,7 @@ def agreement(model, data: dict) -> float:
             sl = slice(start, start + 512)
             obs = {k: torch.as_tensor(data[k][sl]) for k in keys}
             mask = torch.as_tensor(data["action_mask"][sl].astype(bool))
-            features = policy.extract_features(obs, policy.pi_features_extractor)
-            logits = policy.mlp_extractor.forward_actor(features).masked_fill(~mask, -torch.inf)
+            logits = scoring_logits(policy, obs, mask)
             hits += int((logits.argmax(dim=1).numpy() == data["action"][sl]).sum())
     return hits / len(data["action"])
 
@@ -112,9 +114,8 @@ def agreement(model, data: dict) -> float:
 def main(argv: list[str] | None = None) -> int:
     sys.path.insert(0, str(ROOT / "src"))
     import torch
-    import yaml
 
-    from cosearch.agents.ppo import _config_vec_env, _plain, build_model, save_atomic
+    from cosearch.agents.ppo import _config_vec_env, build_model, save_atomic, write_run_config
     from cosearch.agents.train_config import TrainConfig
     from cosearch.table_cache import write_atomic
 
@@ -181,8 +182,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     run = Path(config.run_dir) / config.run_name
     run.mkdir(parents=True, exist_ok=True)
-    text = yaml.safe_dump({k: _plain(v) for k, v in fields.items()}, sort_keys=False)
-    write_atomic(run / "config.yaml", text.encode())
+    write_run_config(config, run)
     save_atomic(model, run / "model.zip")
     print(f"wrote {run / 'model.zip'} (evaluate with ppo:{run / 'model.zip'})")
     return 0

@@ -154,16 +154,16 @@ class MapFeatures(BaseFeaturesExtractor):
         x = self.cnn(maps.contiguous(memory_format=self._memory_format)).flatten(2)
         pooled = torch.cat([x.mean(dim=2), x.amax(dim=2)], dim=1)
         own_vec = torch.cat([vec[:, : self._own], vec[:, end:]], dim=1)
-        if mates_xy.shape[1] and padded:
-            rel = torch.cat([mates_xy - own_xy[:, None], mates_xy], dim=2)
-            w = present.unsqueeze(2).to(vec.dtype)
-            e = self.mate_embed(rel) * w  # >= 0 (ReLU): a 0 never wins the max
-            mean = e.sum(dim=1) / w.sum(dim=1).clamp_min(1.0)
-            team = torch.cat([mean, e.amax(dim=1)], dim=1)  # zeros when nobody is present
-        elif mates_xy.shape[1]:
+        if mates_xy.shape[1]:
             rel = torch.cat([mates_xy - own_xy[:, None], mates_xy], dim=2)
             e = self.mate_embed(rel)
-            team = torch.cat([e.mean(dim=1), e.amax(dim=1)], dim=1)
+            if padded:  # the present slots only; zeros when nobody is present
+                w = present.unsqueeze(2).to(vec.dtype)
+                e = e * w  # >= 0 (ReLU): a 0 never wins the max
+                mean = e.sum(dim=1) / w.sum(dim=1).clamp_min(1.0)
+            else:
+                mean = e.mean(dim=1)
+            team = torch.cat([mean, e.amax(dim=1)], dim=1)
         else:  # alone: no teammate to pool
             team = vec.new_zeros(batch, self._team_width)
         return self.head(torch.cat([pooled, self.vector(own_vec), team], dim=1))
@@ -294,6 +294,16 @@ class ActionScoringHead(nn.Module):
     def forward(self, features: ScoringFeatures) -> tuple[torch.Tensor, torch.Tensor]:
         context, rows = self._split(features)
         return self._actor(context, rows), self._critic(context, rows)
+
+
+def scoring_logits(
+    policy: Any, obs: dict[str, torch.Tensor], masks: torch.Tensor | None, fill: float = -torch.inf
+) -> torch.Tensor:
+    """The action-scoring head's logits of the SB3 policy ``policy`` on ``obs`` (any shape:
+    SB3's own shape checks are not run), the actions ``masks`` excludes set to ``fill``."""
+    features = policy.extract_features(obs, policy.pi_features_extractor)
+    logits = policy.mlp_extractor.forward_actor(features)
+    return logits if masks is None else logits.masked_fill(~masks, fill)
 
 
 class _ActionScoring:

@@ -245,8 +245,7 @@ def _train(config: TrainConfig, run: Path, model, venv, model_data, log) -> Path
     from cosearch.envs.mixture import VariantSet
     from cosearch.layouts import LayoutSet
 
-    config_text = yaml.safe_dump({k: _plain(v) for k, v in asdict(config).items()}, sort_keys=False)
-    write_atomic(run / "config.yaml", config_text.encode())
+    write_run_config(config, run)
     if isinstance(model_data, LayoutSet | VariantSet):  # ahead, in parallel, not in rollouts
         log(f"look tables ready in {model_data.build_tables():.0f} s")
     stop: list[int] = []
@@ -343,6 +342,13 @@ def _train(config: TrainConfig, run: Path, model, venv, model_data, log) -> Path
 
 def _plain(value):
     return list(value) if isinstance(value, tuple) else value
+
+
+def write_run_config(config: TrainConfig, run: Path) -> None:
+    """``run/config.yaml``: every field of ``config`` (what :func:`load_model` rebuilds a
+    model from), written atomically."""
+    text = yaml.safe_dump({k: _plain(v) for k, v in asdict(config).items()}, sort_keys=False)
+    write_atomic(run / "config.yaml", text.encode())
 
 
 def _schedule(start: float):

@@ -193,13 +193,12 @@ class PPOPolicy(Policy):
         env's shapes both give the same actions (tested)."""
         import torch
 
-        policy = self.model.policy
+        from .networks import scoring_logits
+
         with torch.no_grad():
             obs = {k: torch.as_tensor(v) for k, v in batch.items()}
-            features = policy.extract_features(obs, policy.pi_features_extractor)
-            logits = policy.mlp_extractor.forward_actor(features)
-            if masks is not None:
-                logits = logits.masked_fill(~torch.as_tensor(masks), -torch.inf)
+            mask = None if masks is None else torch.as_tensor(masks)
+            logits = scoring_logits(self.model.policy, obs, mask)
             if deterministic:
                 return logits.argmax(dim=1).numpy()
             return torch.distributions.Categorical(logits=logits).sample().numpy()
