@@ -312,6 +312,37 @@ _randomized_runs = [
     )
 ]
 _randomized_suite = _suite_run("suite_randomized", _randomized_policies.split(","))
+
+
+def _against_rate(name: str, models: list[str]) -> Run:
+    """``rate`` and ``models`` on the test layouts, 100 paired episodes (seeds 0-99)."""
+    return Run(
+        name,
+        [*TEST_LAYOUTS, "--policies", ",".join(["rate", *models])]
+        + ["--episodes", "100", "--seed", "0", "--baseline", "rate"],
+    )
+
+
+def _seed_group_table(name: str, run: Run, groups: dict[str, list[TrainRun]], trains) -> Table:
+    """J and J − rate of ``run``'s policies, seed by seed, with each group's mean over its
+    training seeds (``trains``: the runs this table trains)."""
+    models = [t.model for group in groups.values() for t in group]
+    return Table(
+        name,
+        [run],
+        [_ci("j", "J (exact)"), Column("− rate (the best simple rule)", "j", "rate")],
+        [(run.name, p, []) for p in ["rate", *models]],
+        lead=["policy (test layouts, 100 paired episodes)"],
+        labels={
+            t.model: f"{label} seed {k}"
+            for label, group in groups.items()
+            for k, t in enumerate(group)
+        },
+        trains=trains,
+        seed_groups=[(label, [t.model for t in group]) for label, group in groups.items()],
+    )
+
+
 # PPO as a residual on rate (rate_prior 10: the logits start as 10 log(rate)), 5 seeds of
 # the shipped recipe otherwise, beside the recipe's own 3 seeds
 _residual_trains = [
@@ -320,11 +351,7 @@ _residual_trains = [
 ]
 _residual_groups = {"ppo": _seed_runs, "ppo residual on rate": _residual_trains}
 _residual_models = [t.model for group in _residual_groups.values() for t in group]
-_residual_run = Run(
-    "procgen_residual",
-    [*TEST_LAYOUTS, "--policies", ",".join(["rate", *_residual_models])]
-    + ["--episodes", "100", "--seed", "0", "--baseline", "rate"],
-)
+_residual_run = _against_rate("procgen_residual", _residual_models)
 _residual_suite = _suite_run("suite_residual", ["rate", *(t.model for t in _residual_trains)])
 # behaviour cloning of the centralised planner (width 4) by the residual network: one
 # dataset of 20,000 + 1,000 planner decisions on the train layouts, fitted from 5 seeds
@@ -337,11 +364,7 @@ _imitation_trains = [
     )
     for k in range(5)
 ]
-_imitation_run = Run(
-    "procgen_imitation",
-    [*TEST_LAYOUTS, "--policies", ",".join(["rate", *(t.model for t in _imitation_trains)])]
-    + ["--episodes", "100", "--seed", "0", "--baseline", "rate"],
-)
+_imitation_run = _against_rate("procgen_imitation", [t.model for t in _imitation_trains])
 _imitation_suite = _suite_run("suite_imitation", ["rate", *(t.model for t in _imitation_trains)])
 _any_warehouse = Run(
     "any_warehouse",
@@ -733,32 +756,13 @@ TABLES = [
             (tuple(_randomized_models), "randomized − rate (95 % t over seeds)", "rate"),
         ],
     ),
-    Table(
-        "ppo_residual",
-        [_residual_run],
-        [_ci("j", "J (exact)"), Column("− rate (the best simple rule)", "j", "rate")],
-        [("procgen_residual", p, []) for p in ["rate", *_residual_models]],
-        lead=["policy (test layouts, 100 paired episodes)"],
-        labels={
-            t.model: f"{name} seed {k}"
-            for name, group in _residual_groups.items()
-            for k, t in enumerate(group)
-        },
-        trains=_residual_trains,
-        seed_groups=[(name, [t.model for t in group]) for name, group in _residual_groups.items()],
-    ),
+    _seed_group_table("ppo_residual", _residual_run, _residual_groups, _residual_trains),
     Table("ppo_residual_suite", [], script=_residual_suite, script_rows=_residual_suite_rows),
-    Table(
+    _seed_group_table(
         "ppo_imitation",
-        [_imitation_run],
-        [_ci("j", "J (exact)"), Column("− rate (the best simple rule)", "j", "rate")],
-        [("procgen_imitation", p, []) for p in ["rate", *(t.model for t in _imitation_trains)]],
-        lead=["policy (test layouts, 100 paired episodes)"],
-        labels={
-            t.model: f"imitation of the planner, seed {k}" for k, t in enumerate(_imitation_trains)
-        },
-        trains=_imitation_trains,
-        seed_groups=[("imitation of the planner", [t.model for t in _imitation_trains])],
+        _imitation_run,
+        {"imitation of the planner": _imitation_trains},
+        _imitation_trains,
     ),
     Table("ppo_imitation_suite", [], script=_imitation_suite, script_rows=_imitation_suite_rows),
     Table(
