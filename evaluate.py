@@ -314,6 +314,9 @@ def suite_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--baseline", default="rate", help="the policy of the paired differences")
     p.add_argument("--no-bound", dest="bound", action="store_false", help="skip the bound")
     p.add_argument("--out", default=None, help="directory for suite.csv/json/png")
+    p.add_argument(
+        "--workers", type=int, default=1, help="scenarios run at a time (processes; same result)"
+    )
     return p.parse_args(argv)
 
 
@@ -339,6 +342,8 @@ def suite_main(argv: list[str]) -> int:
         names = check_common(args)
         if args.baseline not in names:
             raise ValueError(f"--baseline {args.baseline!r} is not in --policies {names}")
+        if args.workers < 1:
+            raise ValueError(f"--workers must be >= 1, got {args.workers}")
         runs_in = []
         for s in wanted:  # every scenario and policy checked before any episode runs
             args.scenario = entries[s].scenario
@@ -349,7 +354,7 @@ def suite_main(argv: list[str]) -> int:
     started = time.perf_counter()
     runs, summary = run_suite_table(
         runs_in, args.episodes, args.seed, args.baseline, args.bound,
-        progress=lambda d, t: progress_bar(d, t, started),
+        progress=lambda d, t: progress_bar(d, t, started), workers=args.workers,
     )  # fmt: skip
     show(*suite_table(summary, names, args))
     if args.out:

@@ -426,11 +426,15 @@ def _ci(metric: str, header: str) -> Column:
 
 
 # the headline: every policy on the out-of-distribution suite (evaluate.py suite)
-HEADLINE = "random,sweep,greedy_tuned,paper_tuned,rate,linear_tuned,central,planner," + PPO
+HEADLINE = ",".join(
+    ["random", "sweep", "greedy_tuned", "paper_tuned", "rate", "linear_tuned", "central"]
+    + ["planner", "planner_approach", PPO, "ppo:pretrained/office_procgen_imitation"]
+)
 _suite = ScriptRun(
     "suite",
     "evaluate.py",
-    ["suite", "--policies", HEADLINE, "--episodes", "20", "--seed", "0", "--baseline", "rate"],
+    ["suite", "--policies", HEADLINE, "--episodes", "20", "--seed", "0", "--baseline", "rate"]
+    + ["--workers", "2"],
     where="",
 )
 

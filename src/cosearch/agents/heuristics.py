@@ -23,6 +23,7 @@ from cosearch.terms import update_distance_weights
 
 from .base import AgentView, ModelTools, Observation, Policy
 from .rules import (
+    APPROACH,
     SINGLE_FEATURE_RULES,
     FeatureRulePolicy,
     LinearParams,
@@ -507,6 +508,9 @@ POLICIES: dict[str, Callable[[Any], Policy]] = {
     "planner2": lambda env: RolloutPlanner(
         env, bases=(None, load_params("linear_tuned", LinearParams))
     ),
+    # with two bases, rate and APPROACH (rate pulled towards the best viewpoint): candidates
+    # completed by going to a distant room as well as by P / t; the suite's planner
+    "planner_approach": lambda env: RolloutPlanner(env, bases=(None, APPROACH)),
 }
 
 # env options a policy needs (evaluate.py makes its env with them)

@@ -28,6 +28,7 @@ from cosearch.events import EventSearch
 from .base import Policy
 
 __all__ = [
+    "APPROACH",
     "FeatureRulePolicy",
     "LinearParams",
     "RolloutPlanner",
@@ -68,6 +69,13 @@ def rule_weights(params: LinearParams | None = None) -> np.ndarray:
             w[ACTION_FEATURES.index(name)] = getattr(params, name)
     return w
 
+
+# a base rule that commits to a distant room: ``rate`` plus a strong pull towards the
+# viewpoint with the most sensible unexamined probability (``closer``). Alone it is no good
+# rule; as a planner's second base it completes a candidate by going there, which ``rate``'s
+# one-step P / t never does when quick nearby looks are worth a little. The weight 3 was
+# chosen on seeds 1000-1005 of two_wings and far_room_pair (1, 3 and 10 within 0.001 J).
+APPROACH = LinearParams(closer=3.0)
 
 # the single-feature rules: the argmax of one column (argmin of ``time``), to measure what
 # a learner adds over each of its inputs alone

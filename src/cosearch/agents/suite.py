@@ -18,7 +18,14 @@ import numpy as np
 
 from .evaluation import failure_path_j, mean_ci
 
-__all__ = ["SIMPLE_RULES", "run_scenario", "run_suite_table", "summarize_suite", "write_suite"]
+__all__ = [
+    "PLANNERS",
+    "SIMPLE_RULES",
+    "run_scenario",
+    "run_suite_table",
+    "summarize_suite",
+    "write_suite",
+]
 
 # rules built from an agent's own inputs (the planner, central and PPO are not); the best of
 # those present on a scenario is its "best simple rule"
@@ -34,7 +41,9 @@ SIMPLE_RULES = (
     "independent",
     "sweep",
 )
-PLANNER = "planner"
+# the planners (agents/rules.py): the best of those present on a scenario is its planner,
+# the achievable reference of the headroom
+PLANNERS = ("planner", "planner_approach", "planner2")
 
 
 def run_scenario(
@@ -74,28 +83,88 @@ def run_suite_table(
     baseline: str,
     bound: bool = True,
     progress: Callable[[int, int], None] | None = None,
+    workers: int = 1,
 ) -> tuple[dict[str, dict[str, list[float]]], dict[str, Any]]:
     """Run :func:`run_scenario` for each (name, (model, make_env, specs)) of ``runs_in``
     (evaluate.py's build), with the bound that keeps the episode's starts; returns the
-    episodes' J by scenario and :func:`summarize_suite` of them."""
+    episodes' J by scenario and :func:`summarize_suite` of them. ``workers`` > 1 runs that
+    many scenarios at a time in forked processes (each scenario's episodes depend only on
+    their seeds, so the result is the same; progress then moves a scenario at a time)."""
     from cosearch.limits import j_upper_bound
 
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
     seeds = range(seed, seed + episodes)
     total = episodes * sum(len(specs) for _, (_, _, specs) in runs_in)
     done = [0]
 
-    def tick() -> None:
-        done[0] += 1
+    def tick(n: int = 1) -> None:
+        done[0] += n
         if progress:
             progress(done[0], total)
 
     def episode_bound(env: Any) -> float:
         return j_upper_bound(env.model, starts=env.search.episode.starts)
 
-    runs = {}
-    for name, (_, make_env, specs) in runs_in:
-        runs[name] = run_scenario(make_env, specs, seeds, episode_bound if bound else None, tick)
+    def one(k: int, report: Callable[[], None] | None) -> dict[str, list[float]]:
+        _, (_, make_env, specs) = runs_in[k]
+        return run_scenario(make_env, specs, seeds, episode_bound if bound else None, report)
+
+    if workers == 1 or len(runs_in) < 2:
+        runs = {name: one(k, tick) for k, (name, _) in enumerate(runs_in)}
+    else:
+        names = [name for name, _ in runs_in]
+        by_index = _forked(one, names, workers, lambda k: tick(episodes * len(runs_in[k][1][2])))
+        runs = {name: by_index[k] for k, (name, _) in enumerate(runs_in)}
     return runs, summarize_suite(runs, baseline)
+
+
+def _forked(
+    job: Callable[[int, Any], dict[str, list[float]]],
+    names: list[str],
+    workers: int,
+    finished: Callable[[int], None],
+) -> dict[int, dict[str, list[float]]]:
+    """``job(k, None)`` for every k of ``names`` in forked processes, ``workers`` at a time;
+    a child that raises or dies is a RuntimeError naming its scenario. Fork, because the jobs
+    are closures over models already built (nothing is pickled but the results)."""
+    import multiprocessing as mp
+    import traceback
+
+    ctx = mp.get_context("fork")
+    results = ctx.Queue()
+
+    def child(k: int) -> None:
+        try:
+            results.put((k, job(k, None), None))
+        except BaseException:  # reported to the parent, which raises
+            results.put((k, None, traceback.format_exc()))
+
+    pending, running, out = list(range(len(names))), {}, {}
+    while pending or running:
+        while pending and len(running) < workers:
+            k = pending.pop(0)
+            running[k] = ctx.Process(target=child, args=(k,), daemon=True)
+            running[k].start()
+        try:
+            k, result, error = results.get(timeout=1.0)
+        except Exception:  # queue.Empty: see whether a child died without a word
+            dead = [k for k, p in running.items() if not p.is_alive() and p.exitcode != 0]
+            if dead:
+                for p in running.values():
+                    p.terminate()
+                raise RuntimeError(
+                    f"suite scenario {names[dead[0]]} died (exit code {running[dead[0]].exitcode})"
+                ) from None
+            continue
+        running.pop(k).join()
+        if error is not None:
+            for p in running.values():
+                p.terminate()
+            raise RuntimeError(f"suite scenario {names[k]} failed:\n{error}")
+        out[k] = result
+        finished(k)
+    return out
 
 
 def _diff(a: np.ndarray, b: np.ndarray) -> list[float]:
@@ -104,9 +173,10 @@ def _diff(a: np.ndarray, b: np.ndarray) -> list[float]:
 
 def summarize_suite(runs: dict[str, dict[str, list[float]]], baseline: str) -> dict[str, Any]:
     """Per scenario: each policy's mean J [95 % CI] and its paired difference to
-    ``baseline``; the best simple rule; the headroom planner - best rule and bound - planner
-    (paired CIs). Over the suite: each policy's mean of the scenario means, with the paired
-    difference to the baseline (its CI from the scenarios' standard errors)."""
+    ``baseline``; the best simple rule and the best planner (:data:`PLANNERS`); the headroom
+    planner - best rule and bound - planner (paired CIs). Over the suite: each policy's mean
+    of the scenario means, with the paired difference to the baseline (its CI from the
+    scenarios' standard errors)."""
     scenarios: dict[str, Any] = {}
     per_policy: dict[str, list[tuple[float, float, float]]] = {}  # (mean, diff, se of diff)
     for scen, j in runs.items():
@@ -121,13 +191,17 @@ def summarize_suite(runs: dict[str, dict[str, list[float]]], baseline: str) -> d
                 se = float(d.std(ddof=1)) / math.sqrt(d.size) if d.size > 1 else 0.0
                 per_policy.setdefault(k, []).append((float(v.mean()), float(d.mean()), se))
         rules = [k for k in SIMPLE_RULES if k in x]
+        planners = [k for k in PLANNERS if k in x]
+        planner = max(planners, key=lambda k: float(x[k].mean())) if planners else None
+        if planner is not None:
+            row["best_planner"] = planner
         if rules:
             best = max(rules, key=lambda k: float(x[k].mean()))
             row["best_rule"] = best
-            if PLANNER in x:
-                row["planner_minus_best_rule"] = _diff(x[PLANNER], x[best])
-        if PLANNER in x and "bound" in x:
-            row["bound_minus_planner"] = _diff(x["bound"], x[PLANNER])
+            if planner is not None:
+                row["planner_minus_best_rule"] = _diff(x[planner], x[best])
+        if planner is not None and "bound" in x:
+            row["bound_minus_planner"] = _diff(x["bound"], x[planner])
         scenarios[scen] = row
     suite: dict[str, dict[str, Any]] = {}
     for k, rows in per_policy.items():

@@ -62,3 +62,11 @@ far_room:
   scenario: far_room
   override: {}
   about: the likely room far from the starts, behind slow travel (built against P / t)
+far_room_pair:
+  scenario: far_room
+  override: {agents: {count: 2, starts: [[0.5, 0.5], [0.5, 6.5]]}}
+  about: far_room with a team of two, so no robot starts near the doorway
+two_wings:
+  scenario: two_wings
+  override: {}
+  about: two robots between two distant rooms that share the mass (built against P / t)
