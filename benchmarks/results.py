@@ -426,9 +426,10 @@ def _ci(metric: str, header: str) -> Column:
 
 
 # the headline: every policy on the out-of-distribution suite (evaluate.py suite)
+IMITATION = "ppo:pretrained/office_procgen_imitation"
 HEADLINE = ",".join(
     ["random", "sweep", "greedy_tuned", "paper_tuned", "rate", "linear_tuned", "central"]
-    + ["planner", "planner_approach", PPO, "ppo:pretrained/office_procgen_imitation"]
+    + ["planner", "planner_approach", PPO, IMITATION]
 )
 _suite = ScriptRun(
     "suite",
@@ -456,8 +457,12 @@ DESIGN_BUDGETS = {
     "linear_tuned": "60 optuna trials × 60 episodes",
     "central": "none",
     "planner": "none (compute: 4 rollouts per decision)",
+    "planner_approach": "3 values of the approach weight × 6 episodes on 2 scenarios (compute: "
+    "up to 8 candidates per decision, each completed by 2 bases)",
     PPO: "1 configuration (office's, untuned here) × 3 seeds × 100,000 decisions; the best "
     "seed by J on the train layouts (100 episodes)",
+    IMITATION: "3 configurations × 21,071 planner decisions (chosen by held-out agreement) "
+    "× 5 fitting seeds; the best seed by J on the train layouts (100 episodes)",
 }
 
 
@@ -548,13 +553,15 @@ def _suite_scenario_rows(data: dict) -> tuple[list[str], list[list[str]]]:
     """J per scenario of each policy, the best simple rule and the headroom."""
     scen = data["summary"]["scenarios"]
     policies = data["meta"]["policies"].split(",")
-    labels = [p if not p.startswith("ppo:") else "ppo" for p in policies]
-    head = ["scenario", *labels, "bound", "best rule", "planner − best rule", "bound − planner"]
+    # a pretrained model by its last word: ppo, imitation
+    labels = [p if not p.startswith("ppo:") else p.rsplit("_", 1)[-1] for p in policies]
+    head = ["scenario", *labels, "bound", "best rule", "best planner", "planner − best rule"]
+    head.append("bound − planner")
     rows = []
     for name, r in scen.items():
         cells = [f"{r['j'][p][0]:.3f}" for p in [*policies, "bound"]]
         rows.append(
-            [name, *cells, r["best_rule"], _signed(r["planner_minus_best_rule"]),
+            [name, *cells, r["best_rule"], r["best_planner"], _signed(r["planner_minus_best_rule"]),
              _signed(r["bound_minus_planner"])]
         )  # fmt: skip
     return head, rows

@@ -428,3 +428,18 @@ def test_bound_with_travel_holds_per_episode_and_is_tighter_far_away():
         j_upper_bound(model, starts=starts, grid=0)
     with pytest.raises(ValueError, match="repeat_looks 'none'"):
         j_upper_bound(model, "independent", starts=starts)
+
+
+def test_the_approach_base_finds_the_distant_room():
+    """far_room_slow is built against P / t: every robot starts at the far wall of the empty
+    room. The planner whose second base heads for the best viewpoint beats rate by more than
+    rollout on rate alone does on the office-like scenarios (measured +0.05 on seeds
+    1000-1003; the plain planner's suite headroom there is 0.01-0.02)."""
+    from cosearch.suite import load_suite
+
+    model = search_models(load_suite()["far_room_slow"].load())
+    j = {}
+    for name in ("rate", "planner_approach"):
+        env = _env(model, name)
+        j[name] = failure_path_j(env, make_policy(name, env), 0)
+    assert j["planner_approach"] > j["rate"] + 0.03, j

@@ -96,3 +96,74 @@ def test_suite_runs_and_writes(tmp_path):
     assert far["j"]["rate"][0] < far["j"]["bound"][0]
     assert (tmp_path / "suite.png").stat().st_size > 0
     assert (tmp_path / "suite.csv").read_text().startswith("scenario,policy,j")
+
+
+def test_the_headroom_is_over_the_best_planner_present():
+    runs = {
+        "a": {"rate": [0.5, 0.6], "planner": [0.6, 0.7], "planner_approach": [0.8, 0.8],
+              "bound": [0.9, 0.9]},
+        "b": {"rate": [0.5, 0.6], "planner": [0.6, 0.7], "planner_approach": [0.5, 0.6],
+              "bound": [0.9, 0.9]},
+    }  # fmt: skip
+    s = summarize_suite(runs, "rate")
+    a, b = s["scenarios"]["a"], s["scenarios"]["b"]
+    assert (a["best_planner"], b["best_planner"]) == ("planner_approach", "planner")
+    assert a["planner_minus_best_rule"][0] == pytest.approx(0.25)
+    assert b["planner_minus_best_rule"][0] == pytest.approx(0.1)
+    assert a["bound_minus_planner"][0] == pytest.approx(0.1)
+    assert s["suite"]["planner_minus_best_rule"]["j"] == pytest.approx(0.175)
+
+
+def _tiny_runs(factory_b=None):
+    from cosearch.agents.heuristics import ENV_OPTIONS, POLICIES
+    from cosearch.envs import object_search_v1
+    from cosearch.layouts import search_models
+    from cosearch.scenario import load_scenario
+
+    runs_in = []
+    for name, budget in (("tiny", 10.0), ("tiny_short", 6.0)):
+        model = search_models(load_scenario("tiny", budget=budget))
+        specs = {
+            p: (POLICIES[p], ENV_OPTIONS.get(p, {})) for p in ("rate", "planner_approach", "sweep")
+        }
+        if factory_b is not None and name == "tiny_short":
+            specs["broken"] = (factory_b, {})
+
+        def make_env(model=model, **kw):
+            return object_search_v1.parallel_env(model, **kw)
+
+        runs_in.append((name, (model, make_env, specs)))
+    return runs_in
+
+
+def test_scenarios_in_forked_workers_give_the_same_table():
+    from cosearch.agents.suite import run_suite_table
+
+    one, s1 = run_suite_table(_tiny_runs(), 3, 5, "rate")
+    ticks = []
+    tick = lambda d, t: ticks.append((d, t))  # noqa: E731
+    two, s2 = run_suite_table(_tiny_runs(), 3, 5, "rate", progress=tick, workers=2)
+    assert one == two and s1 == s2
+    assert list(two) == ["tiny", "tiny_short"]  # the suite's order, whichever ends first
+    assert sorted(ticks) == [(9, 18), (18, 18)]
+    with pytest.raises(ValueError, match="workers must be an integer >= 1, got 0"):
+        run_suite_table(_tiny_runs(), 3, 5, "rate", workers=0)
+
+
+def test_a_failing_worker_names_its_scenario():
+    from cosearch.agents.suite import run_suite_table
+
+    def broken(env):
+        raise KeyError("no such policy part")
+
+    with pytest.raises(RuntimeError, match="(?s)suite scenario tiny_short failed.*no such policy"):
+        run_suite_table(_tiny_runs(broken), 2, 0, "rate", workers=2)
+
+
+def test_a_worker_that_dies_is_named():
+    import os
+
+    from cosearch.agents.suite import run_suite_table
+
+    with pytest.raises(RuntimeError, match="suite scenario tiny_short died \\(exit code 3\\)"):
+        run_suite_table(_tiny_runs(lambda env: os._exit(3)), 2, 0, "rate", workers=2)

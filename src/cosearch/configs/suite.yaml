@@ -62,11 +62,14 @@ far_room:
   scenario: far_room
   override: {}
   about: the likely room far from the starts, behind slow travel (built against P / t)
-far_room_pair:
+far_room_slow:
   scenario: far_room
-  override: {agents: {count: 2, starts: [[0.5, 0.5], [0.5, 6.5]]}}
-  about: far_room with a team of two, so no robot starts near the doorway
+  override:
+    agents: {starts: [[0.5, 0.5], [0.5, 2.5], [0.5, 4.5], [0.5, 6.5]]}
+    robot: {speed: 0.15}
+    budget: 90.0
+  about: far_room with every robot at the far wall, at 0.15 m/s, K = 90 s
 two_wings:
   scenario: two_wings
   override: {}
-  about: two robots between two distant rooms that share the mass (built against P / t)
+  about: four slow robots between two distant rooms that share the mass (built against P / t)

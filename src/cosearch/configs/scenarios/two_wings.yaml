@@ -1,8 +1,8 @@
-# Built against the rate rule P(f) / t(f) (the out-of-distribution suite): a team of two
+# Built against the rate rule P(f) / t(f) (the out-of-distribution suite): a team of four
 # starts between two bare-floored rooms at the ends of a 16 m building, each room with one
-# long shelf where the target most likely is, behind a doorway and slow travel. P / t one
-# step ahead keeps both robots on looks near the middle, then tends to send both down the same
-# side; the mass is split between the two ends.
+# long shelf where the target most likely is, behind a doorway and slow travel (0.15 m/s).
+# Quick looks near the middle have the best P / t one step ahead; the mass is split between
+# the two ends, so the team must split and commit.
 # Lengths in metres, times in seconds, angles in degrees.
 name: two_wings
 region:
@@ -19,7 +19,7 @@ region:
 robot:
   camera_height: 1.4
   clearance: 0.25
-  speed: 0.25
+  speed: 0.15
   viewpoint_spacing: 1.0
 camera:
   pans_deg: 8
@@ -44,7 +44,7 @@ target:
   p_out: 0.05
   surface_weights: {floor: 0.02, table: 1.0, shelf: 20.0}
 agents:
-  count: 2
+  count: 4
   priors: {reliability: 0.7, p_out: 0.1}
-  starts: [[7.5, 2.5], [8.5, 2.5]]
-budget: 80.0
+  starts: [[7.5, 2.0], [8.5, 2.0], [7.5, 3.0], [8.5, 3.0]]
+budget: 120.0
