@@ -85,7 +85,7 @@ def breakdown(vec: ObjectSearchVectorEnv, decisions: int) -> dict[str, float]:
     maps written into the batch row, the vector and mask, the auto-resets, the whole step."""
     from cosearch.events import EventSearch
 
-    env = type(vec.envs[0])
+    env = type(vec.env)
     parts = [(EventSearch, "decide"), (env, "_maps"), (env, "_vector"), (env, "_action_mask")]
     parts += [(type(vec), "_reset_copy"), (type(vec), "step")]
     return timed_parts(vec, decisions, [(owner, name, name) for owner, name in parts])
@@ -132,9 +132,9 @@ def without_observations(vec: ObjectSearchVectorEnv, decisions: int) -> dict[str
     copy 0's first vector and mask, so some random actions are moves invalid where they
     land, which the core takes as staying). What remains is the floor of the rest of the
     step at this B: the core's decision, the loop, resets."""
-    env = type(vec.envs[0])
+    env = type(vec.env)
     saved = {name: getattr(env, name) for name in ("_maps", "_vector", "_action_mask")}
-    first = vec.envs[0]
+    first = vec.env
     vector, mask = first._vector(0), first._action_mask(0)
     stubs = {
         "no maps": {"_maps": lambda self, i, belief=None, examined=None, clean=False: None},

@@ -37,6 +37,11 @@ def office():
     return search_models(load_scenario("office"))
 
 
+@pytest.fixture(scope="module")
+def far_room():
+    return search_models(load_scenario("far_room"))
+
+
 def _env(model, policy: str, **kw):
     return object_search_v1.parallel_env(model, **ENV_OPTIONS.get(policy, {}), **kw)
 
@@ -430,16 +435,13 @@ def test_bound_with_travel_holds_per_episode_and_is_tighter_far_away():
         j_upper_bound(model, "independent", starts=starts)
 
 
-def test_the_approach_base_finds_the_distant_room():
-    """far_room_slow is built against P / t: every robot starts at the far wall of the empty
-    room. The planner whose second base heads for the best viewpoint beats rate by more than
-    rollout on rate alone does on the office-like scenarios (measured +0.05 on seeds
-    1000-1003; the plain planner's suite headroom there is 0.01-0.02)."""
-    from cosearch.suite import load_suite
-
-    model = search_models(load_suite()["far_room_slow"].load())
+def test_the_approach_base_finds_the_distant_room(far_room):
+    """far_room is built against P / t: the team starts in the empty room. The planner whose
+    second base heads for the best viewpoint beats rate by more than rollout on rate alone
+    does anywhere in the suite but far_room (measured on seeds 1000-1007: +0.058 [0.047,
+    0.069] over rate; rate's own planner +0.044; elsewhere 0.01-0.02)."""
     j = {}
     for name in ("rate", "planner_approach"):
-        env = _env(model, name)
+        env = _env(far_room, name)
         j[name] = failure_path_j(env, make_policy(name, env), 0)
     assert j["planner_approach"] > j["rate"] + 0.03, j

@@ -248,7 +248,7 @@ def test_compiled_reset_options_are_the_single_envs():
     """A fixed target (outside the region: never found) through reset's options, for every
     copy and for some of them (reset_copies), on both engines."""
     vecs = [ObjectSearchVectorEnv(3, "office", engine=e) for e in ("compiled", "python")]
-    n = vecs[0].envs[0].model.n
+    n = vecs[0].env.model.n
     for vec in vecs:
         vec.reset(seed=2, options={"target": n})
     assert (vecs[0]._engine.target == n).all()
@@ -439,3 +439,27 @@ def test_the_kernels_read_the_engines_state_by_name():
     assert arrays <= set(batched.EngineState._fields), arrays - set(batched.EngineState._fields)
     params = eng._params
     assert params.channel is True and params.no_repeats is True and params.loss == 0.2
+
+
+@needs_numba
+def test_the_compiled_vector_env_holds_one_env_and_a_generator_per_copy(monkeypatch):
+    """The compiled engine keeps the copies' state: one single env serves the spaces,
+    encoders and model, and each copy has only its generator; the Python engine steps one
+    env per copy. Copies seeded alike still draw different episodes."""
+    from cosearch.envs import vector
+
+    built = []
+    real = vector.ObjectSearchV1Env
+
+    def counted(*args, **kwargs):
+        built.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(vector, "ObjectSearchV1Env", counted)
+    vec = ObjectSearchVectorEnv(6, "office", engine="compiled")
+    assert vec.engine == "compiled" and vec.envs is None and len(built) == 1
+    obs, _ = vec.reset(seed=3)
+    assert len({obs["vector"][k].tobytes() for k in range(6)}) == 6
+    built.clear()
+    vec = ObjectSearchVectorEnv(6, "office", engine="python")
+    assert len(built) == 6 and vec.envs[0] is vec.env

@@ -503,7 +503,9 @@ class BatchedDecisionVecEnv(_CopiesVecEnv):
         self.vec = make_vector(n_copies)
         if not self.vec.copy:
             raise ValueError("BatchedDecisionVecEnv needs the engine's copy=True (SB3 keeps obs)")
-        self.envs = self.vec.envs
+        # SB3's get_attr / env_method reach copy k's env; the compiled engine keeps the
+        # copies' state itself, so there every copy answers with its one shared env
+        self.envs = self.vec.envs or [self.vec.env] * n_copies
         self.agent_names = list(self.vec.agent_names)
         obs_space = _slot_space(self.vec.single_observation_space)
         super().__init__(n_copies, obs_space, self.vec.single_action_space)
@@ -529,6 +531,9 @@ class BatchedDecisionVecEnv(_CopiesVecEnv):
 
     def action_masks(self) -> np.ndarray:
         return self.vec.action_masks()
+
+    def close(self) -> None:
+        self.vec.close()
 
     def env_method(self, method_name: str, *args, indices=None, **kwargs) -> list[Any]:
         if method_name == "action_masks":  # sb3-contrib asks through env_method

@@ -66,10 +66,14 @@ far_room_slow:
   scenario: far_room
   override:
     agents: {starts: [[0.5, 0.5], [0.5, 2.5], [0.5, 4.5], [0.5, 6.5]]}
+    robot: {speed: 0.1}
+    budget: 120.0
+  about: far_room with every robot at the far wall, at 0.1 m/s, K = 120 s
+far_room_bait:
+  scenario: far_room
+  override:
+    agents: {starts: [[0.5, 0.5], [0.5, 2.5], [0.5, 4.5], [0.5, 6.5]]}
     robot: {speed: 0.15}
     budget: 90.0
-  about: far_room with every robot at the far wall, at 0.15 m/s, K = 90 s
-two_wings:
-  scenario: two_wings
-  override: {}
-  about: four slow robots between two distant rooms that share the mass (built against P / t)
+    target: {surface_weights: {floor: 0.02, table: 3.0, shelf: 20.0}}
+  about: far_room_slow at 0.15 m/s, K = 90 s, with a likelier table beside the starts as bait

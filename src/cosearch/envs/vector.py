@@ -55,8 +55,10 @@ class ObjectSearchVectorEnv(VectorEnv):
     (:class:`cosearch.batched.BatchedEventSearch`: any channel, one fixed layout, the 3-D
     map view without action features); ``"python"`` steps each copy's own
     EventSearch in turn (every configuration); ``"auto"`` (default) takes the compiled one
-    wherever it applies. Both give the same bits. With the compiled engine the copies'
-    ``envs[k].search`` are not stepped (their models and generators are used).
+    wherever it applies. Both give the same bits. ``env`` is one single env of the same
+    options: its spaces, encoders and model serve every copy. On the Python engine
+    ``envs[k]`` is copy k's own env (its search and generator); the compiled engine holds
+    the copies' state itself and one generator per copy, and ``envs`` is None.
     """
 
     metadata: dict[str, Any] = {
@@ -81,10 +83,9 @@ class ObjectSearchVectorEnv(VectorEnv):
             )
         options = {k: kwargs.pop(k) for k in ENV_OPTIONS if k in kwargs}
         source = scenario_source(scenario, kwargs)  # one model shared by every copy
-        self.envs = [ObjectSearchV1Env(source, **options) for _ in range(num_envs)]
-        self.num_envs = len(self.envs)
+        self.env = first = ObjectSearchV1Env(source, **options)
+        self.num_envs = num_envs
         self.copy = bool(copy)
-        first = self.envs[0]
         self.agent_names = list(first.possible_agents)
         self.single_observation_space: spaces.Dict = first.observation_space(self.agent_names[0])
         self.single_action_space: spaces.Space = first.action_space(self.agent_names[0])
@@ -107,6 +108,14 @@ class ObjectSearchVectorEnv(VectorEnv):
         self._occupancy_owned = True  # False once returned with copy=True
         self._engine = self._make_engine(engine)
         self.engine = "python" if self._engine is None else "compiled"
+        # the Python engine steps one env per copy (env is copy 0); the compiled one keeps
+        # the copies' state and needs only their generators (unseeded, as a new env's)
+        self.envs: list[ObjectSearchV1Env] | None = None
+        self._rngs: list[np.random.Generator] = []
+        if self._engine is None:
+            self.envs = [first, *(ObjectSearchV1Env(source, **options) for _ in range(b - 1))]
+        else:
+            self._rngs = [np.random.default_rng() for _ in range(b)]
 
     # -- API -------------------------------------------------------------------------------
 
@@ -147,7 +156,7 @@ class ObjectSearchVectorEnv(VectorEnv):
             raise ValueError(
                 f"actions must be {self.num_envs} integers (one per copy), got {actions!r}"
             )
-        n = self.envs[0].n_actions
+        n = self.env.n_actions
         bad = np.flatnonzero((acts < 0) | (acts >= n))
         if bad.size:  # checked before any copy steps: a step is all or nothing
             k = int(bad[0])
@@ -190,6 +199,7 @@ class ObjectSearchVectorEnv(VectorEnv):
         self, acts: np.ndarray, last: dict[str, np.ndarray], res: dict[str, np.ndarray], final: list
     ) -> None:
         """:meth:`step` on the Python engine: each copy's EventSearch decides in turn."""
+        assert self.envs is not None
         rewards, done, executed = res["rewards"], res["done"], res["executed"]
         elapsed, found_by, found_time = res["elapsed"], res["found_by"], res["found_time"]
         returns, lengths = res["episode_return"], res["episode_length"]
@@ -244,7 +254,7 @@ class ObjectSearchVectorEnv(VectorEnv):
         return self._buf["action_mask"].astype(bool)
 
     def close(self, **kwargs: Any) -> None:
-        for env in self.envs:
+        for env in self.envs or [self.env]:
             env.close()
         self.closed = True
 
@@ -255,7 +265,7 @@ class ObjectSearchVectorEnv(VectorEnv):
             raise ValueError(f"engine must be 'auto', 'compiled' or 'python', got {engine!r}")
         if engine == "python":
             return None
-        first = self.envs[0]
+        first = self.env
         why = batched.unsupported(first.search)
         if why is None and first.layouts is not None:
             why = "the scenario draws its layout per episode"
@@ -275,11 +285,11 @@ class ObjectSearchVectorEnv(VectorEnv):
         eng = self._engine
         assert eng is not None
         gain, gain_p, executed, hit = eng.step(acts, self._buf, self._clean)
-        mode = self.envs[0].reward_mode
+        mode = self.env.reward_mode
         rewards = res["rewards"]
         if mode != "sparse":
             rewards[:] = gain if mode == "expected" else gain_p
-        budget = self.envs[0].search.budget
+        budget = self.env.search.budget
         for k in np.flatnonzero(hit).tolist():
             q, p_f = eng.hit_terms(k)
             if mode == "expected":
@@ -305,13 +315,17 @@ class ObjectSearchVectorEnv(VectorEnv):
         self._due[going] = eng.due[going]
 
     def _reset_copy(self, k: int, seed: int | None, options: dict | None) -> None:
-        env = self.envs[k]
-        layout = env.layout
-        if self._engine is None:
+        if self.envs is not None:
+            env = self.envs[k]
+            layout = env.layout
             env.reset_search(seed, options)
         else:  # the engine draws the episode from the copy's generator, as its search would
-            target = env.reset_search(seed, options, core=False)  # seeds np_random first
-            self._engine.reset(k, env.np_random, target)
+            assert self._engine is not None
+            env, layout = self.env, self.env.layout  # one fixed layout on this engine
+            env.np_random = self._rngs[k]  # the checks and seeding of the env's reset
+            target = env.reset_search(seed, options, core=False)
+            self._rngs[k] = env.np_random
+            self._engine.reset(k, self._rngs[k], target)
         self._returns[k] = 0.0
         self._lengths[k] = 0
         self._clean[k] = False
@@ -328,7 +342,8 @@ class ObjectSearchVectorEnv(VectorEnv):
         """Copy k's slot takes the observation of its agent due to decide (occupancy aside:
         it changes only with the layout, at a reset)."""
         self._due[k] = agent
-        if self._engine is not None:
+        if self.envs is None:
+            assert self._engine is not None
             self._engine.observe(np.array([k]), self._buf, self._clean)
             return
         self.envs[k].write_observation(agent, self._buf, k, clean=bool(self._clean[k]))
@@ -337,4 +352,4 @@ class ObjectSearchVectorEnv(VectorEnv):
     def _final_observation(self, buf: dict[str, np.ndarray], k: int) -> dict[str, np.ndarray]:
         """The slot's last observation as the decider sees it after deciding (``due`` 0,
         only action 0 allowed, the read-only mask), as the single env returns it."""
-        return self.envs[k].idle_observation({key: b[k].copy() for key, b in buf.items()})
+        return self.env.idle_observation({key: b[k].copy() for key, b in buf.items()})
