@@ -611,8 +611,23 @@ def _headroom_rows(data: dict) -> tuple[list[str], list[list[str]]]:
     return head, rows
 
 
+# the bounds side by side on every suite scenario (benchmarks/bounds.py)
+_bounds = ScriptRun("bounds", "bounds.py", ["--episodes", "2", "--seed", "0"])
+
+
+def _bounds_rows(data: dict) -> tuple[list[str], list[list[str]]]:
+    """Per scenario the four bounds (mean over the episodes) and the least of them."""
+    kinds = ["per_cell", "per_cell_starts", "coverage", "coverage_starts", "tightest"]
+    head = ["scenario", "per cell", "per cell, starts", "coverage", "coverage, starts"]
+    head.append("tightest")
+    rows = [[name, *(f"{r[k]:.3f}" for k in kinds)] for name, r in data["scenarios"].items()]
+    rows.append(["**suite mean**", *(f"{data['suite'][k]:.3f}" for k in kinds)])
+    return head, rows
+
+
 TABLES = [
     Table("suite", [], script=_suite, script_rows=_suite_rows),
+    Table("bounds", [], script=_bounds, script_rows=_bounds_rows),
     Table("suite_scenarios", [], script=_suite, script_rows=_suite_scenario_rows),
     *(Table(k, [], script=v, script_rows=_headroom_rows) for k, v in _headroom.items()),
     Table(

@@ -445,3 +445,43 @@ def test_the_approach_base_finds_the_distant_room(far_room):
         env = _env(far_room, name)
         j[name] = failure_path_j(env, make_policy(name, env), 0)
     assert j["planner_approach"] > j["rate"] + 0.03, j
+
+
+@pytest.mark.parametrize("name", ["tiny_dp", "tiny_dp_shared"])
+def test_coverage_bound_above_the_v1_optimum(name):
+    """The bound that does not know the target's cell: above the exact optimum, with and
+    without the starts, and no looser than the per-cell bound on these instances (measured:
+    tiny_dp 0.160 against 0.187, the optimum 0.137; tiny_dp_shared 0.167 against 0.174,
+    the optimum 0.160)."""
+    from cosearch.limits import j_coverage_bound
+
+    model = search_models(load_scenario(name))
+    starts = model.sample_episode(np.random.default_rng(0)).starts
+    best = optimal_team_j(model, starts)
+    bound, times, upper = j_coverage_bound(model)
+    with_starts, _, _ = j_coverage_bound(model, starts=starts)
+    assert best <= with_starts <= bound + 1e-12
+    assert bound <= j_upper_bound(model) + 1e-9
+    assert np.all(np.diff(upper) >= -1e-9) and upper[-1] <= model.truth[:-1].sum() + 1e-12
+    assert times[-1] == model.scenario.budget
+
+
+def test_coverage_bound_above_every_policy_on_office(office):
+    """On office it is tighter than the per-cell bound (measured 0.877 against 0.937) and
+    still above rate and the planner on the same episodes (their starts)."""
+    from cosearch.limits import j_coverage_bound
+
+    bound, _, _ = j_coverage_bound(office, grid=48, iterations=20)
+    assert bound < j_upper_bound(office) - 0.03
+    for policy in ("rate", "planner"):
+        env = _env(office, policy)
+        p = make_policy(policy, env)
+        j = failure_path_j(env, p, 300)
+        starts = env.search.episode.starts
+        assert j < j_coverage_bound(office, starts=starts, grid=48, iterations=20)[0]
+    with pytest.raises(ValueError, match="grid must be an integer >= 1, got 0"):
+        j_coverage_bound(office, grid=0)
+    with pytest.raises(ValueError, match="starts must be 4 viewpoints"):
+        j_coverage_bound(office, starts=[0, 1])
+    with pytest.raises(ValueError, match="needs repeat_looks 'none'"):
+        j_coverage_bound(search_models(load_scenario("office", repeat_looks="independent")))

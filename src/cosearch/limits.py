@@ -25,6 +25,7 @@ __all__ = [
     "fixed_view_instance",
     "greedy_index_allocation",
     "j_cell_bounds",
+    "j_coverage_bound",
     "j_upper_bound",
     "knapsack_j",
     "look_durations",
@@ -460,3 +461,103 @@ def _group_optimum(
         return best[(r, s)]
 
     return value(0, frozenset())
+
+
+def _knapsack_vertex(score: np.ndarray, tau: np.ndarray, capacity: float) -> np.ndarray:
+    """argmax of score . s over s in [0, 1]^F with tau . s <= capacity (the fractional
+    knapsack: looks by score / tau, best first, the last one in part)."""
+    s = np.zeros_like(score)
+    order = np.argsort(-score / tau, kind="stable")
+    order = order[score[order] > 0]
+    filled = np.cumsum(tau[order])
+    whole = order[filled <= capacity]
+    s[whole] = 1.0
+    if whole.size < order.size:
+        k = order[whole.size]
+        s[k] = (capacity - (filled[whole.size - 1] if whole.size else 0.0)) / tau[k]
+    return s
+
+
+def j_coverage_bound(
+    model: SearchModel,
+    starts: Sequence[int] | np.ndarray | None = None,
+    grid: int = 96,
+    iterations: int = 40,
+) -> tuple[float, np.ndarray, np.ndarray]:
+    """An upper bound on the J of every object_search_v1 policy (``repeat_looks: none``) that,
+    unlike :func:`j_upper_bound`, does not know the target's cell.
+
+    On the failure path the looks S(t) completed by t are one set for every cell, and
+    P[F](t) = sum_c p(c) (1 - exp(-sum_{f in S(t)} lambda_cf)). Relaxed as in
+    :func:`j_upper_bound` (least durations tau_f, the m agents' time pooled, looks
+    divisible), P[F](t) <= U(t) = max sum_c p(c) (1 - exp(-Lambda_c(x))) over x in [0, 1]^F
+    with tau . x <= m t, a concave maximisation. Frank-Wolfe solves it; at every iterate x
+    with gradient g and knapsack vertex s, f(x) + g . (s - x) >= U(t) (concavity), so the
+    least such certificate bounds U(t) however far the iterations went. U only grows with t,
+    so J = (1/K) int P[F] <= (1/K) sum_i (t_i - t_(i-1)) U(t_i) on ``grid`` steps (0 before
+    the quickest look can end). With the episode's ``starts`` (viewpoints), a look at
+    viewpoint v is available only once the nearest agent could have travelled there and
+    looked (as in :func:`j_upper_bound`). Returns (the bound, the grid's t_i, the bounds
+    U(t_i)); the smaller of it and :func:`j_upper_bound` is the tighter bound."""
+    if isinstance(grid, bool) or not isinstance(grid, int) or grid < 1:
+        raise ValueError(f"grid must be an integer >= 1, got {grid!r}")
+    if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
+        raise ValueError(f"iterations must be an integer >= 1, got {iterations!r}")
+    rule = model.scenario.repeat_looks or "none"
+    if rule != "none":
+        raise ValueError(f"the coverage bound needs repeat_looks 'none', got {rule!r}")
+    det = model.detection
+    B = det.b_support_stacked.tocsr()  # (V * looks, support)
+    L = B.copy()
+    L.data = -np.log1p(-np.minimum(L.data, 1.0 - 1e-12))  # lambda_cf
+    LT = L.T.tocsr()
+    n_vp = len(model.region.viewpoints)
+    tau = np.tile(look_durations(model), n_vp)
+    ready = tau.copy()  # the earliest end of each look
+    if starts is not None:
+        starts = np.asarray(starts, dtype=np.int64)
+        if starts.shape != (model.m,) or starts.min() < 0 or starts.max() >= n_vp:
+            raise ValueError(f"starts must be {model.m} viewpoints in [0, {n_vp}), got {starts!r}")
+        reach = np.min(
+            [cost.time_tables()[0][v] for cost, v in zip(model.costs, starts, strict=True)],
+            axis=0,
+        )  # (V,) the nearest agent's travel time to each viewpoint
+        ready += np.repeat(reach, det.n_looks)
+    cells = det.support_cells
+    p = model.truth[:-1] if cells is None else model.truth[:-1][cells]
+    budget = model.scenario.budget
+    t_min = float(ready.min())
+    times = np.linspace(0.0, budget, grid + 1)[1:]
+    upper = np.zeros(grid)
+    x = np.zeros(tau.size)
+    lam = np.zeros(p.size)  # Lambda(x)
+    for i, t in enumerate(times):
+        if t < t_min:
+            continue  # no look has ended
+        capacity = model.m * t
+        closed = ready > t  # looks no agent could have ended by t: x stays 0 there
+        best = np.inf
+        for _ in range(iterations):
+            miss = np.exp(-lam)
+            value = float(p @ (1.0 - miss))
+            g = L @ (p * miss)
+            g[closed] = 0.0
+            s = _knapsack_vertex(g, tau, capacity)
+            best = min(best, value + float(g @ (s - x)))
+            d = LT @ (s - x)  # Lambda moves along d
+            # the exact line search: f(gamma) is concave, f'(gamma) = p . d exp(-lam - gamma d)
+            lo, hi = 0.0, 1.0
+            if float((p * d) @ np.exp(-lam - d)) >= 0.0:
+                lo = 1.0
+            else:
+                for _ in range(30):
+                    mid = 0.5 * (lo + hi)
+                    if float((p * d) @ np.exp(-lam - mid * d)) > 0.0:
+                        lo = mid
+                    else:
+                        hi = mid
+            x = x + lo * (s - x)
+            lam = lam + lo * d
+        upper[i] = min(best, float(p.sum()))
+    bound = float(np.diff(np.r_[0.0, times]) @ upper) / budget
+    return bound, times, upper

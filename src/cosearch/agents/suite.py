@@ -140,7 +140,9 @@ def _forked(
         except BaseException:  # reported to the parent, which raises
             results.put((k, None, traceback.format_exc()))
 
-    pending, running, out = list(range(len(names))), {}, {}
+    pending = list(range(len(names)))
+    running: dict[int, Any] = {}  # job -> its process
+    out: dict[int, dict[str, list[float]]] = {}
     while pending or running:
         while pending and len(running) < workers:
             k = pending.pop(0)
