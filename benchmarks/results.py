@@ -134,12 +134,12 @@ def _policies(argv: list[str]) -> list[str]:
 
 def _suite_run(name: str, policies: list[str]) -> ScriptRun:
     """evaluate.py suite of ``policies`` against rate, 20 paired episodes per scenario
-    (seeds 0-19), without the bound."""
+    (seeds 0-19), without the bound, two scenarios at a time."""
     return ScriptRun(
         name,
         "evaluate.py",
         ["suite", "--policies", ",".join(policies), "--episodes", "20", "--seed", "0"]
-        + ["--baseline", "rate", "--no-bound"],
+        + ["--baseline", "rate", "--no-bound", "--workers", "2"],
         where="",
         stem="suite",
     )

@@ -129,6 +129,7 @@ def _forked(
     a child that raises or dies is a RuntimeError naming its scenario. Fork, because the jobs
     are closures over models already built (nothing is pickled but the results)."""
     import multiprocessing as mp
+    import queue
     import traceback
 
     ctx = mp.get_context("fork")
@@ -150,7 +151,7 @@ def _forked(
             running[k].start()
         try:
             k, result, error = results.get(timeout=1.0)
-        except Exception:  # queue.Empty: see whether a child died without a word
+        except queue.Empty:  # has a child died without a word?
             dead = [k for k, p in running.items() if not p.is_alive() and p.exitcode != 0]
             if dead:
                 for p in running.values():
