@@ -457,8 +457,8 @@ DESIGN_BUDGETS = {
     "linear_tuned": "60 optuna trials × 60 episodes",
     "central": "none",
     "planner": "none (compute: 4 rollouts per decision)",
-    "planner_approach": "3 values of the approach weight × 6 episodes on 2 scenarios (compute: "
-    "up to 8 candidates per decision, each completed by 2 bases)",
+    "planner_approach": "4 configurations of its second base × 6–8 episodes (seeds 1000+; "
+    "compute: up to 8 candidates per decision, each completed by 2 bases)",
     PPO: "1 configuration (office's, untuned here) × 3 seeds × 100,000 decisions; the best "
     "seed by J on the train layouts (100 episodes)",
     IMITATION: "3 configurations × 21,071 planner decisions (chosen by held-out agreement) "

@@ -74,8 +74,9 @@ def rule_weights(params: LinearParams | None = None) -> np.ndarray:
 # viewpoint with the most sensible unexamined probability (``closer``). Alone it is no good
 # rule; as a planner's second base it completes a candidate by going there, which ``rate``'s
 # one-step P / t never does when quick nearby looks are worth a little. The weight 3 was
-# chosen on seeds 1000-1005 of two prototype traps, far_room with two robots and a 16 m
-# building with a likely room at each end (1, 3 and 10 within 0.001 J of each other).
+# chosen on seeds 1000+ (not the suite's): 1, 3 and 10 on 6 episodes of a prototype (a 16 m
+# building with a likely room at each end, two robots) were within 0.001 J of each other,
+# and adding 1 x ``sensible`` on 8 episodes of far_room changed J by -0.001.
 APPROACH = LinearParams(closer=3.0)
 
 # the single-feature rules: the argmax of one column (argmin of ``time``), to measure what
