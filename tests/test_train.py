@@ -615,6 +615,9 @@ def test_a_rate_prior_starts_the_policy_at_the_rule(tmp_path):
         TrainConfig(rate_prior=10.0, inputs="no_rate")
     with pytest.raises(ConfigError, match="rate_prior=-1.0"):
         TrainConfig(rate_prior=-1.0)
+    # without a prior every recipe stays valid (the ablations' saved configs load)
+    assert TrainConfig(inputs="no_rate").rate_prior == 0.0
+    assert TrainConfig(action_features=False).rate_prior == 0.0  # maps only
 
 
 def test_one_model_trained_on_a_distribution_runs_on_every_team(tmp_path):

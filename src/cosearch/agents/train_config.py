@@ -169,8 +169,11 @@ class TrainConfig:
                 "false unless action_features is true (the action rows are the head)",
             ),
             "rate_prior": (
-                c.rate_prior >= 0 and (not c.rate_prior or c.action_features)
-                and "rate" not in ABLATED_COLUMNS.get(c.inputs, ()),
+                c.rate_prior >= 0
+                and (
+                    not c.rate_prior
+                    or (c.action_features and "rate" not in ABLATED_COLUMNS.get(c.inputs, ()))
+                ),
                 ">= 0, and 0 unless action_features is true and inputs show rate",
             ),
             "randomize": (
