@@ -189,7 +189,7 @@ def fuzz_engine(examples: int) -> None:
         _call(eng.bind_rng, k, rng)
         for c in range(3):  # the copies a fuzzed call ended, or that detected the target
             if eng.due[c] < 0:
-                eng.reset(c, vec.envs[c].np_random)
+                eng.reset(c, np.random.default_rng(c))
         mask = out["action_mask"].reshape(shapes["action_mask"])
         eng.observe(np.arange(3), out, good_clean)
         eng.step(mask.argmax(axis=1).astype(np.int64), out, good_clean)

@@ -254,8 +254,10 @@ class ObjectSearchVectorEnv(VectorEnv):
         return self._buf["action_mask"].astype(bool)
 
     def close(self, **kwargs: Any) -> None:
-        for env in self.envs or [self.env]:
-            env.close()
+        # also from __del__ after a failed __init__: only what was built
+        for env in getattr(self, "envs", None) or [getattr(self, "env", None)]:
+            if env is not None:
+                env.close()
         self.closed = True
 
     # -- internals -------------------------------------------------------------------------
