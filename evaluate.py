@@ -324,6 +324,7 @@ def suite_main(argv: list[str]) -> int:
     """The suite's table: J per scenario and policy, the best simple rule, the planner's
     headroom over it and the bound's over the planner; then each policy's suite mean."""
     args = suite_args(argv)
+    from cosearch._checks import as_count
     from cosearch.agents.suite import run_suite_table, write_suite
     from cosearch.suite import load_suite
 
@@ -342,8 +343,7 @@ def suite_main(argv: list[str]) -> int:
         names = check_common(args)
         if args.baseline not in names:
             raise ValueError(f"--baseline {args.baseline!r} is not in --policies {names}")
-        if args.workers < 1:
-            raise ValueError(f"--workers must be >= 1, got {args.workers}")
+        as_count(args.workers, "--workers")  # before any scenario is built
         runs_in = []
         for s in wanted:  # every scenario and policy checked before any episode runs
             args.scenario = entries[s].scenario

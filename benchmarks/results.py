@@ -132,14 +132,14 @@ def _policies(argv: list[str]) -> list[str]:
     return argv[argv.index("--policies") + 1].split(",")
 
 
-def _suite_run(name: str, policies: list[str]) -> ScriptRun:
+def _suite_run(name: str, policies: list[str], bound: bool = False) -> ScriptRun:
     """evaluate.py suite of ``policies`` against rate, 20 paired episodes per scenario
-    (seeds 0-19), without the bound, two scenarios at a time."""
+    (seeds 0-19), with or without the bound, two scenarios at a time."""
     return ScriptRun(
         name,
         "evaluate.py",
         ["suite", "--policies", ",".join(policies), "--episodes", "20", "--seed", "0"]
-        + ["--baseline", "rate", "--no-bound", "--workers", "2"],
+        + ["--baseline", "rate", *([] if bound else ["--no-bound"]), "--workers", "2"],
         where="",
         stem="suite",
     )
@@ -427,17 +427,9 @@ def _ci(metric: str, header: str) -> Column:
 
 # the headline: every policy on the out-of-distribution suite (evaluate.py suite)
 IMITATION = "ppo:pretrained/office_procgen_imitation"
-HEADLINE = ",".join(
-    ["random", "sweep", "greedy_tuned", "paper_tuned", "rate", "linear_tuned", "central"]
-    + ["planner", "planner_approach", PPO, IMITATION]
-)
-_suite = ScriptRun(
-    "suite",
-    "evaluate.py",
-    ["suite", "--policies", HEADLINE, "--episodes", "20", "--seed", "0", "--baseline", "rate"]
-    + ["--workers", "2"],
-    where="",
-)
+HEADLINE = ["random", "sweep", "greedy_tuned", "paper_tuned", "rate", "linear_tuned", "central"]
+HEADLINE += ["planner", "planner_approach", PPO, IMITATION]
+_suite = _suite_run("suite", HEADLINE, bound=True)
 
 _suite_any = _suite_run("suite_any", ["rate", PPO, _any_train.model])
 

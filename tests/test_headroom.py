@@ -429,6 +429,11 @@ def test_bound_with_travel_holds_per_episode_and_is_tighter_far_away():
         assert failure_path_j(env, make_policy(policy, env), 0) < travel
     with pytest.raises(ValueError, match="starts must be 4 viewpoints"):
         j_upper_bound(model, starts=[0, 1])
+    # a negative index would wrap to another viewpoint: refused, as one past the last
+    n_vp = len(model.region.viewpoints)
+    for bad in ([-1, 0, 1, 2], [0, 1, 2, n_vp]):
+        with pytest.raises(ValueError, match=f"starts must be 4 viewpoints in \\[0, {n_vp}\\)"):
+            j_upper_bound(model, starts=bad)
     with pytest.raises(ValueError, match="grid must be"):
         j_upper_bound(model, starts=starts, grid=0)
     with pytest.raises(ValueError, match="repeat_looks 'none'"):

@@ -17,7 +17,7 @@ import numpy as np
 if TYPE_CHECKING:
     from cosearch.model import SearchModel
 
-from cosearch._checks import as_belief, as_detection, as_nonnegative
+from cosearch._checks import as_belief, as_count, as_detection, as_nonnegative
 from cosearch.knowledge import fits_budget
 
 __all__ = [
@@ -129,7 +129,7 @@ def relaxation_bound(
     integer allocation's P[F])."""
     p0, Bs, ts = _instance(p0, B_list, t_list)
     cells = p0[:-1]
-    lam = -np.log1p(-np.minimum(np.vstack(Bs), 1.0 - 1e-12))  # (q, n)
+    lam = _lambda(np.vstack(Bs))  # (q, n)
     t = np.concatenate(ts)
     owner = np.concatenate([np.full(len(x), i) for i, x in enumerate(ts)])
 
@@ -204,6 +204,21 @@ def fixed_view_instance(
 # -- J (the v1 objective) ------------------------------------------------------------------
 
 
+def _lambda(b: np.ndarray) -> np.ndarray:
+    """lambda = -ln(1 - b), the detection's hazard (b capped below 1: a certain look has a
+    large, finite lambda)."""
+    return -np.log1p(-np.minimum(b, 1.0 - 1e-12))
+
+
+def _start_travel(model: SearchModel, starts: Sequence[int] | np.ndarray) -> np.ndarray:
+    """(m, V) each agent's travel time from its start viewpoint to every viewpoint."""
+    n_vp = len(model.region.viewpoints)
+    starts = np.asarray(starts, dtype=np.int64)
+    if starts.shape != (model.m,) or starts.min() < 0 or starts.max() >= n_vp:
+        raise ValueError(f"starts must be {model.m} viewpoints in [0, {n_vp}), got {starts!r}")
+    return np.array([cost.time_tables()[0][v] for cost, v in zip(model.costs, starts, strict=True)])
+
+
 def look_durations(model: SearchModel) -> np.ndarray:
     """(n_looks,) the least time any agent's look f can take: its recognizer's time plus
     picture and update, with no travel, slew or zoom change (every t(f) is at least this)."""
@@ -248,7 +263,7 @@ def knapsack_j(
     if repeat_looks not in ("none", "independent"):
         raise ValueError(f"repeat_looks must be 'none' or 'independent', got {repeat_looks!r}")
     keep = b > 0
-    lam = -np.log1p(-np.minimum(b[keep], 1.0 - 1e-12))  # lambda_cf = -ln(1 - b(c, f))
+    lam = _lambda(b[keep])  # lambda_cf = -ln(1 - b(c, f))
     cols, t = cols[keep], tau[keep]
     ratio = lam / t
     if repeat_looks == "independent":  # a look may repeat: the team at its best rate throughout
@@ -329,23 +344,17 @@ def j_upper_bound(
     rule = repeat_looks or model.scenario.repeat_looks or "none"
     if rule != "none":
         raise ValueError(f"a bound with starts needs repeat_looks 'none', got {rule!r}")
-    starts = np.asarray(starts, dtype=np.int64)
-    if starts.shape != (model.m,):
-        raise ValueError(f"starts must be {model.m} viewpoints, got {starts!r}")
-    if isinstance(grid, bool) or not isinstance(grid, int) or grid < 1:
-        raise ValueError(f"grid must be an integer >= 1, got {grid!r}")
+    travel = _start_travel(model, starts)  # (m, V)
+    as_count(grid, "grid")
     det = model.detection
     n_vp = len(model.region.viewpoints)
-    travel = np.array(
-        [cost.time_tables()[0][v] for cost, v in zip(model.costs, starts, strict=True)]
-    )  # (m, V) each agent's travel time to each viewpoint
     reach = travel.min(axis=0)  # the nearest agent's
     tau = look_durations(model)
     B = det.b_support_stacked.tocsc()
     keep = B.data > 0
     cols = np.repeat(np.arange(B.shape[1]), np.diff(B.indptr))[keep]
     look = B.indices[keep]
-    lam = -np.log1p(-np.minimum(B.data[keep], 1.0 - 1e-12))
+    lam = _lambda(B.data[keep])
     t = np.tile(tau, n_vp)[look]
     ready = np.repeat(reach, det.n_looks)[look] + t  # the earliest end of each look
     order = np.lexsort((-lam / t, cols))
@@ -499,30 +508,20 @@ def j_coverage_bound(
     viewpoint v is available only once the nearest agent could have travelled there and
     looked (as in :func:`j_upper_bound`). Returns (the bound, the grid's t_i, the bounds
     U(t_i)); the smaller of it and :func:`j_upper_bound` is the tighter bound."""
-    if isinstance(grid, bool) or not isinstance(grid, int) or grid < 1:
-        raise ValueError(f"grid must be an integer >= 1, got {grid!r}")
-    if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
-        raise ValueError(f"iterations must be an integer >= 1, got {iterations!r}")
+    as_count(grid, "grid")
+    as_count(iterations, "iterations")
     rule = model.scenario.repeat_looks or "none"
     if rule != "none":
         raise ValueError(f"the coverage bound needs repeat_looks 'none', got {rule!r}")
     det = model.detection
-    B = det.b_support_stacked.tocsr()  # (V * looks, support)
-    L = B.copy()
-    L.data = -np.log1p(-np.minimum(L.data, 1.0 - 1e-12))  # lambda_cf
+    L = det.b_support_stacked.tocsr(copy=True)  # (V * looks, support): b, then lambda_cf
+    L.data = _lambda(L.data)
     LT = L.T.tocsr()
     n_vp = len(model.region.viewpoints)
     tau = np.tile(look_durations(model), n_vp)
     ready = tau.copy()  # the earliest end of each look
-    if starts is not None:
-        starts = np.asarray(starts, dtype=np.int64)
-        if starts.shape != (model.m,) or starts.min() < 0 or starts.max() >= n_vp:
-            raise ValueError(f"starts must be {model.m} viewpoints in [0, {n_vp}), got {starts!r}")
-        reach = np.min(
-            [cost.time_tables()[0][v] for cost, v in zip(model.costs, starts, strict=True)],
-            axis=0,
-        )  # (V,) the nearest agent's travel time to each viewpoint
-        ready += np.repeat(reach, det.n_looks)
+    if starts is not None:  # the nearest agent's travel time to each viewpoint
+        ready += np.repeat(_start_travel(model, starts).min(axis=0), det.n_looks)
     cells = det.support_cells
     p = model.truth[:-1] if cells is None else model.truth[:-1][cells]
     budget = model.scenario.budget

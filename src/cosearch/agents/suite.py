@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from cosearch._checks import as_count
+
 from .evaluation import failure_path_j, mean_ci
 
 __all__ = [
@@ -92,8 +94,7 @@ def run_suite_table(
     their seeds, so the result is the same; progress then moves a scenario at a time)."""
     from cosearch.limits import j_upper_bound
 
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    as_count(workers, "workers")
     seeds = range(seed, seed + episodes)
     total = episodes * sum(len(specs) for _, (_, _, specs) in runs_in)
     done = [0]
