@@ -29,6 +29,16 @@ def _singles(scenario, b: int, seed: int, **kwargs):
         ("office", {"communication": {"loss": 0.5, "delay": 2.0, "range": 4.0}}, False),
         ("tiny", {"communication": {"loss": 0.5, "delay": 1.0}, "reward": "sparse"}, True),
         ("office_procgen", {"map_view": "2d", "action_features": True, "budget": 20.0}, True),
+        # the compiled engine with the shipped training config's observation: the 2-D view
+        # and the action features, under each channel and repeat rule
+        ("office", {"map_view": "2d", "action_features": True}, True),
+        ("office", {"map_view": "2d", "action_features": True, "budget": 30.0}, False),
+        ("tiny", {"action_features": True, "repeat_looks": "independent"}, True),
+        (
+            "office",
+            {"action_features": True, "map_view": "2d", "communication": {"loss": 0.3, "delay": 2}},
+            False,
+        ),
         # the engine's own buffers: a belief row keeps its support's zeros within an
         # episode and is cleared at a reset (procgen: the support changes with the layout)
         ("tiny", {"communication": {"loss": 0.5, "delay": 1.0}}, False),
@@ -129,7 +139,11 @@ def test_bad_vector_input_is_named():
 
 @pytest.mark.parametrize(
     ("kwargs", "engine"),
-    [({"action_features": True, "map_view": "2d"}, "python"), ({}, "compiled")],
+    [
+        ({"action_features": True, "map_view": "2d"}, "compiled"),
+        ({}, "compiled"),
+        ({"action_features": True, "map_view": "2d", "fusion_weights": "own"}, "python"),
+    ],
 )
 def test_the_batched_sb3_adapter_steps_as_decision_vec_env(kwargs, engine):
     from cosearch.agents.sb3_env import BatchedDecisionVecEnv, DecisionVecEnv
@@ -265,8 +279,8 @@ def test_compiled_engine_names_what_it_does_not_cover():
         ObjectSearchVectorEnv(2, "tiny", engine="numba")
     with pytest.raises(ValueError, match="does not cover this configuration: the scenario"):
         ObjectSearchVectorEnv(2, "office_procgen", engine="compiled")
-    with pytest.raises(ValueError, match="does not cover this configuration: it writes"):
-        ObjectSearchVectorEnv(2, "tiny", engine="compiled", map_view="2d")
+    with pytest.raises(ValueError, match="does not cover this configuration: fusion_weights"):
+        ObjectSearchVectorEnv(2, "tiny", engine="compiled", fusion_weights="own")
     vec = ObjectSearchVectorEnv(2, "tiny", engine="compiled")
     vec.reset(seed=0)
     philox = np.random.Generator(np.random.Philox(0))

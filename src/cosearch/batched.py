@@ -34,9 +34,11 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from cosearch import _kernels
+from cosearch._checks import as_index
 from cosearch.belief import CertainDetection
+from cosearch.camera import CameraState
 from cosearch.events import EventSearch
-from cosearch.knowledge import BUDGET_TOL
+from cosearch.knowledge import BUDGET_TOL, Knowledge
 
 __all__ = ["BatchedEventSearch", "unsupported"]
 
@@ -480,6 +482,43 @@ class BatchedEventSearch:
         q = min(1.0, float(self.w[k, 0][idx] @ val) / self.tot[k, 0])
         p_f = min(1.0, float(self.w[k, 1][idx] @ val) / self.tot[k, 1])
         return q, p_f
+
+    def knowledge(self, k: int, agent: int) -> Knowledge:
+        """What copy k's ``agent`` knows now, built as EventSearch.knowledge builds it (the
+        same values, bit for bit): its belief on the support, the broadcasts it heard, its
+        camera state, remaining budget and teammates' last known viewpoints. The action
+        values and features come from it (:meth:`Knowledge.action_values`), so their
+        formulas have one home for both engines."""
+        k, agent = self._copy_index(k), as_index(agent, self.m, "agent")
+        cells = self._support
+        if self.channel:  # row i: what agent i received
+            heard = self.counts[k, agent]
+            examined, support_examined = heard.copy, heard[cells]
+        else:  # row j: what a_j broadcast; E_i = total - own
+            total, own = self.total[k], self.counts[k, agent]
+            examined, support_examined = (lambda: total - own), total[cells] - own[cells]
+        row = agent if self.channel else 0
+        mates = [j for j in range(self.m) if j != agent]
+        return Knowledge(
+            self.model,
+            agent,
+            CameraState(*(int(x) for x in self.cam[k, agent])),
+            self._params.budget - float(self.clocks[k, agent]),
+            self.known[k, row, mates],
+            examined=examined,
+            support_belief=self.w[k, 2 + agent, : self.s] / self.tot[k, 2 + agent],
+            support_examined=support_examined,
+        )
+
+    def known_repeats(self, k: int, agent: int) -> np.ndarray | None:
+        """(moves, looks) bool: the operations copy k's ``agent`` knows the team selected,
+        as EventSearch.known_repeats; None where repeats are independent trials."""
+        k, agent = self._copy_index(k), as_index(agent, self.m, "agent")
+        if not self._params.no_repeats:
+            return None
+        v = int(self.cam[k, agent, 0])
+        fresh = self.fresh[k, agent if self.channel else 0].take(self._tables.dests[v], axis=0)
+        return (fresh == 0) & (self._tables.neighbours[v] >= 0)[:, None]
 
     def team_mass(self, k: int) -> float:
         """Copy k's team mass left (the common prior's p0 prod (1 - b), as Belief.mass)."""

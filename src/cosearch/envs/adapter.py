@@ -34,6 +34,17 @@ MAP_VIEWS = ("3d", "2d")
 VECTOR_FIELDS = ("x", "y", "cos_pan", "sin_pan", "tilt", "zoom", "budget_left", "p_out")
 
 
+def top_view(
+    belief: np.ndarray,
+    examined: np.ndarray,
+    belief_out: np.ndarray | None = None,
+    examined_out: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The 2-D map view of 3-D maps (..., nz, ny, nx), any leading batch axes: the belief
+    summed over z, the examined map's maximum over z (the one writer of both engines)."""
+    return belief.sum(axis=-3, out=belief_out), examined.max(axis=-3, out=examined_out)
+
+
 def vector_slices(m: int, due: bool) -> dict[str, slice]:
     """Where each field of the ``vector`` observation lies for a team of ``m`` agents
     (``due``: object_search_v1's flag at the end)."""
@@ -529,7 +540,7 @@ class SearchEnv(ParallelEnv, Generic[S]):
             return belief.reshape(shape), examined.reshape(shape)
         b3 = s.beliefs[i].cell_probabilities(np.float32).reshape(shape)
         e3 = self._examined.read(s.exam, i).reshape(shape)
-        return b3.sum(axis=0, out=belief), e3.max(axis=0, out=examined)
+        return top_view(b3, e3, belief, examined)
 
     def _action_mask(self, i: int) -> np.ndarray:
         """The flat int8 mask of valid moves (every look) at the agent's viewpoint."""

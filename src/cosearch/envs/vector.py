@@ -13,7 +13,8 @@ from gymnasium.vector.utils import batch_space
 
 from cosearch import batched
 from cosearch._checks import BOOLS, INTEGERS, as_count
-from cosearch.envs.adapter import scenario_source
+from cosearch.envs.adapter import scenario_source, top_view
+from cosearch.envs.features import action_feature_rows
 from cosearch.envs.object_search_v1 import ObjectSearchV1Env
 
 # the ObjectSearchV1Env arguments a copy takes (rendering is per env, not batched)
@@ -52,11 +53,12 @@ class ObjectSearchVectorEnv(VectorEnv):
     so one detection cache). ``action_encoding`` must be ``"discrete"``.
 
     ``engine``: ``"compiled"`` steps every copy in one compiled call
-    (:class:`cosearch.batched.BatchedEventSearch`: any channel, one fixed layout, the 3-D
-    map view without action features); ``"python"`` steps each copy's own
-    EventSearch in turn (every configuration); ``"auto"`` (default) takes the compiled one
-    wherever it applies. Both give the same bits. ``env`` is one single env of the same
-    options: its spaces, encoders and model serve every copy. On the Python engine
+    (:class:`cosearch.batched.BatchedEventSearch`: any channel, one fixed layout, either
+    map view, action features; the env projects its 3-D maps to the 2-D view and computes
+    the action features from its state with the single env's code); ``"python"`` steps
+    each copy's own EventSearch in turn (every configuration); ``"auto"`` (default) takes
+    the compiled one wherever it applies. Both give the same bits. ``env`` is one single
+    env of the same options: its spaces, encoders and model serve every copy. On the Python engine
     ``envs[k]`` is copy k's own env (its search and generator); the compiled engine holds
     the copies' state itself and one generator per copy, and ``envs`` is None.
     """
@@ -106,6 +108,8 @@ class ObjectSearchVectorEnv(VectorEnv):
         self._clean = np.zeros(b, dtype=bool)
         self._started = False
         self._occupancy_owned = True  # False once returned with copy=True
+        self._maps3: dict[str, np.ndarray] | None = None  # the compiled engine's 3-D maps
+        self._clean3 = np.ones(b, dtype=bool)
         self._engine = self._make_engine(engine)
         self.engine = "python" if self._engine is None else "compiled"
         # the Python engine steps one env per copy (env is copy 0); the compiled one keeps
@@ -271,13 +275,45 @@ class ObjectSearchVectorEnv(VectorEnv):
         why = batched.unsupported(first.search)
         if why is None and first.layouts is not None:
             why = "the scenario draws its layout per episode"
-        if why is None and (first.map_view != "3d" or "action_features" in self._buf):
-            why = "it writes the 3-D map view without action features only"
         if why is not None:
             if engine == "compiled":
                 raise ValueError(f"engine 'compiled' does not cover this configuration: {why}")
             return None
+        if first.map_view == "2d":  # the kernels write 3-D maps here, the env projects them
+            n = first.model.n
+            self._maps3 = {
+                "belief": np.zeros((self.num_envs, n), np.float32),  # 0 off the support:
+                "examined": np.zeros((self.num_envs, n), np.float32),  # clean from the start
+            }
         return batched.BatchedEventSearch(first.search, self.num_envs, first.pose_encoding)
+
+    def _engine_out(self) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """The arrays the compiled engine writes an observation into, and their ``clean``
+        flags: the returned buffers, or (2-D view) the 3-D maps the env projects."""
+        if self._maps3 is None:
+            return self._buf, self._clean
+        return {**self._buf, **self._maps3}, self._clean3
+
+    def _derive(self, ks: np.ndarray) -> None:
+        """What the compiled engine leaves to the env in copies ``ks``' observations, with
+        the single env's own writers: the 2-D view of the 3-D maps, and the action features
+        from what each agent due knows (:meth:`BatchedEventSearch.knowledge`)."""
+        eng, buf = self._engine, self._buf
+        assert eng is not None
+        if self._maps3 is not None and ks.size:
+            shape = (ks.size, *self.env.model.region.shape)
+            belief, examined = top_view(
+                self._maps3["belief"][ks].reshape(shape),
+                self._maps3["examined"][ks].reshape(shape),
+            )
+            buf["belief"][ks], buf["examined"][ks] = belief, examined
+        if "action_features" in buf:
+            features, region = buf["action_features"], eng.model.region
+            for k in ks.tolist():
+                agent = int(eng.due[k])
+                values = eng.knowledge(k, agent).action_values(eng.known_repeats(k, agent))
+                dests = region.neighbours[eng.cam[k, agent, 0]]
+                features[k] = action_feature_rows(values, dests, region.max_step)
 
     def _step_compiled(
         self, acts: np.ndarray, last: dict[str, np.ndarray], res: dict[str, np.ndarray], final: list
@@ -286,7 +322,8 @@ class ObjectSearchVectorEnv(VectorEnv):
         the observations; detections' last terms and the resets are done here."""
         eng = self._engine
         assert eng is not None
-        gain, gain_p, executed, hit = eng.step(acts, self._buf, self._clean)
+        gain, gain_p, executed, hit = eng.step(acts, *self._engine_out())
+        self._derive(np.flatnonzero(eng.due >= 0))
         mode = self.env.reward_mode
         rewards = res["rewards"]
         if mode != "sparse":
@@ -346,7 +383,8 @@ class ObjectSearchVectorEnv(VectorEnv):
         self._due[k] = agent
         if self.envs is None:
             assert self._engine is not None
-            self._engine.observe(np.array([k]), self._buf, self._clean)
+            self._engine.observe(np.array([k]), *self._engine_out())
+            self._derive(np.array([k]))
             return
         self.envs[k].write_observation(agent, self._buf, k, clean=bool(self._clean[k]))
         self._clean[k] = True
