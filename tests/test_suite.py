@@ -167,3 +167,25 @@ def test_a_worker_that_dies_is_named():
 
     with pytest.raises(RuntimeError, match="suite scenario tiny_short died \\(exit code 3\\)"):
         run_suite_table(_tiny_runs(lambda env: os._exit(3)), 2, 0, "rate", workers=2)
+
+
+def test_the_suite_bound_is_each_episodes_tightest():
+    """Each episode's bound is the least of the per-cell and the coverage bound with its
+    starts, and above every policy's J on that episode."""
+    from cosearch.agents.suite import run_suite_table
+    from cosearch.limits import j_coverage_bound, j_upper_bound
+
+    runs_in = _tiny_runs()
+    runs, _ = run_suite_table(runs_in, 3, 5, "rate")
+    tighter = 0
+    for name, (model, make_env, specs) in runs_in:
+        env = make_env()
+        for i, seed in enumerate(range(5, 8)):
+            env.reset(seed=seed)
+            starts = env.unwrapped.search.episode.starts
+            per_cell = j_upper_bound(model, starts=starts)
+            coverage = j_coverage_bound(model, starts=starts)[0]
+            assert runs[name]["bound"][i] == min(per_cell, coverage)
+            assert runs[name]["bound"][i] >= max(runs[name][p][i] for p in specs)
+            tighter += coverage < per_cell
+    assert tighter >= 1  # the coverage bound is the tighter on some episode

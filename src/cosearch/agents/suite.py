@@ -88,11 +88,13 @@ def run_suite_table(
     workers: int = 1,
 ) -> tuple[dict[str, dict[str, list[float]]], dict[str, Any]]:
     """Run :func:`run_scenario` for each (name, (model, make_env, specs)) of ``runs_in``
-    (evaluate.py's build), with the bound that keeps the episode's starts; returns the
+    (evaluate.py's build), with each episode's tightest bound that keeps its starts (the
+    per-cell :func:`~cosearch.limits.j_upper_bound` or the coverage bound
+    :func:`~cosearch.limits.j_coverage_bound`, whichever is less); returns the
     episodes' J by scenario and :func:`summarize_suite` of them. ``workers`` > 1 runs that
     many scenarios at a time in forked processes (each scenario's episodes depend only on
     their seeds, so the result is the same; progress then moves a scenario at a time)."""
-    from cosearch.limits import j_upper_bound
+    from cosearch.limits import j_coverage_bound, j_upper_bound
 
     as_count(workers, "workers")
     seeds = range(seed, seed + episodes)
@@ -105,7 +107,9 @@ def run_suite_table(
             progress(done[0], total)
 
     def episode_bound(env: Any) -> float:
-        return j_upper_bound(env.model, starts=env.search.episode.starts)
+        starts = env.search.episode.starts
+        per_cell = j_upper_bound(env.model, starts=starts)
+        return min(per_cell, j_coverage_bound(env.model, starts=starts)[0])
 
     def one(k: int, report: Callable[[], None] | None) -> dict[str, list[float]]:
         _, (_, make_env, specs) = runs_in[k]
