@@ -303,8 +303,15 @@ def sweep_main(argv: list[str]) -> int:
 def suite_args(argv: list[str]) -> argparse.Namespace:
     p = argparse.ArgumentParser(
         prog="evaluate.py suite",
-        description="every policy on every scenario of the out-of-distribution suite "
-        "(src/cosearch/configs/suite.yaml), exact J on paired seeds, beside the upper bound",
+        description="every policy on every scenario of a suite (by default the "
+        "out-of-distribution suite, src/cosearch/configs/suite.yaml), exact J on paired "
+        "seeds, beside the upper bound",
+    )
+    p.add_argument(
+        "--suite",
+        default="ood",
+        help="a shipped suite (ood: the out-of-distribution suite; traps: scenarios built "
+        "against the one-step rules) or a suite file",
     )
     p.add_argument("--list", action="store_true", help="list the suite's scenarios and exit")
     p.add_argument("--policies", default="rate,linear_tuned,greedy_tuned,paper_tuned,central")
@@ -329,7 +336,7 @@ def suite_main(argv: list[str]) -> int:
     from cosearch.suite import load_suite
 
     try:
-        entries = load_suite()
+        entries = load_suite(args.suite)
         if args.list:
             width = max(map(len, entries))
             for name, e in entries.items():

@@ -10,8 +10,9 @@ compiled call and the Python around it (detections' last terms, final observatio
 resets).
 Memory per copy: traced allocations (tracemalloc) of building and resetting B copies,
 divided by B, beside one single env's.
-The env train.py steps (action features on, 8 copies) is measured beside them, with the
-split of its decision between the core's action values and the env's feature rows, and the
+The env train.py steps (the 2-D view and action features, 8 copies) is measured beside
+them on each engine, with the split of its decision between the core's action values and
+the feature rows, and the
 maps written alone (no step between) give the floor of their cost at each B; at the largest
 B the step is timed again with the maps, then the whole observation, skipped.
 Run: ``python benchmarks/bench_vector.py [--scenario office] [--copies 1 8 64] [--decisions N]``.
@@ -106,11 +107,13 @@ def feature_split(vec: ObjectSearchVectorEnv, decisions: int) -> dict[str, float
     """Microseconds per decision of the action features' parts: the core's action values
     (P(f) of every look of every move, t(f), S_prob), the env's rows built from them, and
     the whole step."""
-    from cosearch.envs import adapter
-    from cosearch.search import SearchBase
+    from cosearch.envs import adapter, vector
+    from cosearch.knowledge import Knowledge
 
-    parts = [(SearchBase, "action_values", "action values")]
-    parts += [(adapter, "action_feature_rows", "feature rows"), (type(vec), "step", "step")]
+    parts = [(Knowledge, "action_values", "action values")]
+    parts += [(adapter, "action_feature_rows", "feature rows")]  # the single env's call
+    parts += [(vector, "action_feature_rows", "feature rows")]  # the compiled engine's
+    parts += [(type(vec), "step", "step")]
     return timed_parts(vec, decisions, parts)
 
 
@@ -206,10 +209,16 @@ def main() -> None:
     on_channel = {
         e: max(drive_vector(v, args.decisions) for _ in range(3)) for e, v in channel.items()
     }
-    # the env train.py steps: action features on, its 8 copies (TrainConfig.n_copies)
-    featured = ObjectSearchVectorEnv(8, model, action_features=True)
-    drive_vector(featured, 800)
-    with_features = max(drive_vector(featured, args.decisions // 4) for _ in range(3))
+    # the env train.py steps: the 2-D view and action features, its 8 copies
+    # (TrainConfig's defaults), on each engine
+    trained = {"action_features": True, "map_view": "2d"}
+    featured = {e: ObjectSearchVectorEnv(8, model, engine=e, **trained) for e in ("auto", "python")}
+    for vec in featured.values():
+        drive_vector(vec, 800)
+    with_features = dict.fromkeys(featured, 0.0)
+    for _ in range(3):
+        for e, vec in featured.items():
+            with_features[e] = max(with_features[e], drive_vector(vec, args.decisions // 4))
     print(
         f"{args.scenario}, object_search_v1, random valid actions, best of 3 interleaved runs "
         f"(vector env copy={copy})"
@@ -241,13 +250,16 @@ def main() -> None:
         parts = ", ".join(f"{k} {v:.1f}" for k, v in split.items())
         print(f"    B = {b}, compiled engine (us per decision, wrapped timers): {parts}")
 
-    print(
-        f"  vector env, B =   8, action_features (train.py's env): {with_features:6.0f} "
-        f"decisions/s ({with_features / best['single']:.2f}x the single env without them)"
-    )
-    split = feature_split(featured, args.decisions // 4)
-    parts = ", ".join(f"{k} {v:.1f}" for k, v in split.items())
-    print(f"    its decision (us, wrapped timers): {parts}")
+    for e, vec in featured.items():
+        rate = with_features[e]
+        print(
+            f"  vector env, B =   8, 2-D view and action_features (train.py's env), "
+            f"{vec.engine} engine: {rate:6.0f} decisions/s ({rate / best['single']:.2f}x the "
+            "single env without them)"
+        )
+        split = feature_split(vec, args.decisions // 4)
+        parts = ", ".join(f"{k} {v:.1f}" for k, v in split.items())
+        print(f"    its decision (us, wrapped timers): {parts}")
 
     def build_single():
         env = object_search_v1.parallel_env(model, finished="leave")

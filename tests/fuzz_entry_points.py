@@ -187,6 +187,9 @@ def fuzz_engine(examples: int) -> None:
         _call(eng.observe, np.array([0]), {**out, key: bad}, clean)
         _call(eng.reset, k, rng)
         _call(eng.bind_rng, k, rng)
+        _call(eng.knowledge, k, ks)
+        _call(eng.known_repeats, ks, k)
+        _call(type(eng), vec.env.search, 1, vec.env.pose_encoding, bad)
         for c in range(3):  # the copies a fuzzed call ended, or that detected the target
             if eng.due[c] < 0:
                 eng.reset(c, np.random.default_rng(c))

@@ -26,7 +26,7 @@ from cosearch.agents.rules import (
 )
 from cosearch.envs import object_search_v1
 from cosearch.envs.features import ACTION_FEATURES, N_ACTION_FEATURES
-from cosearch.events import _COMPLETE, _DELIVER, EventSearch
+from cosearch.events import COMPLETE, DELIVER, EventSearch
 from cosearch.layouts import search_models
 from cosearch.limits import j_upper_bound, knapsack_j, optimal_team_j
 from cosearch.scenario import CommunicationSpec
@@ -275,9 +275,9 @@ def test_a_view_holds_only_what_its_agent_knows(office):
     i = search.due
     view = search.view_of(i)
     known = {op for op, mask in search._heard.items() if mask >> i & 1}
-    assert _DELIVER not in {e[1] for e in view._events}
+    assert DELIVER not in {e[1] for e in view._events}
     for e in view._events:
-        if e[1] == _COMPLETE:
+        if e[1] == COMPLETE:
             assert e[2] == i or e[3] in known
     team = view.team.probabilities()
     for j in range(office.m):
@@ -292,12 +292,12 @@ def test_a_view_holds_only_what_its_agent_knows(office):
         if j != i and op in known:
             expected._update(*office.detection.table(vp).update_args(look))
     np.testing.assert_allclose(team, expected.probabilities())
-    in_flight = [e for e in search._events if e[1] == _DELIVER and i not in e[4][0]]
+    in_flight = [e for e in search._events if e[1] == DELIVER and i not in e[4][0]]
     assert in_flight, "the scenario must have a message in flight to a teammate"
     t, _, sender, op = in_flight[0][:4]
     other = search.copy()
     other._events = [
-        e for e in other._events if (e[0], e[1], e[2], e[3]) != (t, _DELIVER, sender, op)
+        e for e in other._events if (e[0], e[1], e[2], e[3]) != (t, DELIVER, sender, op)
     ]
     heapq.heapify(other._events)
     assert _view_state(other.view_of(i)) == _view_state(view)

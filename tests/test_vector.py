@@ -51,8 +51,7 @@ def test_copy_k_is_a_single_env_seeded_the_same_bit_for_bit(scenario, kwargs, co
     # with action features each new procgen layout builds every viewpoint's tables (~2 s)
     b, seed, steps = 3, 11, 40 if kwargs.get("action_features") else 150
     vec = ObjectSearchVectorEnv(b, scenario, copy=copy, **kwargs)
-    covered = scenario != "office_procgen"  # layouts drawn per episode
-    assert vec.engine == ("compiled" if covered and _kernels.HAVE_NUMBA else "python")
+    assert vec.engine == ("compiled" if _kernels.HAVE_NUMBA else "python")
     envs, shown = _singles(scenario, b, seed, **kwargs)
     obs, infos = vec.reset(seed=seed)
     rng = np.random.default_rng(0)
@@ -277,8 +276,6 @@ def test_compiled_reset_options_are_the_single_envs():
 def test_compiled_engine_names_what_it_does_not_cover():
     with pytest.raises(ValueError, match="engine must be 'auto', 'compiled' or 'python'"):
         ObjectSearchVectorEnv(2, "tiny", engine="numba")
-    with pytest.raises(ValueError, match="does not cover this configuration: the scenario"):
-        ObjectSearchVectorEnv(2, "office_procgen", engine="compiled")
     with pytest.raises(ValueError, match="does not cover this configuration: fusion_weights"):
         ObjectSearchVectorEnv(2, "tiny", engine="compiled", fusion_weights="own")
     vec = ObjectSearchVectorEnv(2, "tiny", engine="compiled")
@@ -477,3 +474,24 @@ def test_the_compiled_vector_env_holds_one_env_and_a_generator_per_copy(monkeypa
     built.clear()
     vec = ObjectSearchVectorEnv(6, "office", engine="python")
     assert len(built) == 6 and vec.envs[0] is vec.env
+
+
+@needs_numba
+def test_a_layout_family_builds_each_layouts_tables_once():
+    """On a scenario that draws its layout per episode each copy runs on an engine of its
+    episode's layout; a layout's tables are built once and shared by the copies on it."""
+    vec = ObjectSearchVectorEnv(4, "office_procgen", engine="compiled", budget=8.0)
+    copies = vec._copies
+    first = copies.layout[0]
+    vec.reset(seed=0)
+    drawn = set(copies.layout)
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        masks = vec.action_masks()
+        vec.step((rng.random(masks.shape) * masks).argmax(axis=1))
+        drawn |= set(copies.layout)
+    assert len(drawn) >= 4  # copies moved between layouts
+    assert set(copies.tables) == drawn | {first}
+    for k, eng in enumerate(copies.engines):
+        assert eng.model is vec.env.layouts.model(copies.layout[k])
+        assert eng.tables is copies.tables[copies.layout[k]]

@@ -12,6 +12,7 @@ import numpy as np
 from cosearch import _numba_kernels as nb
 from cosearch._kernels import njit_cached
 from cosearch.batched import CERTAIN_DETECTION, NO_ERROR, TOO_MANY_EVENTS, TOO_MANY_OPERATIONS
+from cosearch.events import COMPLETE, DECIDE, DELIVER
 
 jit = njit_cached(nogil=True)
 # Belief's constants (tests/test_vector.py checks they agree): literals, since a cached
@@ -103,10 +104,9 @@ def settle(w, tot, logs, j, removed):  # type: ignore[no-untyped-def]  # pragma:
     return p_f
 
 
-# event kinds, in their order at one instant (as cosearch.events)
-COMPLETE, DELIVER, DECIDE = 0, 1, 2
-# a copy's error codes are cosearch.batched's NO_ERROR, CERTAIN_DETECTION, ... (numba folds
-# such globals into the compiled code)
+# the event kinds are cosearch.events' COMPLETE, DELIVER, DECIDE and a copy's error codes
+# cosearch.batched's NO_ERROR, CERTAIN_DETECTION, ... (numba folds such globals into the
+# compiled code)
 
 
 @jit

@@ -37,12 +37,11 @@ from cosearch import _kernels
 from cosearch._checks import as_index
 from cosearch.belief import CertainDetection
 from cosearch.camera import CameraState
-from cosearch.events import EventSearch
+from cosearch.events import DECIDE, EventSearch
 from cosearch.knowledge import BUDGET_TOL, Knowledge
 
-__all__ = ["BatchedEventSearch", "unsupported"]
+__all__ = ["BatchedEventSearch", "EngineTables", "engine_tables", "unsupported"]
 
-_DECIDE = 2  # EventSearch's event kind of a decision
 _FULL = -1  # npend: every cell of the examined map may have changed (read them all)
 _PENDING = 256  # EV rows kept per agent before a full recompute, as ExaminationMaps does
 # the uniform draw of a NumPy bit generator's C interface, called with its state address
@@ -188,6 +187,50 @@ def _stack(rows: list[tuple[np.ndarray, ...]]) -> tuple[np.ndarray, ...]:
     return (np.concatenate(ptrs), *columns)
 
 
+def engine_tables(search: EventSearch, encoding: dict[str, np.ndarray]) -> EngineTables:
+    """The tables of ``search.model`` the kernels read (every look's Bayes update, hit test
+    and EV rows in CSR over the viewpoints' looks, t(f)'s terms, the moves and the pose
+    encodings of ``vector``); read-only, shared by every engine over that model."""
+    model, det = search.model, search.model.detection
+    n_vp, looks = len(model.region.viewpoints), det.n_looks
+    tables = [det.table(v) for v in range(n_vp)]
+    upd = _stack([(t.upd_indptr, t.upd_cells, t.upd_vals) for t in tables])
+    row = _stack([(t.b.indptr, t.cells, t.b.data) for t in tables])
+    ev = _stack([(t.ev.indptr, t.ev_flat) for t in tables])
+    support = det.support_cells
+    support = np.arange(model.n) if support is None else support
+    times = [c.time_tables() for c in model.costs]  # per agent: travel ... fixed
+    timed = [np.stack([t[j] for t in times]) for j in range(5)]
+    timed.append(np.array([t[5] for t in times]))
+    travel, pan_t, tilt_t, zoom_t, rec_t, fixed_t = timed
+    return EngineTables(
+        np.asarray(model.region.neighbours, np.int64),
+        np.array([det.look_components(f) for f in range(looks)], np.int64),
+        travel,
+        pan_t,
+        tilt_t,
+        zoom_t,
+        rec_t,
+        fixed_t,  # picture + update
+        upd[0],
+        upd[1].astype(np.int32, copy=False),  # as the look tables hold them
+        upd[2],
+        row[0],
+        row[1].astype(np.int32, copy=False),  # as the look tables hold them
+        row[2],
+        ev[0],
+        ev[1].astype(np.int32, copy=False),  # as the look tables hold them
+        search.destinations.astype(np.int64),
+        search.valid_looks.reshape(n_vp, -1),
+        support.astype(np.int64),
+        encoding["vp_xy"].astype(np.float32),
+        encoding["pan_cs"].astype(np.float32),
+        encoding["tilt"].astype(np.float32),
+        encoding["zoom"].astype(np.float32),
+        model.region.viewpoint_xy().astype(np.float64),  # the channel's range test
+    )
+
+
 class BatchedEventSearch:
     """The state of ``b`` copies of an EventSearch over ``search.model`` (one shared model
     and its look tables, all built here), and the compiled step over them.
@@ -195,7 +238,15 @@ class BatchedEventSearch:
     ``encoding`` holds the observation's tables: ``vp_xy`` (V, 2), ``pan_cs`` (pans, 2),
     ``tilt`` and ``zoom`` (float32, as the env encodes a pose)."""
 
-    def __init__(self, search: EventSearch, b: int, encoding: dict[str, np.ndarray]) -> None:
+    def __init__(
+        self,
+        search: EventSearch,
+        b: int,
+        encoding: dict[str, np.ndarray],
+        tables: EngineTables | None = None,
+    ) -> None:
+        """``tables``: :func:`engine_tables` of ``search`` and ``encoding``, built once and
+        shared by engines over one model (built here when None)."""
         why = unsupported(search)
         if why is not None:
             raise ValueError(f"this search cannot run batched: {why}")
@@ -206,43 +257,20 @@ class BatchedEventSearch:
         self.model, self.b = model, b
         m, n, n_vp, looks = model.m, model.n, len(model.region.viewpoints), det.n_looks
         self.m, self.n, self.n_looks = m, n, looks
-        tables = [det.table(v) for v in range(n_vp)]
-        upd = _stack([(t.upd_indptr, t.upd_cells, t.upd_vals) for t in tables])
-        row = _stack([(t.b.indptr, t.cells, t.b.data) for t in tables])
-        ev = _stack([(t.ev.indptr, t.ev_flat) for t in tables])
         support = det.support_cells
         support = np.arange(n) if support is None else support
         self.s = s = support.size
-        times = [c.time_tables() for c in model.costs]  # per agent: travel ... fixed
-        timed = [np.stack([t[j] for t in times]) for j in range(5)]
-        timed.append(np.array([t[5] for t in times]))
-        travel, pan_t, tilt_t, zoom_t, rec_t, fixed_t = timed
-        self._tables = EngineTables(
-            np.asarray(model.region.neighbours, np.int64),
-            np.array([det.look_components(f) for f in range(looks)], np.int64),
-            travel,
-            pan_t,
-            tilt_t,
-            zoom_t,
-            rec_t,
-            fixed_t,  # picture + update
-            upd[0],
-            upd[1].astype(np.int64),
-            upd[2],
-            row[0],
-            row[1].astype(np.int64),
-            row[2],
-            ev[0],
-            ev[1].astype(np.int64),
-            search.destinations.astype(np.int64),
-            search.valid_looks.reshape(n_vp, -1),
-            support.astype(np.int64),
-            encoding["vp_xy"].astype(np.float32),
-            encoding["pan_cs"].astype(np.float32),
-            encoding["tilt"].astype(np.float32),
-            encoding["zoom"].astype(np.float32),
-            model.region.viewpoint_xy().astype(np.float64),  # the channel's range test
-        )
+        if tables is None:
+            tables = engine_tables(search, encoding)
+        elif (
+            not isinstance(tables, EngineTables)
+            or tables.neighbours.shape != model.region.neighbours.shape
+            or tables.travel.shape[0] != m
+            or tables.parts.shape[0] != looks
+            or not np.array_equal(tables.support, support)
+        ):  # the kernels index with them unchecked: another model's would write anywhere
+            raise ValueError("tables must be engine_tables() of this search's model")
+        self._tables = tables
         reach2 = -1.0 if comm.range is None else comm.range**2
         self._params = EngineParams(
             budget=float(search.budget),
@@ -338,7 +366,7 @@ class BatchedEventSearch:
         m = self.m  # every agent due at 0; agent 0's decision popped (ties go by index)
         self.ev_n[k] = m - 1
         self.ev_t[k, : m - 1] = 0.0
-        self.ev_key[k, : m - 1] = [(_DECIDE, i, i) for i in range(1, m)]
+        self.ev_key[k, : m - 1] = [(DECIDE, i, i) for i in range(1, m)]
         self.seq[k] = m
         self.due[k] = 0
         self.counts[k] = 0
@@ -482,6 +510,11 @@ class BatchedEventSearch:
         q = min(1.0, float(self.w[k, 0][idx] @ val) / self.tot[k, 0])
         p_f = min(1.0, float(self.w[k, 1][idx] @ val) / self.tot[k, 1])
         return q, p_f
+
+    @property
+    def tables(self) -> EngineTables:
+        """The model's tables the kernels read (shared, read-only)."""
+        return self._tables
 
     def knowledge(self, k: int, agent: int) -> Knowledge:
         """What copy k's ``agent`` knows now, built as EventSearch.knowledge builds it (the

@@ -41,8 +41,9 @@ from cosearch.team import DeliveredExamination, ExaminationMaps
 
 __all__ = ["Completion", "Decision", "EventSearch", "Outcome"]
 
-# event kinds, in their order at one instant
-_COMPLETE, _DELIVER, _DECIDE = 0, 1, 2
+# event kinds, in their order at one instant: the one declaration (the compiled engine's
+# queue keys use them too)
+COMPLETE, DELIVER, DECIDE = 0, 1, 2
 # the records of the decision path, built positionally: a NamedTuple's own __new__ parses
 # its arguments in Python (~0.3 us a record, three records a decision)
 _record = tuple.__new__
@@ -197,7 +198,7 @@ class EventSearch(SearchBase):
         if cells is not None:
             memo[id(cells)] = cells
         for event in self._events:  # a pending operation's EV and table: the model's
-            if event[1] == _COMPLETE:
+            if event[1] == COMPLETE:
                 for shared in event[4][3:]:
                     memo[id(shared)] = shared
         other = _copy.copy(self)
@@ -238,9 +239,9 @@ class EventSearch(SearchBase):
         unheard: set[int] = set()
         for event in view._events:
             kind, j, op = event[1], event[2], event[3]
-            if kind == _DELIVER:
+            if kind == DELIVER:
                 continue
-            if kind == _COMPLETE and j != agent and op not in known:
+            if kind == COMPLETE and j != agent and op not in known:
                 unheard.add(j)
                 continue
             events.append(event)
@@ -249,7 +250,7 @@ class EventSearch(SearchBase):
             view.states[j] = CameraState(int(where[j]), 0, 0, 0)
             view.clocks[j] = view.now
             view.busy[j] = False
-            events.append((view.now, _DECIDE, j, view._seq, None))
+            events.append((view.now, DECIDE, j, view._seq, None))
             view._seq += 1
         heapq.heapify(events)
         view._events = events
@@ -319,7 +320,7 @@ class EventSearch(SearchBase):
         self.messages_unsent = 0  # in transit when a detection ended the search
         self.future_decisions = 0  # decisions holding a message sent after them (must stay 0)
         self._events: list[tuple[float, int, int, Any, Any]] = [
-            (0.0, _DECIDE, i, i, None) for i in range(m)
+            (0.0, DECIDE, i, i, None) for i in range(m)
         ]
         self._seq = m
         self._completed: list[Completion] = []
@@ -393,7 +394,7 @@ class EventSearch(SearchBase):
                 redundant = _kernels.broadcast(self._selected[agent], self._selected_total, ev)
                 self._fresh[agent, vp, look] = 0
                 self._send(agent, op, vp, look, ev, start)  # the intention
-            event = (end, _COMPLETE, agent, op, (vp, look, start, ev, table))
+            event = (end, COMPLETE, agent, op, (vp, look, start, ev, table))
             heapq.heappush(self._events, event)
             decision = _record(
                 Decision, (agent, vp, look, start, end, True, invalid, ev.size, redundant)
@@ -411,10 +412,10 @@ class EventSearch(SearchBase):
         while events and self.found_by is None:
             t, kind, agent, op, data = heapq.heappop(events)
             self.now = t
-            if kind == _COMPLETE:
+            if kind == COMPLETE:
                 vp, look, start, ev, table = data
                 self._complete(agent, op, vp, look, start, ev, table, t, rng)
-            elif kind == _DELIVER:
+            elif kind == DELIVER:
                 self._deliver(agent, op, *data)
             elif self.max_decisions is not None and self.decisions[agent] >= self.max_decisions:
                 self.live[agent] = False  # its decisions are spent: done, not asked again
@@ -466,7 +467,7 @@ class EventSearch(SearchBase):
                 self.live[:] = False
                 self.busy = [False] * len(self.busy)
                 # messages still on their way are never delivered
-                self.messages_unsent = sum(len(e[4][0]) for e in self._events if e[1] == _DELIVER)
+                self.messages_unsent = sum(len(e[4][0]) for e in self._events if e[1] == DELIVER)
                 self._events.clear()
             else:
                 # q: P(f) under the truth given the earlier failures
@@ -490,7 +491,7 @@ class EventSearch(SearchBase):
             self._newest_heard[0] = end
         else:
             self._send(agent, op, vp, look, ev, end)
-        heapq.heappush(self._events, (end, _DECIDE, agent, self._seq, None))
+        heapq.heappush(self._events, (end, DECIDE, agent, self._seq, None))
         self._seq += 1
 
     @property
@@ -552,7 +553,7 @@ class EventSearch(SearchBase):
             self._deliver(sender, op, receivers, vp, look, ev, t)
         else:
             data = (receivers, vp, look, ev, t)
-            heapq.heappush(self._events, (t + delay, _DELIVER, sender, op, data))
+            heapq.heappush(self._events, (t + delay, DELIVER, sender, op, data))
 
     def _deliver(
         self,
@@ -605,7 +606,7 @@ class EventSearch(SearchBase):
 
     def pending_operations(self) -> list[tuple[int, int]]:
         """(viewpoint, look) of the operations selected and not yet completed."""
-        return [event[4][:2] for event in self._events if event[1] == _COMPLETE]
+        return [event[4][:2] for event in self._events if event[1] == COMPLETE]
 
     def examined_by_team(self) -> np.ndarray:
         """How often each cell was in the EV(f) of a selected operation (all agents)."""

@@ -1,5 +1,7 @@
-"""The out-of-distribution suite: named scenarios (configs/suite.yaml), each a shipped
-scenario with overrides, loaded and validated like any scenario."""
+"""The shipped suites of named scenarios, each entry a shipped scenario with overrides,
+loaded and validated like any scenario: ``ood`` (configs/suite.yaml), the
+out-of-distribution suite of the headline, and ``traps`` (configs/suite_traps.yaml),
+scenarios built so that the one-step rules fail."""
 
 from __future__ import annotations
 
@@ -9,7 +11,9 @@ from typing import Any
 
 from cosearch.scenario import Scenario, ScenarioError, configs_dir, load_scenario, read_yaml
 
-__all__ = ["SuiteEntry", "load_suite", "suite_path"]
+__all__ = ["SUITES", "SuiteEntry", "load_suite", "suite_path"]
+
+SUITES = {"ood": "suite.yaml", "traps": "suite_traps.yaml"}  # shipped name -> file
 
 
 @dataclass(frozen=True)
@@ -29,15 +33,20 @@ class SuiteEntry:
             raise ScenarioError(f"suite entry {self.name!r}: {exc}") from None
 
 
-def suite_path() -> Path:
-    """The shipped suite file."""
-    return configs_dir() / "suite.yaml"
+def suite_path(name: str = "ood") -> Path:
+    """The file of the shipped suite ``name`` (one of :data:`SUITES`)."""
+    if name not in SUITES:
+        raise ScenarioError(f"unknown suite {name!r}; shipped: {list(SUITES)} (or a file path)")
+    return configs_dir() / SUITES[name]
 
 
 def load_suite(path: str | Path | None = None) -> dict[str, SuiteEntry]:
-    """The suite's entries by name, in file order; a malformed entry is a ScenarioError
-    naming it and the file (its scenario is checked on :meth:`SuiteEntry.load`)."""
-    path = Path(path) if path else suite_path()
+    """The entries by name, in file order, of a suite: a shipped name (:data:`SUITES`;
+    None: ``ood``) or a file path. A malformed entry is a ScenarioError naming it and the
+    file (its scenario is checked on :meth:`SuiteEntry.load`)."""
+    if path is None or (isinstance(path, str) and path in SUITES):
+        path = suite_path(path or "ood")
+    path = Path(path)
     data = read_yaml(path, "suite file")
     if not isinstance(data, dict) or not data:
         raise ScenarioError(f"suite file {path} must be a non-empty mapping of entries")

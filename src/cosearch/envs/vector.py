@@ -110,13 +110,13 @@ class ObjectSearchVectorEnv(VectorEnv):
         self._occupancy_owned = True  # False once returned with copy=True
         self._maps3: dict[str, np.ndarray] | None = None  # the compiled engine's 3-D maps
         self._clean3 = np.ones(b, dtype=bool)
-        self._engine = self._make_engine(engine)
-        self.engine = "python" if self._engine is None else "compiled"
+        self._copies = self._make_engine(engine)
+        self.engine = "python" if self._copies is None else "compiled"
         # the Python engine steps one env per copy (env is copy 0); the compiled one keeps
         # the copies' state and needs only their generators (unseeded, as a new env's)
         self.envs: list[ObjectSearchV1Env] | None = None
         self._rngs: list[np.random.Generator] = []
-        if self._engine is None:
+        if self._copies is None:
             self.envs = [first, *(ObjectSearchV1Env(source, **options) for _ in range(b - 1))]
         else:
             self._rngs = [np.random.default_rng() for _ in range(b)]
@@ -186,7 +186,7 @@ class ObjectSearchVectorEnv(VectorEnv):
             }
             self._occupancy_owned = False
             self._clean[:] = False
-        if self._engine is None:
+        if self._copies is None:
             self._step_copies(acts, last, res, final)
         else:
             self._step_compiled(acts, last, res, final)
@@ -266,15 +266,13 @@ class ObjectSearchVectorEnv(VectorEnv):
 
     # -- internals -------------------------------------------------------------------------
 
-    def _make_engine(self, engine: str) -> batched.BatchedEventSearch | None:
+    def _make_engine(self, engine: str) -> _CompiledCopies | None:
         if engine not in ("auto", "compiled", "python"):
             raise ValueError(f"engine must be 'auto', 'compiled' or 'python', got {engine!r}")
         if engine == "python":
             return None
         first = self.env
         why = batched.unsupported(first.search)
-        if why is None and first.layouts is not None:
-            why = "the scenario draws its layout per episode"
         if why is not None:
             if engine == "compiled":
                 raise ValueError(f"engine 'compiled' does not cover this configuration: {why}")
@@ -285,7 +283,13 @@ class ObjectSearchVectorEnv(VectorEnv):
                 "belief": np.zeros((self.num_envs, n), np.float32),  # 0 off the support:
                 "examined": np.zeros((self.num_envs, n), np.float32),  # clean from the start
             }
-        return batched.BatchedEventSearch(first.search, self.num_envs, first.pose_encoding)
+        return _CompiledCopies(first, self.num_envs)
+
+    @property
+    def _engine(self) -> batched.BatchedEventSearch | None:
+        """The compiled engine of every copy (one fixed layout; None otherwise)."""
+        copies = self._copies
+        return None if copies is None or copies.tables is not None else copies.engines[0]
 
     def _engine_out(self) -> tuple[dict[str, np.ndarray], np.ndarray]:
         """The arrays the compiled engine writes an observation into, and their ``clean``
@@ -298,60 +302,67 @@ class ObjectSearchVectorEnv(VectorEnv):
         """What the compiled engine leaves to the env in copies ``ks``' observations, with
         the single env's own writers: the 2-D view of the 3-D maps, and the action features
         from what each agent due knows (:meth:`BatchedEventSearch.knowledge`)."""
-        eng, buf = self._engine, self._buf
-        assert eng is not None
+        copies, buf = self._copies, self._buf
+        assert copies is not None
         if self._maps3 is not None and ks.size:
-            shape = (ks.size, *self.env.model.region.shape)
+            shape = (ks.size, *self.env.model.region.shape)  # one region size for all layouts
             belief, examined = top_view(
                 self._maps3["belief"][ks].reshape(shape),
                 self._maps3["examined"][ks].reshape(shape),
             )
             buf["belief"][ks], buf["examined"][ks] = belief, examined
         if "action_features" in buf:
-            features, region = buf["action_features"], eng.model.region
+            features = buf["action_features"]
             for k in ks.tolist():
-                agent = int(eng.due[k])
-                values = eng.knowledge(k, agent).action_values(eng.known_repeats(k, agent))
-                dests = region.neighbours[eng.cam[k, agent, 0]]
+                eng, r = copies.slot(k)
+                agent = int(eng.due[r])
+                values = eng.knowledge(r, agent).action_values(eng.known_repeats(r, agent))
+                region = eng.model.region
+                dests = region.neighbours[eng.cam[r, agent, 0]]
                 features[k] = action_feature_rows(values, dests, region.max_step)
 
     def _step_compiled(
         self, acts: np.ndarray, last: dict[str, np.ndarray], res: dict[str, np.ndarray], final: list
     ) -> None:
-        """:meth:`step` on the compiled engine: one call decides in every copy and writes
-        the observations; detections' last terms and the resets are done here."""
-        eng = self._engine
-        assert eng is not None
-        gain, gain_p, executed, hit = eng.step(acts, *self._engine_out())
-        self._derive(np.flatnonzero(eng.due >= 0))
+        """:meth:`step` on the compiled engine: one call decides in every copy (or in each
+        copy's own layout) and writes the observations; detections' last terms and the
+        resets are done here."""
+        copies = self._copies
+        assert copies is not None
+        gain, gain_p, executed, hit = copies.step(acts, *self._engine_out())
+        due = copies.field("due")
+        self._derive(np.flatnonzero(due >= 0))
         mode = self.env.reward_mode
         rewards = res["rewards"]
         if mode != "sparse":
             rewards[:] = gain if mode == "expected" else gain_p
         budget = self.env.search.budget
+        found_time = copies.field("found_time")
         for k in np.flatnonzero(hit).tolist():
-            q, p_f = eng.hit_terms(k)
+            eng, r = copies.slot(k)
+            q, p_f = eng.hit_terms(r)
             if mode == "expected":
-                rewards[k] = gain[k] + q * (1.0 - eng.found_time[k] / budget)
+                rewards[k] = gain[k] + q * (1.0 - found_time[k] / budget)
             elif mode == "p_detect":
-                rewards[k] = gain_p[k] + p_f * eng.team_mass(k)
+                rewards[k] = gain_p[k] + p_f * eng.team_mass(r)
             else:
-                rewards[k] = 1.0 - eng.found_time[k] / budget
+                rewards[k] = 1.0 - found_time[k] / budget
         self._returns += rewards
         self._lengths += 1
         done = res["done"]
-        done[:] = eng.due < 0
+        done[:] = due < 0
         res["executed"][:] = executed
-        res["found_by"][done] = eng.found_by[done]
-        res["found_time"][done] = eng.found_time[done]
+        res["found_by"][done] = copies.field("found_by")[done]
+        res["found_time"][done] = found_time[done]
         res["episode_return"][done] = self._returns[done]
         res["episode_length"][done] = self._lengths[done]
         going = np.flatnonzero(~done)
-        res["elapsed"][going] = eng.now[going] - eng.last[going, eng.due[going]]
+        now, clocks = copies.field("now"), copies.field("last")
+        res["elapsed"][going] = now[going] - clocks[going, due[going]]
         for k in np.flatnonzero(done).tolist():
             final[k] = self._final_observation(last, k)
             self._reset_copy(k, None, None)
-        self._due[going] = eng.due[going]
+        self._due[going] = due[going]
 
     def _reset_copy(self, k: int, seed: int | None, options: dict | None) -> None:
         if self.envs is not None:
@@ -359,12 +370,14 @@ class ObjectSearchVectorEnv(VectorEnv):
             layout = env.layout
             env.reset_search(seed, options)
         else:  # the engine draws the episode from the copy's generator, as its search would
-            assert self._engine is not None
-            env, layout = self.env, self.env.layout  # one fixed layout on this engine
+            assert self._copies is not None
+            env, layout = self.env, self._copies.layout[k]
             env.np_random = self._rngs[k]  # the checks and seeding of the env's reset
-            target = env.reset_search(seed, options, core=False)
+            target = env.reset_search(seed, options, core=False)  # the env takes its layout
             self._rngs[k] = env.np_random
-            self._engine.reset(k, self._rngs[k], target)
+            if self._copies.reset(k, self._rngs[k], target) and self._maps3 is not None:
+                for maps in self._maps3.values():  # another support: clean again
+                    maps[k] = 0.0
         self._returns[k] = 0.0
         self._lengths[k] = 0
         self._clean[k] = False
@@ -373,7 +386,11 @@ class ObjectSearchVectorEnv(VectorEnv):
                 self._buf["occupancy"] = self._buf["occupancy"].copy()
                 self._occupancy_owned = True
             self._buf["occupancy"][k] = env.occupancy
-        due = env.search.due if self._engine is None else int(self._engine.due[k])
+        if self._copies is None:
+            due = env.search.due
+        else:
+            eng, r = self._copies.slot(k)
+            due = int(eng.due[r])
         assert due is not None  # after a reset an agent is due
         self._write(k, due)
 
@@ -382,8 +399,8 @@ class ObjectSearchVectorEnv(VectorEnv):
         it changes only with the layout, at a reset)."""
         self._due[k] = agent
         if self.envs is None:
-            assert self._engine is not None
-            self._engine.observe(np.array([k]), *self._engine_out())
+            assert self._copies is not None
+            self._copies.observe(k, *self._engine_out())
             self._derive(np.array([k]))
             return
         self.envs[k].write_observation(agent, self._buf, k, clean=bool(self._clean[k]))
@@ -393,3 +410,72 @@ class ObjectSearchVectorEnv(VectorEnv):
         """The slot's last observation as the decider sees it after deciding (``due`` 0,
         only action 0 allowed, the read-only mask), as the single env returns it."""
         return self.env.idle_observation({key: b[k].copy() for key, b in buf.items()})
+
+
+class _CompiledCopies:
+    """The compiled engine's copies of a vector env: one :class:`BatchedEventSearch` of
+    every copy (one fixed layout), or, for a scenario that draws its layout per episode,
+    one engine of one copy per copy over that episode's layout, each layout's tables built
+    on first use and kept (``tables``: their memory grows with the layouts drawn)."""
+
+    def __init__(self, env: ObjectSearchV1Env, b: int) -> None:
+        self.env, self.b = env, b
+        self.layout = [env.layout] * b  # each copy's layout (a new copy: the env's first)
+        self.tables: dict[int, batched.EngineTables] | None = None
+        if env.layouts is None:
+            self.engines = [batched.BatchedEventSearch(env.search, b, env.pose_encoding)]
+        else:
+            self.tables = {}
+            self.engines = [self._engine() for _ in range(b)]
+
+    def _engine(self) -> batched.BatchedEventSearch:
+        """An engine of one copy over the env's current layout."""
+        env, tables, layout = self.env, self.tables, self.env.layout
+        assert tables is not None and layout is not None
+        if layout not in tables:
+            tables[layout] = batched.engine_tables(env.search, env.pose_encoding)
+        return batched.BatchedEventSearch(env.search, 1, env.pose_encoding, tables[layout])
+
+    def slot(self, k: int) -> tuple[batched.BatchedEventSearch, int]:
+        """Copy k's engine and its row there."""
+        return (self.engines[0], k) if self.tables is None else (self.engines[k], 0)
+
+    def field(self, name: str) -> np.ndarray:
+        """An engine state array (``due``, ``now``, ...) of every copy, copy k in row k."""
+        if self.tables is None:
+            return getattr(self.engines[0], name)
+        return np.concatenate([getattr(eng, name) for eng in self.engines])
+
+    def reset(self, k: int, rng: np.random.Generator, target: int | None) -> bool:
+        """A new episode in copy k over the env's current layout; True if copy k changed
+        layouts (its observation rows hold another support)."""
+        moved = self.tables is not None and self.engines[k].model is not self.env.model
+        if moved:
+            self.engines[k] = self._engine()
+        self.layout[k] = self.env.layout
+        eng, r = self.slot(k)
+        eng.reset(r, rng, target)
+        return moved
+
+    def step(
+        self, actions: np.ndarray, out: dict[str, np.ndarray], clean: np.ndarray
+    ) -> tuple[np.ndarray, ...]:
+        """:meth:`BatchedEventSearch.step` of every copy: (gain, gain_p, executed, hit)."""
+        if self.tables is None:
+            return self.engines[0].step(actions, out, clean)
+        results = [
+            eng.step(
+                actions[k : k + 1], {key: a[k : k + 1] for key, a in out.items()}, clean[k : k + 1]
+            )
+            for k, eng in enumerate(self.engines)
+        ]
+        return tuple(np.concatenate(parts) for parts in zip(*results, strict=True))
+
+    def observe(self, k: int, out: dict[str, np.ndarray], clean: np.ndarray) -> None:
+        """Write copy k's observation into row k of ``out``."""
+        eng, r = self.slot(k)
+        if self.tables is None:
+            eng.observe(np.array([k]), out, clean)
+        else:
+            rows = {key: a[k : k + 1] for key, a in out.items()}
+            eng.observe(np.array([0]), rows, clean[k : k + 1])
