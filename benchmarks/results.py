@@ -132,13 +132,15 @@ def _policies(argv: list[str]) -> list[str]:
     return argv[argv.index("--policies") + 1].split(",")
 
 
-def _suite_run(name: str, policies: list[str], bound: bool = False) -> ScriptRun:
-    """evaluate.py suite of ``policies`` against rate, 20 paired episodes per scenario
-    (seeds 0-19), with or without the bound, two scenarios at a time."""
+def _suite_run(name: str, policies: list[str], bound: bool = False, suite: str = "") -> ScriptRun:
+    """evaluate.py suite (``suite``: a shipped suite other than the default) of ``policies``
+    against rate, 20 paired episodes per scenario (seeds 0-19), with or without the bound,
+    two scenarios at a time."""
     return ScriptRun(
         name,
         "evaluate.py",
-        ["suite", "--policies", ",".join(policies), "--episodes", "20", "--seed", "0"]
+        ["suite", *(["--suite", suite] if suite else [])]
+        + ["--policies", ",".join(policies), "--episodes", "20", "--seed", "0"]
         + ["--baseline", "rate", *([] if bound else ["--no-bound"]), "--workers", "2"],
         where="",
         stem="suite",
@@ -432,6 +434,8 @@ HEADLINE += ["planner", "planner_approach", PPO, IMITATION]
 _suite = _suite_run("suite", HEADLINE, bound=True)
 
 _suite_any = _suite_run("suite_any", ["rate", PPO, _any_train.model])
+# the traps suite: the headline's policies but the fixed-size models, which cannot run there
+_suite_traps = _suite_run("suite_traps", HEADLINE[:-2], bound=True, suite="traps")
 
 
 def _signed(v: list[float]) -> str:
@@ -541,6 +545,18 @@ _randomized_suite_rows = _suite_group_rows(
 )
 
 
+def _suite_traps_rows(data: dict) -> tuple[list[str], list[list[str]]]:
+    """:func:`_suite_scenario_rows`, then the suite mean of each policy, the bound and the
+    headroom."""
+    head, rows = _suite_scenario_rows(data)
+    suite = data["summary"]["suite"]
+    policies = data["meta"]["policies"].split(",")
+    mean = [f"**{suite[p]['j']:.3f}**" for p in [*policies, "bound"]]
+    head_room = f"**{suite['planner_minus_best_rule']['j']:+.3f}**"
+    rows.append(["**suite mean**", *mean, "", "", head_room, ""])
+    return head, rows
+
+
 def _suite_scenario_rows(data: dict) -> tuple[list[str], list[list[str]]]:
     """J per scenario of each policy, the best simple rule and the headroom."""
     scen = data["summary"]["scenarios"]
@@ -621,6 +637,7 @@ TABLES = [
     Table("suite", [], script=_suite, script_rows=_suite_rows),
     Table("bounds", [], script=_bounds, script_rows=_bounds_rows),
     Table("suite_scenarios", [], script=_suite, script_rows=_suite_scenario_rows),
+    Table("suite_traps", [], script=_suite_traps, script_rows=_suite_traps_rows),
     *(Table(k, [], script=v, script_rows=_headroom_rows) for k, v in _headroom.items()),
     Table(
         "distance_weights",

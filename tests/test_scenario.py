@@ -17,6 +17,7 @@ def test_scenario_names_are_exactly_the_shipped_scenarios():
         "tiny",
         "tiny_dp",
         "tiny_dp_shared",
+        "two_wings",
     ]
     assert scenario_names() == [*shipped, "warehouse"]
     for name in scenario_names():
