@@ -10,7 +10,7 @@ import pytest
 
 from cosearch.agents.suite import summarize_suite
 from cosearch.scenario import ScenarioError
-from cosearch.suite import load_suite
+from cosearch.suite import load_suite, suite_path
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -21,14 +21,27 @@ def run(*args):
     )
 
 
-def test_every_suite_entry_loads_and_none_is_a_training_scenario():
-    entries = load_suite()
-    assert len(entries) >= 12
+@pytest.mark.parametrize("suite", [None, "ood", "traps"])
+def test_every_suite_entry_loads_and_none_is_a_training_scenario(suite):
+    entries = load_suite(suite)
+    assert len(entries) >= (5 if suite == "traps" else 12)
     for e in entries.values():
         s = e.load()
         # the pretrained PPO trained on office_procgen's train layouts: never that here
         assert not (s.layouts is not None and s.layouts.split == "train"), e.name
-    assert {"far_room", "hetero_team", "delayed_channel", "test_layouts"} <= set(entries)
+        if suite == "traps":  # beyond the fixed-size models: a team of four on 40 x 30
+            assert s.agents.count != 4 or s.region.size[:2] != (10.0, 7.5), e.name
+    expected = {"two_wings", "solo_far_room"} if suite == "traps" else {"far_room", "test_layouts"}
+    assert expected <= set(entries)
+
+
+def test_a_suite_is_a_shipped_name_or_a_file():
+    with pytest.raises(ScenarioError, match=r"unknown suite 'nope'; shipped: \['ood', 'traps'\]"):
+        suite_path("nope")
+    out = run("--suite", "traps", "--list")
+    assert out.returncode == 0 and "two_wings" in out.stdout and "test_layouts" not in out.stdout
+    bad = run("--suite", "nope", "--list")
+    assert bad.returncode == 2 and "error: unknown suite 'nope'" in bad.stderr
 
 
 @pytest.mark.parametrize(
