@@ -331,10 +331,12 @@ def _train(config: TrainConfig, run: Path, model, venv, model_data, log) -> Path
     steps = model.num_timesteps - start
     per_step = 1 if config.env_version == "v1" else model_data.m
     team = f"{model_data.m} agents" if not config.randomize else "randomized teams"
+    vec = getattr(venv, "vec", None)  # the batched adapter: which engine stepped the copies
+    engine = f", the {vec.engine} engine" if vec is not None else ""
     log(
         f"trained {steps} decisions in {wall:.0f} s: {steps / wall:.0f} decisions/s, "
         f"{steps / wall / per_step:.0f} env-steps/s ({team}, "
-        f"{config.n_copies} env copies, {config.env_version}); {split.summary(wall)}; "
+        f"{config.n_copies} env copies, {config.env_version}{engine}); {split.summary(wall)}; "
         f"run directory {run}"
     )
     return run

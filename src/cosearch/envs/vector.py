@@ -13,6 +13,7 @@ from gymnasium.vector.utils import batch_space
 
 from cosearch import batched
 from cosearch._checks import BOOLS, INTEGERS, as_count
+from cosearch.belief import CertainDetection
 from cosearch.envs.adapter import scenario_source, top_view
 from cosearch.envs.features import action_feature_rows
 from cosearch.envs.object_search_v1 import ObjectSearchV1Env
@@ -52,15 +53,16 @@ class ObjectSearchVectorEnv(VectorEnv):
     ``scenario`` and ``**overrides`` as object_search_v1's; every copy shares one model (and
     so one detection cache). ``action_encoding`` must be ``"discrete"``.
 
-    ``engine``: ``"compiled"`` steps every copy in one compiled call
-    (:class:`cosearch.batched.BatchedEventSearch`: any channel, one fixed layout, either
-    map view, action features; the env projects its 3-D maps to the 2-D view and computes
-    the action features from its state with the single env's code); ``"python"`` steps
+    ``engine``: ``"compiled"`` steps the copies on :class:`cosearch.batched.BatchedEventSearch`
+    (any channel, either map view, action features; one call for every copy on a fixed
+    layout, one per copy where the layout is drawn per episode; the env projects its 3-D
+    maps to the 2-D view and computes the action features from its state with the single
+    env's code; ``batched.unsupported`` names what it does not cover); ``"python"`` steps
     each copy's own EventSearch in turn (every configuration); ``"auto"`` (default) takes
     the compiled one wherever it applies. Both give the same bits. ``env`` is one single
-    env of the same options: its spaces, encoders and model serve every copy. On the Python engine
-    ``envs[k]`` is copy k's own env (its search and generator); the compiled engine holds
-    the copies' state itself and one generator per copy, and ``envs`` is None.
+    env of the same options: its spaces, encoders and model serve every copy. On the
+    Python engine ``envs[k]`` is copy k's own env (its search and generator); the compiled
+    engine holds the copies' state itself and one generator per copy, and ``envs`` is None.
     """
 
     metadata: dict[str, Any] = {
@@ -357,8 +359,8 @@ class ObjectSearchVectorEnv(VectorEnv):
         res["episode_return"][done] = self._returns[done]
         res["episode_length"][done] = self._lengths[done]
         going = np.flatnonzero(~done)
-        now, clocks = copies.field("now"), copies.field("last")
-        res["elapsed"][going] = now[going] - clocks[going, due[going]]
+        now, last_decision = copies.field("now"), copies.field("last")
+        res["elapsed"][going] = now[going] - last_decision[going, due[going]]
         for k in np.flatnonzero(done).tolist():
             final[k] = self._final_observation(last, k)
             self._reset_copy(k, None, None)
@@ -463,12 +465,13 @@ class _CompiledCopies:
         """:meth:`BatchedEventSearch.step` of every copy: (gain, gain_p, executed, hit)."""
         if self.tables is None:
             return self.engines[0].step(actions, out, clean)
-        results = [
-            eng.step(
-                actions[k : k + 1], {key: a[k : k + 1] for key, a in out.items()}, clean[k : k + 1]
-            )
-            for k, eng in enumerate(self.engines)
-        ]
+        results = []
+        for k, eng in enumerate(self.engines):
+            rows = {key: a[k : k + 1] for key, a in out.items()}
+            try:
+                results.append(eng.step(actions[k : k + 1], rows, clean[k : k + 1]))
+            except (CertainDetection, RuntimeError) as exc:  # its engine's copy 0 is copy k
+                raise type(exc)(str(exc).replace("copy 0", f"copy {k}", 1)) from None
         return tuple(np.concatenate(parts) for parts in zip(*results, strict=True))
 
     def observe(self, k: int, out: dict[str, np.ndarray], clean: np.ndarray) -> None:
