@@ -495,3 +495,18 @@ def test_a_layout_family_builds_each_layouts_tables_once():
     for k, eng in enumerate(copies.engines):
         assert eng.model is vec.env.layouts.model(copies.layout[k])
         assert eng.tables is copies.tables[copies.layout[k]]
+
+
+@needs_numba
+def test_an_engine_refuses_another_models_tables():
+    from cosearch import batched
+
+    tiny, office = (ObjectSearchVectorEnv(1, s, engine="compiled") for s in ("tiny", "office"))
+    with pytest.raises(ValueError, match="tables must be engine_tables"):
+        batched.BatchedEventSearch(
+            tiny.env.search, 1, tiny.env.pose_encoding, office._engine.tables
+        )
+    shared = batched.BatchedEventSearch(
+        office.env.search, 2, office.env.pose_encoding, office._engine.tables
+    )
+    assert shared.tables is office._engine.tables

@@ -268,6 +268,8 @@ class BatchedEventSearch:
             or tables.travel.shape[0] != m
             or tables.parts.shape[0] != looks
             or not np.array_equal(tables.support, support)
+            or (tables.ev_cells.size and int(tables.ev_cells.max()) >= n)
+            or (tables.upd_pos.size and int(tables.upd_pos.max()) > s)
         ):  # the kernels index with them unchecked: another model's would write anywhere
             raise ValueError("tables must be engine_tables() of this search's model")
         self._tables = tables
