@@ -655,3 +655,32 @@ def test_one_model_trained_on_a_distribution_runs_on_every_team(tmp_path):
         TrainConfig(randomize="{budget: [10, 20]}", any_size=True, fusion="w.json")
     with pytest.raises(ConfigError, match="randomize.budget must be a non-empty list"):
         TrainConfig(randomize="{budget: 10}", any_size=True)
+
+
+def test_cnn_strides_set_the_convolutions_and_travel_with_the_model(tmp_path):
+    """``cnn_strides`` gives each convolution its stride (empty: 1 then 2, the networks of
+    every run saved before the field); a saved model keeps them, and bad ones are named."""
+    import torch
+
+    config = small(
+        scenario="tiny", total_timesteps=64, n_steps=32, batch_size=32, cnn_channels=(4, 8),
+        cnn_strides=(2, 2), run_dir=str(tmp_path),
+    )  # fmt: skip
+    run = train(config, log=lambda *_: None)
+    from cosearch.envs import object_search_v1
+
+    env = object_search_v1.parallel_env("tiny", **run_env_kwargs(run / "model.zip"))
+    policy = PPOPolicy(env, run / "model.zip")
+    convs = [m for m in policy.model.policy.modules() if isinstance(m, torch.nn.Conv2d)]
+    assert [c.stride for c in convs] == [(2, 2), (2, 2)]
+    from cosearch.agents.ppo import _config_vec_env, build_model
+
+    plain = small(scenario="tiny", cnn_channels=(4, 8))
+    default = build_model(plain, _config_vec_env(plain), 1)
+    convs = [m for m in default.policy.modules() if isinstance(m, torch.nn.Conv2d)]
+    assert [c.stride for c in convs] == [(1, 1), (2, 2)]
+    with pytest.raises(ConfigError, match="cnn_strides"):
+        TrainConfig(cnn_strides=(2,))  # two layers, one stride
+    with pytest.raises(ConfigError, match="cnn_strides"):
+        TrainConfig(cnn_strides=(1, 5))
+    assert train_cli.parse_train(["--cnn_strides", "2,2"]).cnn_strides == (2, 2)

@@ -34,14 +34,21 @@ def _shape(space: spaces.Dict, key: str) -> tuple[int, ...]:
     return tuple(shape)
 
 
-def _conv_layers(dims: int, channels: tuple[int, ...]) -> tuple[list[nn.Module], int]:
+def _conv_layers(
+    dims: int, channels: tuple[int, ...], strides: tuple[int, ...] | None = None
+) -> tuple[list[nn.Module], int]:
     """The convolutions over the stacked maps and position channels (Conv2d or Conv3d,
-    3 wide, stride 1 then 2, each with a ReLU) and their output channels."""
+    3 wide, each with a ReLU; strides 1 then 2 unless given, one per layer) and their
+    output channels."""
+    if strides is None:
+        strides = tuple(1 if i == 0 else 2 for i in range(len(channels)))
+    if len(strides) != len(channels):
+        raise ValueError(f"one stride per convolution: {channels} channels, {strides} strides")
     conv = nn.Conv2d if dims == 2 else nn.Conv3d
     layers: list[nn.Module] = []
     c_in = len(MAPS) + 2
-    for i, c in enumerate(channels):
-        layers += [conv(c_in, c, kernel_size=3, stride=1 if i == 0 else 2, padding=1), nn.ReLU()]
+    for c, stride in zip(channels, strides, strict=True):
+        layers += [conv(c_in, c, kernel_size=3, stride=stride, padding=1), nn.ReLU()]
         c_in = c
     return layers, c_in
 
@@ -65,6 +72,7 @@ class MapFeatures(BaseFeaturesExtractor):
         vector_hidden: int = 64,
         teammates: int | None = None,
         any_size: bool = False,
+        strides: tuple[int, ...] | None = None,
     ) -> None:
         super().__init__(observation_space, features_dim)
         shape = _shape(observation_space, "belief")
@@ -74,10 +82,12 @@ class MapFeatures(BaseFeaturesExtractor):
         self._map_dims = tuple(range(1, len(shape) + 1))
         self._memory_format = torch.channels_last if len(shape) == 2 else torch.channels_last_3d
         if any_size:
-            self._init_any_size(observation_space, shape, features_dim, channels, vector_hidden)
+            self._init_any_size(
+                observation_space, shape, features_dim, channels, vector_hidden, strides
+            )
             return
         pool = nn.AdaptiveAvgPool2d(4) if len(shape) == 2 else nn.AdaptiveAvgPool3d((2, 4, 4))
-        layers, _ = _conv_layers(len(shape), channels)
+        layers, _ = _conv_layers(len(shape), channels, strides)
         layers += [pool, nn.Flatten()]
         self.cnn = nn.Sequential(*layers)
         with torch.no_grad():
@@ -117,13 +127,14 @@ class MapFeatures(BaseFeaturesExtractor):
         features_dim: int,
         channels: tuple[int, ...],
         vector_hidden: int,
+        strides: tuple[int, ...] | None = None,
     ) -> None:
         """``any_size``: nothing depends on the map's size, the team's size or the number
         of actions. The convolutions end in global average and max pooling, ``vector`` is
         read as the agent's own fields (and v1's ``due``) plus a set of teammate positions,
         each embedded relative to the agent and pooled (mean and max; zeros alone), and the
         position channels are drawn at the input's own size."""
-        layers, c_in = _conv_layers(len(shape), channels)
+        layers, c_in = _conv_layers(len(shape), channels, strides)
         self.cnn = nn.Sequential(*layers)
         fields = vector_slices(1, due=False)
         self._own = len(VECTOR_FIELDS)  # x, y, pose, budget_left, p_out

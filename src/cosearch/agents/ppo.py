@@ -381,6 +381,7 @@ def build_model(config: TrainConfig, env, teammates: int, tensorboard_log: str |
             "features_extractor_kwargs": {
                 "features_dim": config.features_dim,
                 "channels": tuple(config.cnn_channels),
+                **({"strides": tuple(config.cnn_strides)} if config.cnn_strides else {}),
                 "teammates": teammates,
                 "any_size": config.any_size,
                 **({"inputs": config.inputs, "rate_prior": config.rate_prior} if scoring else {}),

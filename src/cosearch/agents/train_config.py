@@ -97,6 +97,10 @@ class TrainConfig:
     """width of the joint map + vector features"""
     cnn_channels: tuple[int, ...] = (8, 16)
     """channels of the convolution layers"""
+    cnn_strides: tuple[int, ...] = ()
+    """stride of each convolution layer (empty: 1, then 2 for the others). 2,2 halves the
+    first layer's resolution: on office_procgen (3 seeds, 100k decisions) it trained 1.26x
+    faster at the same J on the test layouts (docs/performance.md)"""
     action_features: bool = True
     """score every action from its action_features row (env option) instead of one logit
     per action from the map features (needs action_encoding discrete)"""
@@ -152,6 +156,12 @@ class TrainConfig:
                 1 <= len(c.cnn_channels) <= 8
                 and 1 <= min(c.cnn_channels) <= max(c.cnn_channels) <= MAX_WIDTH,
                 f"1 to 8 layers of 1 to {MAX_WIDTH} channels",
+            ),
+            "cnn_strides": (
+                not c.cnn_strides
+                or (len(c.cnn_strides) == len(c.cnn_channels) and 1 <= min(c.cnn_strides))
+                and max(c.cnn_strides) <= 4,
+                "empty, or one stride in [1, 4] per cnn_channels layer",
             ),
             "checkpoint_every": (c.checkpoint_every >= 1, ">= 1"),
             "threads": (1 <= c.threads <= 256, "in [1, 256]"),
