@@ -57,6 +57,8 @@ def test_build_converts_by_annotation():
         ({"count": 1, "xy": [1]}, "cfg.xy must be a list of 2 numbers, got [1]"),
         ({"count": 1, "xy": [1, float("inf")]}, "cfg.xy[1] must be finite, got inf"),
         ({}, "missing key cfg.count"),
+        # found by the scenario fuzz: float() of an integer beyond every float overflowed
+        ({"count": 1, "share": 10**400}, "cfg.share must be a number a float can hold"),
     ],
 )
 def test_build_names_the_key_and_what_was_expected(data, message):

@@ -393,7 +393,7 @@ class BatchedEventSearch:
 
     def __getstate__(self) -> dict[str, Any]:
         state = self.__dict__.copy()
-        for name in ("_kernels", "_draw", "_draw_address", "_states", "_chan"):
+        for name in ("_kernels", "_draw", "_draw_address", "_states", "_chan", "_engine_state"):
             state.pop(name, None)
         return state
 
@@ -560,7 +560,12 @@ class BatchedEventSearch:
         return float(self.tot[k, 1] * math.exp(self.logs[k, 1]))
 
     def _state(self) -> EngineState:
-        return EngineState(*(getattr(self, name) for name in EngineState._fields))
+        # built once: the state arrays are only ever written in place (a copy rebuilds it)
+        state = self.__dict__.get("_engine_state")
+        if state is None:
+            state = EngineState(*(getattr(self, name) for name in EngineState._fields))
+            self._engine_state = state
+        return state
 
     def _outputs(self, out: dict[str, np.ndarray]) -> Outputs:
         """``out``'s four arrays as the kernels write them, each checked whole: the kernels

@@ -175,7 +175,12 @@ def _convert(tp: Any, value: Any, where: str, error: type[ConfigError]) -> Any:
     if tp is float:
         if isinstance(value, BOOLS) or not isinstance(value, _REALS):
             raise error(f"{where} must be a number, got {preview(value)}")
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:  # an integer beyond every float
+            raise error(
+                f"{where} must be a number a float can hold, got {preview(value)}"
+            ) from None
     if tp is str:
         if not isinstance(value, str):
             raise error(f"{where} must be a string, got {preview(value)}")
