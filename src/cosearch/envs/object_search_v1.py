@@ -25,11 +25,26 @@ __all__ = [
     "env",
     "parallel_env",
     "raw_env",
+    "team_reward",
 ]
 
 REWARDS_V1 = ("expected", "sparse", "p_detect")
 REWARD_CREDITS = ("team", "decision")
 MASKED_ACTIONS = ("allow", "raise")
+
+
+def team_reward(
+    mode: str, expected: float, delta_p: float, found_time: float | None, budget: float
+) -> float:
+    """The team reward of one decision in reward mode ``mode`` (the one switch of the
+    single and the vector env): ``expected``, the sum of q (1 - t / K) over the operations
+    it completed; ``p_detect``, the team P[F] they added; ``sparse``, 1 - T / K at the
+    detection (``found_time`` T, None: no detection), else 0."""
+    if mode == "expected":
+        return expected
+    if mode == "p_detect":
+        return delta_p
+    return 0.0 if found_time is None else 1.0 - found_time / budget
 
 
 class ObjectSearchV1Env(SearchEnv[EventSearch]):
@@ -363,13 +378,9 @@ class ObjectSearchV1Env(SearchEnv[EventSearch]):
 
     def decision_reward(self, out: Outcome) -> float:
         """The team reward of one decision's outcome, in the env's reward mode."""
-        if self.reward_mode == "expected":
-            return out.expected
-        if self.reward_mode == "p_detect":
-            return out.delta_p
-        if out.found_time is not None and any(c.detected for c in out.completions):
-            return 1.0 - out.found_time / self.search.budget
-        return 0.0
+        detected = out.found_time is not None and any(c.detected for c in out.completions)
+        found = out.found_time if detected else None
+        return team_reward(self.reward_mode, out.expected, out.delta_p, found, self.search.budget)
 
     def idle_observation(self, last: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """The observation of an agent that does not decide now: its ``last`` one with

@@ -16,7 +16,7 @@ from cosearch._checks import BOOLS, INTEGERS, as_count
 from cosearch.belief import CertainDetection
 from cosearch.envs.adapter import scenario_source, top_view
 from cosearch.envs.features import action_feature_rows
-from cosearch.envs.object_search_v1 import ObjectSearchV1Env
+from cosearch.envs.object_search_v1 import ObjectSearchV1Env, team_reward
 
 # the ObjectSearchV1Env arguments a copy takes (rendering is per env, not batched)
 ENV_OPTIONS = ("action_encoding", "map_view", "reward", "fusion_weights", "action_features")
@@ -336,19 +336,17 @@ class ObjectSearchVectorEnv(VectorEnv):
         self._derive(np.flatnonzero(due >= 0))
         mode = self.env.reward_mode
         rewards = res["rewards"]
-        if mode != "sparse":
-            rewards[:] = gain if mode == "expected" else gain_p
         budget = self.env.search.budget
         found_time = copies.field("found_time")
-        for k in np.flatnonzero(hit).tolist():
-            eng, r = copies.slot(k)
-            q, p_f = eng.hit_terms(r)
-            if mode == "expected":
-                rewards[k] = gain[k] + q * (1.0 - found_time[k] / budget)
-            elif mode == "p_detect":
-                rewards[k] = gain_p[k] + p_f * eng.team_mass(r)
-            else:
-                rewards[k] = 1.0 - found_time[k] / budget
+        for k, detected in enumerate(hit.tolist()):
+            expected, delta_p, found = gain[k], gain_p[k], None
+            if detected:  # the detecting look's own terms, as EventSearch adds them
+                eng, r = copies.slot(k)
+                q, p_f = eng.hit_terms(r)
+                expected = gain[k] + q * (1.0 - found_time[k] / budget)
+                delta_p = gain_p[k] + p_f * eng.team_mass(r)
+                found = found_time[k]
+            rewards[k] = team_reward(mode, expected, delta_p, found, budget)
         self._returns += rewards
         self._lengths += 1
         done = res["done"]
