@@ -42,8 +42,8 @@ def suite_path(name: str = "ood") -> Path:
 
 def load_suite(path: str | Path | None = None) -> dict[str, SuiteEntry]:
     """The entries by name, in file order, of a suite: a shipped name (:data:`SUITES`;
-    None: ``ood``) or a path to a .yaml file. A malformed entry is a ScenarioError naming it and the
-    file (its scenario is checked on :meth:`SuiteEntry.load`)."""
+    None: ``ood``) or a path to a .yaml file. A malformed entry is a ScenarioError naming
+    it and the file (its scenario is checked on :meth:`SuiteEntry.load`)."""
     if path is None or (isinstance(path, str) and Path(path).suffix not in (".yaml", ".yml")):
         path = suite_path(path or "ood")  # a name: one of SUITES, or an error naming them
     path = Path(path)

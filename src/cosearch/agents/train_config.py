@@ -159,8 +159,10 @@ class TrainConfig:
             ),
             "cnn_strides": (
                 not c.cnn_strides
-                or (len(c.cnn_strides) == len(c.cnn_channels) and 1 <= min(c.cnn_strides))
-                and max(c.cnn_strides) <= 4,
+                or (
+                    len(c.cnn_strides) == len(c.cnn_channels)
+                    and 1 <= min(c.cnn_strides) <= max(c.cnn_strides) <= 4
+                ),
                 "empty, or one stride in [1, 4] per cnn_channels layer",
             ),
             "checkpoint_every": (c.checkpoint_every >= 1, ">= 1"),
