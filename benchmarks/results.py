@@ -434,11 +434,8 @@ HEADLINE += ["planner", "planner_approach", PPO, IMITATION]
 _suite = _suite_run("suite", HEADLINE, bound=True)
 
 _suite_any = _suite_run("suite_any", ["rate", PPO, _any_train.model])
-# the traps suite: the headline's policies but the fixed-size models, which cannot run
-# there; the any-size models trained on a distribution of teams (2-8) can
-_suite_traps = _suite_run(
-    "suite_traps", [*HEADLINE[:-2], *_randomized_models], bound=True, suite="traps"
-)
+# the traps suite: the headline's policies but the fixed-size models, which cannot run there
+_suite_traps = _suite_run("suite_traps", HEADLINE[:-2], bound=True, suite="traps")
 
 
 def _signed(v: list[float]) -> str:
@@ -564,11 +561,8 @@ def _suite_scenario_rows(data: dict) -> tuple[list[str], list[list[str]]]:
     """J per scenario of each policy, the best simple rule and the headroom."""
     scen = data["summary"]["scenarios"]
     policies = data["meta"]["policies"].split(",")
-    # a pretrained model by its last word (ppo, imitation), a trained one by its run's name
-    labels = [
-        p.split("/")[1] if p.startswith("ppo:runs/") else p.rsplit("_", 1)[-1] if "ppo:" in p else p
-        for p in policies
-    ]
+    # a pretrained model by its last word: ppo, imitation
+    labels = [p if not p.startswith("ppo:") else p.rsplit("_", 1)[-1] for p in policies]
     head = ["scenario", *labels, "bound", "best rule", "best planner", "planner − best rule"]
     head.append("bound − planner")
     rows = []
