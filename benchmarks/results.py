@@ -4,9 +4,9 @@ produce them.
 ``python benchmarks/results.py run`` (``make results``) runs every experiment below with
 evaluate.py, writing its data to ``docs/results/<name>/`` (``results.json`` / ``results.csv``
 / ``detection_curves.png``, or ``sweep.csv`` / ``sweep.png``, and ``command.json`` with the
-command and its wall time), then renders the tables into docs/results.md. ``render`` only
-rewrites the page from the data; ``check`` (tests/test_results.py) fails when a table
-is not the rendering of its data. Each table sits between
+command, its wall time and the package versions it ran with), then renders the tables
+into docs/results.md. ``render`` only rewrites the page from the data; ``check``
+(tests/test_results.py) fails when a table is not the rendering of its data. Each table sits between
 ``<!-- results NAME -->`` and ``<!-- /results -->``, below the command that produced it.
 
 The PPO tables train their models first (``train.py``, into ``runs/``, two at a time; the
@@ -1036,8 +1036,31 @@ def train_all(trains: list[TrainRun], data: Path) -> None:
             if proc.wait() != 0:
                 raise SystemExit(f"{train.name}: {train.script} exited with {proc.returncode}")
             meta = {"command": train.command(), "seconds": round(time.perf_counter() - started, 1)}
+            meta["packages"] = environment()
             (data / f"train_{train.name}.json").write_text(json.dumps(meta, indent=1) + "\n")
             print(f"{train.name}: trained in {meta['seconds']:.0f} s")
+
+
+# what a table's numbers depend on beside the code: only torch is pinned, so a venv built
+# later can resolve other versions (and another rounding) of the rest
+PACKAGES = (
+    "numpy", "scipy", "numba", "torch", "stable-baselines3", "sb3-contrib", "gymnasium",
+    "pettingzoo",
+)  # fmt: skip
+
+
+def environment() -> dict[str, str]:
+    """The Python and package versions a table's data was made with (command.json)."""
+    import platform
+    from importlib import metadata
+
+    versions = {"python": platform.python_version()}
+    for name in PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    return versions
 
 
 def run_script(script: ScriptRun) -> None:
@@ -1049,6 +1072,7 @@ def run_script(script: ScriptRun) -> None:
     if subprocess.call(argv, cwd=ROOT) != 0:
         raise SystemExit(f"{script.name}: {script.script} failed")
     meta = {"command": script.command(), "seconds": round(time.perf_counter() - started, 1)}
+    meta["packages"] = environment()
     (out / "command.json").write_text(json.dumps(meta, indent=1) + "\n")
     print(f"{script.name}: {meta['seconds']:.0f} s")
 
@@ -1075,6 +1099,7 @@ def run_all(only: set[str] | None = None, reuse: bool = False) -> None:
         if code != 0:
             raise SystemExit(f"{name}: evaluate.py exited with {code}")
         meta = {"command": command_text(run), "seconds": round(time.perf_counter() - t, 1)}
+        meta["packages"] = environment()
         (out / "command.json").write_text(json.dumps(meta, indent=1) + "\n")
         print(f"{name}: {meta['seconds']:.0f} s")
 

@@ -6,6 +6,7 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -84,3 +85,10 @@ def test_the_bench_outputs_are_those_make_bench_records():
     for s in scripts:
         text = (ROOT / "docs" / "bench" / f"{Path(s).stem}.txt").read_text()
         assert text.startswith(f"$ python {s}   # "), s
+
+
+def test_a_tables_data_records_the_package_versions():
+    """command.json holds the versions the data was made with (only torch is pinned)."""
+    versions = results.environment()
+    assert set(versions) == {"python", *results.PACKAGES}
+    assert versions["numpy"] == np.__version__ and versions["torch"] != "not installed"
