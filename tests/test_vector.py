@@ -482,7 +482,7 @@ def test_a_layout_family_builds_each_layouts_tables_once():
     episode's layout; a layout's tables are built once and shared by the copies on it."""
     vec = ObjectSearchVectorEnv(4, "office_procgen", engine="compiled", budget=8.0)
     copies = vec._copies
-    first = copies.layout[0]
+    assert not copies.engines and not copies.tables  # nothing built before a layout is drawn
     vec.reset(seed=0)
     drawn = set(copies.layout)
     rng = np.random.default_rng(0)
@@ -491,7 +491,7 @@ def test_a_layout_family_builds_each_layouts_tables_once():
         vec.step((rng.random(masks.shape) * masks).argmax(axis=1))
         drawn |= set(copies.layout)
     assert len(drawn) >= 4  # copies moved between layouts
-    assert set(copies.tables) == drawn | {first}
+    assert set(copies.tables) == drawn  # the layouts drawn, each once
     for k, eng in enumerate(copies.engines):
         assert eng.model is vec.env.layouts.model(copies.layout[k])
         assert eng.tables is copies.tables[copies.layout[k]]

@@ -34,12 +34,17 @@ MASKED_ACTIONS = ("allow", "raise")
 
 
 def team_reward(
-    mode: str, expected: float, delta_p: float, found_time: float | None, budget: float
-) -> float:
+    mode: str,
+    expected: float | np.ndarray,
+    delta_p: float | np.ndarray,
+    found_time: float | None,
+    budget: float,
+) -> float | np.ndarray:
     """The team reward of one decision in reward mode ``mode`` (the one switch of the
-    single and the vector env): ``expected``, the sum of q (1 - t / K) over the operations
-    it completed; ``p_detect``, the team P[F] they added; ``sparse``, 1 - T / K at the
-    detection (``found_time`` T, None: no detection), else 0."""
+    single and the vector env; the terms may be arrays, one per copy): ``expected``, the
+    sum of q (1 - t / K) over the operations it completed; ``p_detect``, the team P[F]
+    they added; ``sparse``, 1 - T / K at the detection (``found_time`` T, None: no
+    detection), else 0."""
     if mode == "expected":
         return expected
     if mode == "p_detect":
@@ -380,7 +385,8 @@ class ObjectSearchV1Env(SearchEnv[EventSearch]):
         """The team reward of one decision's outcome, in the env's reward mode."""
         detected = out.found_time is not None and any(c.detected for c in out.completions)
         found = out.found_time if detected else None
-        return team_reward(self.reward_mode, out.expected, out.delta_p, found, self.search.budget)
+        budget = self.search.budget
+        return float(team_reward(self.reward_mode, out.expected, out.delta_p, found, budget))
 
     def idle_observation(self, last: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         """The observation of an agent that does not decide now: its ``last`` one with

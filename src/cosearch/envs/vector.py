@@ -338,15 +338,13 @@ class ObjectSearchVectorEnv(VectorEnv):
         rewards = res["rewards"]
         budget = self.env.search.budget
         found_time = copies.field("found_time")
-        for k, detected in enumerate(hit.tolist()):
-            expected, delta_p, found = gain[k], gain_p[k], None
-            if detected:  # the detecting look's own terms, as EventSearch adds them
-                eng, r = copies.slot(k)
-                q, p_f = eng.hit_terms(r)
-                expected = gain[k] + q * (1.0 - found_time[k] / budget)
-                delta_p = gain_p[k] + p_f * eng.team_mass(r)
-                found = found_time[k]
-            rewards[k] = team_reward(mode, expected, delta_p, found, budget)
+        rewards[:] = team_reward(mode, gain, gain_p, None, budget)  # every copy at once
+        for k in np.flatnonzero(hit).tolist():  # the detecting look's own terms, as EventSearch
+            eng, r = copies.slot(k)
+            q, p_f = eng.hit_terms(r)
+            expected = gain[k] + q * (1.0 - found_time[k] / budget)
+            delta_p = gain_p[k] + p_f * eng.team_mass(r)
+            rewards[k] = team_reward(mode, expected, delta_p, found_time[k], budget)
         self._returns += rewards
         self._lengths += 1
         done = res["done"]
@@ -420,13 +418,15 @@ class _CompiledCopies:
 
     def __init__(self, env: ObjectSearchV1Env, b: int) -> None:
         self.env, self.b = env, b
-        self.layout = [env.layout] * b  # each copy's layout (a new copy: the env's first)
+        self.layout: list[int | None] = [None] * b  # each copy's layout, from its first reset
         self.tables: dict[int, batched.EngineTables] | None = None
+        self.engines: list[batched.BatchedEventSearch]
         if env.layouts is None:
+            self.layout = [env.layout] * b
             self.engines = [batched.BatchedEventSearch(env.search, b, env.pose_encoding)]
-        else:
+        else:  # each copy's engine is built at its first reset, on the layout it draws
             self.tables = {}
-            self.engines = [self._engine() for _ in range(b)]
+            self.engines = []
 
     def _engine(self) -> batched.BatchedEventSearch:
         """An engine of one copy over the env's current layout."""
@@ -449,8 +449,12 @@ class _CompiledCopies:
     def reset(self, k: int, rng: np.random.Generator, target: int | None) -> bool:
         """A new episode in copy k over the env's current layout; True if copy k changed
         layouts (its observation rows hold another support)."""
-        moved = self.tables is not None and self.engines[k].model is not self.env.model
-        if moved:
+        moved = self.tables is not None and (
+            k >= len(self.engines) or self.engines[k].model is not self.env.model
+        )
+        if moved and k >= len(self.engines):  # copies reset in order the first time
+            self.engines.append(self._engine())
+        elif moved:
             self.engines[k] = self._engine()
         self.layout[k] = self.env.layout
         eng, r = self.slot(k)
